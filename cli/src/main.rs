@@ -1,0 +1,2 @@
+//! `evolve-cli`: the command line of evolve.
+fn main() {}

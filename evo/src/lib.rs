@@ -1,0 +1,11 @@
+//! Genomes and how they are evolved: the behaviour kinds and their genome lengths, the genome
+//! file format shared by every tool, seed derivation, and the genetic algorithm's operators.
+//! Pure and seeded: no I/O beyond (de)serialising a genome file's text.
+
+pub mod behaviour;
+pub mod genome_file;
+pub mod seed;
+
+pub use behaviour::{Behaviour, UnknownBehaviour};
+pub use genome_file::{GenomeFile, GenomeFileError};
+pub use seed::derive_seed;

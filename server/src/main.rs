@@ -1,0 +1,2 @@
+//! `evolve-server`: parses flags, sets up tracing and runs the coordinator.
+fn main() {}

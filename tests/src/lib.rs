@@ -1,0 +1,2 @@
+//! Test harness for the integration tests: finds the built binaries, starts them on loopback
+//! ports with temporary databases, and stops them.

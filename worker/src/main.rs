@@ -1,0 +1,2 @@
+//! `evolve-worker`: parses flags, sets up tracing and runs the worker.
+fn main() {}
