@@ -3,9 +3,11 @@
 //! Pure and seeded: no I/O beyond (de)serialising a genome file's text.
 
 pub mod behaviour;
+pub mod ga;
 pub mod genome_file;
 pub mod seed;
 
 pub use behaviour::{Behaviour, UnknownBehaviour};
+pub use ga::{GaError, GaParameters, Offspring, Parentage, initial_population, next_generation};
 pub use genome_file::{GenomeFile, GenomeFileError};
 pub use seed::derive_seed;
