@@ -1,0 +1,117 @@
+//! Hand-designed 40-weight networks for wall-seek (obstacle avoidance) and corner-seek (wall
+//! following), used by the foraging run until evolved genomes are supplied.
+//!
+//! Not evolved and not trained: each network is built by hand from a few "detector" hidden
+//! units. Index order (as `brain::mlp`): `w[h * 6 + i]` for input `i` → hidden `h`;
+//! `w[30 + o * 5 + h]` for hidden `h` → output `o` (0 = left motor, 1 = right motor).
+//!
+//! Construction: the network has no biases, so hidden unit 0 has no input weights and sits at
+//! 0.5 — a constant that plays the bias of the outputs. A detector unit `h` with input weights
+//! +8 on some sensors is 0.5 when none of them fires and ≈ 1 when any does; writing it as
+//! `0.5 + d` with `d ∈ {0, 0.5}`, an output's pre-activation is
+//! `0.5 · (w_o0 + Σ_h w_oh) + Σ_h w_oh · d_h`, so `w_oh` sets what detector `h` adds and `w_o0`
+//! sets the pre-activation when nothing is seen. A pre-activation of ±4 gives ≈ ±19.3 units.
+
+use brain::Mlp;
+
+const DETECTOR_GAIN: f64 = 8.0;
+
+/// Builds a 40-weight vector from detectors (`sensors` of each hidden unit 1..) and, per output,
+/// the pre-activation with nothing seen (`baseline`) and each detector's contribution (`gain`).
+fn from_detectors(
+    detectors: &[&[usize]],
+    baseline: [f64; 2],
+    gains: [&[f64]; 2],
+) -> [f64; brain::mlp::WEIGHT_COUNT] {
+    let mut w = [0.0; brain::mlp::WEIGHT_COUNT];
+    for (d, sensors) in detectors.iter().enumerate() {
+        let hidden = d + 1;
+        for &sensor in sensors.iter() {
+            w[hidden * 6 + sensor] = DETECTOR_GAIN;
+        }
+    }
+    for output in 0..2 {
+        let start = brain::mlp::OUTPUT_WEIGHTS_START + output * 5;
+        let sum: f64 = gains[output].iter().sum();
+        w[start] = 2.0 * baseline[output] - sum;
+        for (d, &gain) in gains[output].iter().enumerate() {
+            w[start + d + 1] = gain;
+        }
+    }
+    w
+}
+
+/// Obstacle avoidance (a wall-seek stand-in): straight ahead at ≈ 19 units when nothing is
+/// within the binary range; an obstacle on the left (sensors 0–2) spins it right, on the right
+/// (3–5) spins it left, on both (a wall ahead) spins it right.
+pub fn wall_avoider_weights() -> [f64; brain::mlp::WEIGHT_COUNT] {
+    // Left motor: +20 for a left obstacle, −16 for a right one (both: +2 → still forward).
+    // Right motor: −16 for a left obstacle (both: −4 → backward), 0 for a right one.
+    from_detectors(
+        &[&[0, 1, 2], &[3, 4, 5]],
+        [4.0, 4.0],
+        [&[20.0, -16.0], &[-16.0, 0.0]],
+    )
+}
+
+/// Wall following with the wall on the right (a corner-seek stand-in): with nothing seen it
+/// drives forward veering right (≈ 19 / 10 units) to find a wall; a wall on the right (sensors
+/// 4–5) straightens it slightly leftwards (≈ 16 / 19); a wall ahead (2–3) spins it left; a wall on
+/// the left only (0–1) turns it right. Along a wall it zig-zags at the edge of the binary range
+/// and, at a corner, turns left to follow the next wall.
+pub fn wall_follower_weights() -> [f64; brain::mlp::WEIGHT_COUNT] {
+    from_detectors(
+        &[&[2, 3], &[4, 5], &[0, 1]],
+        [4.0, 1.1],
+        [&[-16.0, -3.6, 0.0], &[5.8, 5.8, -2.2]],
+    )
+}
+
+/// [`wall_avoider_weights`] as a network.
+pub fn wall_avoider() -> Mlp {
+    Mlp::from_weights(&wall_avoider_weights()).expect("40 finite weights")
+}
+
+/// [`wall_follower_weights`] as a network.
+pub fn wall_follower() -> Mlp {
+    Mlp::from_weights(&wall_follower_weights()).expect("40 finite weights")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn inputs(on: &[usize]) -> [f64; 6] {
+        let mut x = [0.0; 6];
+        for &i in on {
+            x[i] = 1.0;
+        }
+        x
+    }
+
+    #[test]
+    fn avoider_drives_straight_when_clear_and_turns_away_from_obstacles() {
+        let net = wall_avoider();
+        let clear = net.motor_command(&inputs(&[]));
+        assert!(clear.left > 18.0 && clear.right > 18.0);
+        let left_obstacle = net.motor_command(&inputs(&[1]));
+        assert!(left_obstacle.left > 15.0 && left_obstacle.right < -15.0);
+        let right_obstacle = net.motor_command(&inputs(&[4]));
+        assert!(right_obstacle.left < -15.0 && right_obstacle.right > 15.0);
+        let ahead = net.motor_command(&inputs(&[2, 3]));
+        assert!(ahead.left > ahead.right + 15.0);
+    }
+
+    #[test]
+    fn follower_veers_right_to_find_a_wall_and_turns_left_at_one_ahead() {
+        let net = wall_follower();
+        let clear = net.motor_command(&inputs(&[]));
+        assert!(clear.left > clear.right && clear.right > 5.0);
+        let right_wall = net.motor_command(&inputs(&[5]));
+        assert!(right_wall.right > right_wall.left && right_wall.left > 10.0);
+        let ahead = net.motor_command(&inputs(&[2, 3, 4]));
+        assert!(ahead.left < -15.0 && ahead.right > 15.0);
+        let left_wall = net.motor_command(&inputs(&[0]));
+        assert!(left_wall.left > 15.0 && left_wall.right.abs() < 2.0);
+    }
+}
