@@ -1,0 +1,120 @@
+//! A reference loop for speed comparisons: the bodies of a scenario in bare rapier2d, stepped and
+//! ray-cast like [`crate::World`] does, with none of this crate's sensor, gripper or trial code.
+//!
+//! This is not a simulation of record: it exists so a benchmark (the CLI's `bench`) can time
+//! [`crate::run_trial`] against the cost of the physics engine alone. It has no clock; the caller
+//! times it. The robot drives with a fixed obstacle-avoiding rule so it meets walls like a trial.
+
+use rapier2d::prelude::{
+    ColliderBuilder, IntegrationParameters, PhysicsWorld, QueryFilter, Ray, RigidBodyBuilder,
+    Vector,
+};
+
+use crate::scenario::Scenario;
+
+/// Steps `steps` control steps of the scenario's bodies in bare rapier2d, casting the robot's 24
+/// IR rays (8 sensors × 3) through the query pipeline every step, and returns a checksum of the
+/// ray hits and the final position (so the work cannot be optimised away). The seed only offsets
+/// the start pose within the scenario's floor.
+pub fn bare_rapier_loop(scenario: &Scenario, steps: u32, seed: u64) -> f64 {
+    let mut physics = PhysicsWorld {
+        gravity: Vector::ZERO,
+        integration_parameters: IntegrationParameters {
+            dt: 1.0 / 150.0,
+            length_unit: 0.1,
+            ..IntegrationParameters::default()
+        },
+        ..PhysicsWorld::default()
+    };
+    for wall in &scenario.walls {
+        physics.colliders.insert(
+            ColliderBuilder::cuboid(wall.half_extents[0] as f32, wall.half_extents[1] as f32)
+                .translation(Vector::new(wall.centre[0] as f32, wall.centre[1] as f32))
+                .rotation(wall.angle as f32)
+                .friction(0.0),
+        );
+    }
+    for cylinder in &scenario.cylinders {
+        physics.insert(
+            RigidBodyBuilder::dynamic()
+                .translation(Vector::new(cylinder.x as f32, cylinder.y as f32))
+                .linear_damping(5.0)
+                .angular_damping(5.0),
+            ColliderBuilder::ball(cylinder.radius as f32).mass(0.015),
+        );
+    }
+    // A start pose in the lower-left quarter, spread by the seed, heading along +x.
+    let spread = (seed % 1000) as f32 / 1000.0;
+    let start = Vector::new(
+        0.1 + 0.2 * spread * scenario.width as f32,
+        0.1 + 0.2 * (1.0 - spread) * scenario.height as f32,
+    );
+    let (robot, robot_collider) = physics.insert(
+        RigidBodyBuilder::dynamic()
+            .translation(start)
+            .can_sleep(false),
+        ColliderBuilder::ball(0.0275).mass(0.08).friction(0.2),
+    );
+    let mounts: [(f32, f32, f32); 8] = [
+        (0.010, 0.024, 90.0),
+        (0.019, 0.017, 45.0),
+        (0.025, 0.006, 10.0),
+        (0.025, -0.006, -10.0),
+        (0.019, -0.017, -45.0),
+        (0.010, -0.024, -90.0),
+        (-0.024, -0.010, 180.0),
+        (-0.024, 0.010, 180.0),
+    ];
+    let mut checksum = 0.0f64;
+    let mut front_hit = false;
+    for _ in 0..steps {
+        let body = &mut physics.bodies[robot];
+        let heading = body.rotation().angle();
+        let (sin, cos) = heading.sin_cos();
+        let (speed, turn) = if front_hit { (0.0, 3.0) } else { (0.16, 0.0) };
+        body.set_linvel(Vector::new(cos * speed, sin * speed), true);
+        body.set_angvel(turn, true);
+        physics.step();
+
+        let body = &physics.bodies[robot];
+        let centre = body.translation();
+        let (sin, cos) = body.rotation().angle().sin_cos();
+        let query = physics
+            .query_pipeline_with_filter(QueryFilter::default().exclude_collider(robot_collider));
+        front_hit = false;
+        for (index, &(x, y, degrees)) in mounts.iter().enumerate() {
+            let origin = centre + Vector::new(cos * x - sin * y, sin * x + cos * y);
+            for offset in [-15.0f32, 0.0, 15.0] {
+                let angle = heading_radians(degrees + offset) + body.rotation().angle();
+                let ray = Ray::new(origin, Vector::new(angle.cos(), angle.sin()));
+                if let Some((_, distance)) = query.cast_ray(&ray, 0.05, true) {
+                    checksum += f64::from(distance);
+                    if (1..=4).contains(&index) && distance < 0.02 {
+                        front_hit = true;
+                    }
+                }
+            }
+        }
+    }
+    let end = physics.bodies[robot].translation();
+    checksum + f64::from(end.x) + f64::from(end.y)
+}
+
+fn heading_radians(degrees: f32) -> f32 {
+    degrees.to_radians()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bare_loop_moves_sees_walls_and_is_repeatable() {
+        let scenario = Scenario::wall_seek();
+        let a = bare_rapier_loop(&scenario, 600, 3);
+        assert!(a.is_finite());
+        assert_eq!(a.to_bits(), bare_rapier_loop(&scenario, 600, 3).to_bits());
+        // Ray hits add to the checksum beyond the final position alone.
+        assert!(a > 2.0, "checksum {a}");
+    }
+}

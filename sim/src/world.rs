@@ -1,0 +1,468 @@
+//! The physics world: the robot, walls and cylinders of a [`Scenario`] in rapier2d, stepped one
+//! control step at a time. This is the only module that names rapier types; none leak out of it.
+//!
+//! Choices (SPEC §1–§2 [choice]), and why:
+//! - **Top-down 2D, no gravity.** The floor's rolling friction on the cylinders is modelled by
+//!   linear and angular damping ([`CYLINDER_DAMPING`]), so a pushed cylinder comes to rest.
+//! - **Driving**: every control step the robot's dynamic body gets the linear and angular velocity
+//!   of its differential drive (`v = (l + r)/2`, `ω = (r − l)/53 mm`, in the robot's heading). The
+//!   contact solver then keeps it out of walls and lets it push cylinders (80 g robot against
+//!   15 g cylinders). Setting velocities rather than forces is stable and deterministic, and it
+//!   reproduces the Khepera's wheel-speed control without a wheel–floor friction model.
+//! - **One physics step per control step** (dt = 1/150 s): at the top speed of 160 mm/s the robot
+//!   moves 1.07 mm per step, far less than any wall's thickness, so no substeps or CCD are needed.
+//!   rapier's `length_unit` is 0.1 m (the scale of the objects), which sets its contact tolerances.
+//! - **Collision** ([`World::in_collision`]): the robot's body is within
+//!   [`CONTACT_TOLERANCE`] (0.5 mm) of a wall or a free cylinder, computed exactly from the final
+//!   positions of the step.
+//! - **IR sensing**: each sensor casts its rays through rapier's query pipeline, excluding the
+//!   robot's own collider; a cheap bounding-box test first skips all casts when no collider is
+//!   within sensing range. Readings are computed once per step and cached.
+//! - **Gripper physics**: arm and fingers move at their rates (see `robot`). When closing fingers
+//!   pass [`FINGER_GRIP_THRESHOLD`] with the arm down and a free cylinder in reach, the cylinder is
+//!   held: its body is disabled (no collisions, invisible to the IR) and carried at the gripper
+//!   point. When the fingers open past the threshold it is released at the gripper point (pulled
+//!   back toward the robot if that point is too close to a wall) and becomes dynamic again.
+//! - **Divergence**: a non-finite pose, or a robot centre more than [`ESCAPE_MARGIN`] outside the
+//!   floor, marks the world diverged; it then stops moving, and trials end with a reason.
+
+use brain::body::{GripperCommand, IR_SENSOR_COUNT, IrReadings, MotorCommand};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier2d::prelude::{
+    Aabb, ColliderBuilder, ColliderHandle, IntegrationParameters, PhysicsWorld, QueryFilter, Ray,
+    RigidBodyBuilder, RigidBodyHandle, Vector,
+};
+
+use crate::robot::{
+    FINGER_GRIP_THRESHOLD, GRIPPER_REACH, GRIPPER_TOLERANCE, GripperState, IR_RANGE, Pose,
+    RAYS_PER_SENSOR, ROBOT_MASS, ROBOT_RADIUS, SENSOR_MOUNTS, body_velocity, noisy_reading,
+    ray_offsets,
+};
+use crate::scenario::{Scenario, ScenarioError};
+
+/// One control step: 1/150 s (a 20 s trial is 3000 steps).
+pub const CONTROL_STEP_SECONDS: f64 = 1.0 / 150.0;
+/// The robot counts as touching a wall or cylinder when its body is this close to it.
+pub const CONTACT_TOLERANCE: f64 = 0.0005;
+/// A robot centre this far outside the floor means the simulation has diverged.
+pub const ESCAPE_MARGIN: f64 = 0.01;
+/// Mass of a cylinder, kg.
+pub const CYLINDER_MASS: f64 = 0.015;
+/// Linear and angular damping of cylinders (their friction with the floor), 1/s.
+pub const CYLINDER_DAMPING: f64 = 5.0;
+/// rapier's length unit: the scale of the simulated objects, in metres.
+const LENGTH_UNIT: f32 = 0.1;
+const RAY_COUNT: usize = IR_SENSOR_COUNT * RAYS_PER_SENSOR;
+
+/// What happened during one control step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepEvents {
+    /// The index of the cylinder the gripper took hold of.
+    pub picked_up: Option<usize>,
+    /// The index of the cylinder let go, and where it was put down.
+    pub released: Option<(usize, [f64; 2])>,
+    /// The robot touches a wall or a cylinder at the end of the step.
+    pub collided: bool,
+}
+
+/// A cylinder's current state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CylinderState {
+    /// Centre, metres (the gripper point while held).
+    pub position: [f64; 2],
+    pub radius: f64,
+    pub held: bool,
+}
+
+/// A ray in the robot frame.
+#[derive(Clone, Copy, Debug)]
+struct LocalRay {
+    origin: [f32; 2],
+    direction: [f32; 2],
+}
+
+/// The simulated arena with the robot in it.
+pub struct World {
+    scenario: Scenario,
+    physics: PhysicsWorld,
+    robot_body: RigidBodyHandle,
+    robot_collider: ColliderHandle,
+    cylinder_bodies: Vec<RigidBodyHandle>,
+    rays: [LocalRay; RAY_COUNT],
+    rng: ChaCha8Rng,
+    gripper: GripperState,
+    readings: IrReadings,
+    in_collision: bool,
+    diverged: bool,
+    steps: u64,
+}
+
+impl World {
+    /// A world with the robot at a start pose drawn from the seed.
+    ///
+    /// # Panics
+    /// If the scenario is invalid or has no free start pose; use [`World::try_new`] for scenarios
+    /// that come from users. The built-in scenarios never panic.
+    pub fn new(scenario: &Scenario, seed: u64) -> World {
+        match World::try_new(scenario, seed) {
+            Ok(world) => world,
+            Err(error) => panic!(
+                "cannot place the robot in scenario {}: {error}",
+                scenario.name
+            ),
+        }
+    }
+
+    /// A world with the robot at a start pose drawn from the seed, or why there is none.
+    pub fn try_new(scenario: &Scenario, seed: u64) -> Result<World, ScenarioError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let pose = scenario.draw_start_pose(&mut rng)?;
+        Ok(World::build(scenario, pose, rng))
+    }
+
+    /// A world with the robot at the given pose (the seed drives the sensor noise only).
+    ///
+    /// # Panics
+    /// If the scenario is invalid; see [`World::try_with_start_pose`].
+    pub fn with_start_pose(scenario: &Scenario, pose: Pose, seed: u64) -> World {
+        match World::try_with_start_pose(scenario, pose, seed) {
+            Ok(world) => world,
+            Err(error) => panic!("invalid scenario {}: {error}", scenario.name),
+        }
+    }
+
+    /// A world with the robot at the given pose, or why the scenario or pose is unusable.
+    pub fn try_with_start_pose(
+        scenario: &Scenario,
+        pose: Pose,
+        seed: u64,
+    ) -> Result<World, ScenarioError> {
+        scenario.validate()?;
+        if !pose.is_finite() {
+            return Err(ScenarioError::Invalid(format!(
+                "start pose {pose:?} is not finite"
+            )));
+        }
+        Ok(World::build(
+            scenario,
+            pose,
+            ChaCha8Rng::seed_from_u64(seed),
+        ))
+    }
+
+    fn build(scenario: &Scenario, pose: Pose, rng: ChaCha8Rng) -> World {
+        let mut physics = PhysicsWorld {
+            gravity: Vector::ZERO,
+            integration_parameters: IntegrationParameters {
+                dt: CONTROL_STEP_SECONDS as f32,
+                length_unit: LENGTH_UNIT,
+                ..IntegrationParameters::default()
+            },
+            ..PhysicsWorld::default()
+        };
+        for wall in &scenario.walls {
+            let collider =
+                ColliderBuilder::cuboid(wall.half_extents[0] as f32, wall.half_extents[1] as f32)
+                    .translation(Vector::new(wall.centre[0] as f32, wall.centre[1] as f32))
+                    .rotation(wall.angle as f32)
+                    .friction(0.0)
+                    .restitution(0.0);
+            physics.colliders.insert(collider);
+        }
+        let cylinder_bodies = scenario
+            .cylinders
+            .iter()
+            .map(|cylinder| {
+                let body = RigidBodyBuilder::dynamic()
+                    .translation(Vector::new(cylinder.x as f32, cylinder.y as f32))
+                    .linear_damping(CYLINDER_DAMPING as f32)
+                    .angular_damping(CYLINDER_DAMPING as f32);
+                let collider = ColliderBuilder::ball(cylinder.radius as f32)
+                    .mass(CYLINDER_MASS as f32)
+                    .friction(0.2)
+                    .restitution(0.0);
+                physics.insert(body, collider).0
+            })
+            .collect();
+        let robot = RigidBodyBuilder::dynamic()
+            .translation(Vector::new(pose.x as f32, pose.y as f32))
+            .rotation(pose.heading as f32)
+            .can_sleep(false);
+        let robot_shape = ColliderBuilder::ball(ROBOT_RADIUS as f32)
+            .mass(ROBOT_MASS as f32)
+            .friction(0.2)
+            .restitution(0.0);
+        let (robot_body, robot_collider) = physics.insert(robot, robot_shape);
+
+        let offsets = ray_offsets();
+        let rays = std::array::from_fn(|k| {
+            let mount = SENSOR_MOUNTS[k / RAYS_PER_SENSOR];
+            let angle = mount.heading + offsets[k % RAYS_PER_SENSOR];
+            LocalRay {
+                origin: [mount.x as f32, mount.y as f32],
+                direction: [angle.cos() as f32, angle.sin() as f32],
+            }
+        });
+        let mut world = World {
+            scenario: scenario.clone(),
+            physics,
+            robot_body,
+            robot_collider,
+            cylinder_bodies,
+            rays,
+            rng,
+            gripper: GripperState::default(),
+            readings: [0; IR_SENSOR_COUNT],
+            in_collision: false,
+            diverged: false,
+            steps: 0,
+        };
+        // Let the broad phase see every collider before the first readings.
+        world.physics.integration_parameters.dt = 0.0;
+        world.physics.step();
+        world.physics.integration_parameters.dt = CONTROL_STEP_SECONDS as f32;
+        world.update_state();
+        world
+    }
+
+    /// Advances one control step: moves the gripper, grips or releases, drives the wheels, steps
+    /// the physics, then updates collisions and the IR readings.
+    pub fn step(&mut self, motors: MotorCommand, gripper: GripperCommand) -> StepEvents {
+        let mut events = StepEvents::default();
+        self.steps += 1;
+        if self.diverged {
+            events.collided = self.in_collision;
+            return events;
+        }
+        let previous_fingers = self.gripper.fingers;
+        self.gripper
+            .actuate(gripper.arm, gripper.fingers, CONTROL_STEP_SECONDS);
+        match self.gripper.held {
+            None => {
+                let closing = previous_fingers < FINGER_GRIP_THRESHOLD
+                    && self.gripper.fingers >= FINGER_GRIP_THRESHOLD;
+                if closing
+                    && self.gripper.arm_down()
+                    && let Some(index) = self.cylinder_in_reach()
+                {
+                    self.hold(index);
+                    events.picked_up = Some(index);
+                }
+            }
+            Some(index) => {
+                if self.gripper.fingers < FINGER_GRIP_THRESHOLD {
+                    events.released = Some((index, self.release(index)));
+                }
+            }
+        }
+
+        let (speed, turn_rate) = body_velocity(motors);
+        let robot = &mut self.physics.bodies[self.robot_body];
+        let heading = robot.rotation().angle();
+        let (sin, cos) = heading.sin_cos();
+        let speed = speed as f32;
+        robot.set_linvel(Vector::new(cos * speed, sin * speed), true);
+        robot.set_angvel(turn_rate as f32, true);
+        self.physics.step();
+
+        if let Some(index) = self.gripper.held {
+            let point = self.gripper_point();
+            let body = &mut self.physics.bodies[self.cylinder_bodies[index]];
+            body.set_translation(Vector::new(point[0] as f32, point[1] as f32), false);
+        }
+        self.update_state();
+        events.collided = self.in_collision;
+        events
+    }
+
+    /// The IR readings at the end of the last step (or at the start).
+    pub fn ir_readings(&self) -> IrReadings {
+        self.readings
+    }
+
+    /// The robot's pose.
+    pub fn pose(&self) -> Pose {
+        let body = &self.physics.bodies[self.robot_body];
+        let translation = body.translation();
+        Pose {
+            x: f64::from(translation.x),
+            y: f64::from(translation.y),
+            heading: f64::from(body.rotation().angle()),
+        }
+    }
+
+    /// The gripper's arm, fingers, object-present sensor and held cylinder.
+    pub fn gripper(&self) -> GripperState {
+        self.gripper
+    }
+
+    /// Every cylinder in scenario order.
+    pub fn cylinders(&self) -> Vec<CylinderState> {
+        (0..self.cylinder_bodies.len())
+            .map(|index| self.cylinder(index))
+            .collect()
+    }
+
+    /// One cylinder's state.
+    ///
+    /// # Panics
+    /// If `index` is not below the scenario's cylinder count.
+    pub fn cylinder(&self, index: usize) -> CylinderState {
+        let translation = self.physics.bodies[self.cylinder_bodies[index]].translation();
+        CylinderState {
+            position: [f64::from(translation.x), f64::from(translation.y)],
+            radius: self.scenario.cylinders[index].radius,
+            held: self.gripper.held == Some(index),
+        }
+    }
+
+    /// True when the robot touches a wall or a free cylinder now.
+    pub fn in_collision(&self) -> bool {
+        self.in_collision
+    }
+
+    /// Simulated time, seconds.
+    pub fn time(&self) -> f64 {
+        self.steps as f64 * CONTROL_STEP_SECONDS
+    }
+
+    /// Control steps taken.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The arena.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// True once the simulation has gone non-finite or the robot has left the arena.
+    pub fn diverged(&self) -> bool {
+        self.diverged
+    }
+
+    /// The centre between the fingers, in world coordinates.
+    pub fn gripper_point(&self) -> [f64; 2] {
+        self.pose().to_world(GRIPPER_REACH, 0.0)
+    }
+
+    fn cylinder_in_reach(&self) -> Option<usize> {
+        let point = self.gripper_point();
+        let mut best: Option<(usize, f64)> = None;
+        for index in 0..self.cylinder_bodies.len() {
+            if self.gripper.held == Some(index) {
+                continue;
+            }
+            let position = self.cylinder(index).position;
+            let distance = (position[0] - point[0]).hypot(position[1] - point[1]);
+            if distance <= GRIPPER_TOLERANCE && best.is_none_or(|(_, d)| distance < d) {
+                best = Some((index, distance));
+            }
+        }
+        best.map(|(index, _)| index)
+    }
+
+    fn hold(&mut self, index: usize) {
+        let point = self.gripper_point();
+        let body = &mut self.physics.bodies[self.cylinder_bodies[index]];
+        body.set_enabled(false);
+        body.set_linvel(Vector::ZERO, false);
+        body.set_angvel(0.0, false);
+        body.set_translation(Vector::new(point[0] as f32, point[1] as f32), false);
+        self.gripper.held = Some(index);
+    }
+
+    fn release(&mut self, index: usize) -> [f64; 2] {
+        let pose = self.pose();
+        let radius = self.scenario.cylinders[index].radius;
+        // The gripper point, or the farthest point short of it that keeps the cylinder off walls.
+        let mut point = [pose.x, pose.y];
+        let mut reach = GRIPPER_REACH;
+        while reach > 0.0 {
+            let candidate = pose.to_world(reach, 0.0);
+            if self.scenario.wall_distance(candidate) >= radius + CONTACT_TOLERANCE {
+                point = candidate;
+                break;
+            }
+            reach -= 0.001;
+        }
+        let body = &mut self.physics.bodies[self.cylinder_bodies[index]];
+        body.set_translation(Vector::new(point[0] as f32, point[1] as f32), true);
+        body.set_linvel(Vector::ZERO, true);
+        body.set_angvel(0.0, true);
+        body.set_enabled(true);
+        self.gripper.held = None;
+        point
+    }
+
+    /// Recomputes divergence, collision, IR readings and the object-present sensor.
+    fn update_state(&mut self) {
+        let pose = self.pose();
+        let inside = pose.x >= -ESCAPE_MARGIN
+            && pose.x <= self.scenario.width + ESCAPE_MARGIN
+            && pose.y >= -ESCAPE_MARGIN
+            && pose.y <= self.scenario.height + ESCAPE_MARGIN;
+        if !pose.is_finite() || !inside {
+            self.diverged = true;
+            return;
+        }
+        self.in_collision = self.touching(pose);
+        self.sense(pose);
+        self.gripper.object_present = self.gripper.held.is_some()
+            || (self.gripper.arm_down() && self.cylinder_in_reach().is_some());
+    }
+
+    fn touching(&self, pose: Pose) -> bool {
+        let reach = ROBOT_RADIUS + CONTACT_TOLERANCE;
+        if self.scenario.wall_distance([pose.x, pose.y]) <= reach {
+            return true;
+        }
+        (0..self.cylinder_bodies.len()).any(|index| {
+            let cylinder = self.cylinder(index);
+            !cylinder.held
+                && (cylinder.position[0] - pose.x).hypot(cylinder.position[1] - pose.y)
+                    <= reach + cylinder.radius
+        })
+    }
+
+    fn sense(&mut self, pose: Pose) {
+        let filter = QueryFilter::default().exclude_collider(self.robot_collider);
+        let query = self.physics.query_pipeline_with_filter(filter);
+        let centre = Vector::new(pose.x as f32, pose.y as f32);
+        let reach = (ROBOT_RADIUS + IR_RANGE) as f32 + 0.005;
+        let sensing_box = Aabb::new(centre - Vector::splat(reach), centre + Vector::splat(reach));
+        if query
+            .intersect_aabb_conservative(sensing_box)
+            .next()
+            .is_none()
+        {
+            self.readings = [0; IR_SENSOR_COUNT];
+            return;
+        }
+        let (sin, cos) = (pose.heading as f32).sin_cos();
+        let rotate = |v: [f32; 2]| Vector::new(cos * v[0] - sin * v[1], sin * v[0] + cos * v[1]);
+        let mut nearest = [f32::INFINITY; IR_SENSOR_COUNT];
+        for (k, ray) in self.rays.iter().enumerate() {
+            let world_ray = Ray::new(centre + rotate(ray.origin), rotate(ray.direction));
+            if let Some((_, distance)) = query.cast_ray(&world_ray, IR_RANGE as f32, true) {
+                let sensor = &mut nearest[k / RAYS_PER_SENSOR];
+                *sensor = sensor.min(distance);
+            }
+        }
+        for (reading, distance) in self.readings.iter_mut().zip(nearest) {
+            *reading = if distance.is_finite() {
+                noisy_reading(Some(f64::from(distance)), standard_normal(&mut self.rng))
+            } else {
+                0
+            };
+        }
+    }
+}
+
+/// A standard normal draw (Box–Muller, one value per pair of uniforms).
+fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
+    let u1 = 1.0 - rng.random::<f64>();
+    let u2 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
