@@ -1,9 +1,17 @@
 //! The headless worker: leases jobs from the coordinator and runs trials on a thread pool.
 //! It keeps no state of its own (every job carries everything a trial needs); the coordinator
 //! owns the run. [`connect`] is also the CLI's way of reaching the coordinator.
+//!
+//! - [`connect`]: server URL, bearer token, TLS trust → channel and typed clients.
+//! - [`execute()`]: one job → one result, a pure call into `sim` / `forage`.
+//! - [`run()`]: the worker loop (register, lease, heartbeat, submit, release at shutdown).
 
 pub mod connect;
+pub mod execute;
+pub mod run;
 
 pub use connect::{
     AuthInterceptor, ClientArgs, ClientConfig, ConnectError, UserClient, WorkerClient,
 };
+pub use execute::{ExecuteError, execute};
+pub use run::{Executor, WorkerConfig, WorkerError, WorkerSummary, run, run_with};

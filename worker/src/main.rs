@@ -1,2 +1,86 @@
-//! `evolve-worker`: parses flags, sets up tracing and runs the worker.
-fn main() {}
+//! `evolve-worker`: parses flags, sets up tracing (to stderr) and runs the worker until SIGINT or
+//! SIGTERM. Exit code 0 after a clean shutdown, 1 on an error (bad token, server unreachable
+//! within `--connect-timeout`), 2 on a bad flag.
+
+use std::{process::ExitCode, time::Duration};
+
+use anyhow::Context;
+use clap::Parser;
+use evolve_worker::{ClientArgs, WorkerConfig};
+use tracing_subscriber::EnvFilter;
+
+/// Leases trials from an evolve server and runs them on this machine's cores.
+#[derive(Debug, Parser)]
+#[command(name = "evolve-worker", version, about)]
+struct Cli {
+    #[command(flatten)]
+    client: ClientArgs,
+    /// Trial threads (default: the number of cores).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    threads: Option<u32>,
+    /// Jobs to keep in hand (default: twice the threads).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    batch: Option<u32>,
+    /// Give up if the server has not answered within this many seconds at start (default:
+    /// keep trying).
+    #[arg(long, value_name = "SECONDS")]
+    connect_timeout: Option<u64>,
+    /// How long a shutdown waits for the trials in progress, seconds.
+    #[arg(long, value_name = "SECONDS", default_value_t = 60)]
+    drain_timeout: u64,
+}
+
+async fn shutdown_signal() {
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut signal) => {
+                signal.recv().await;
+            }
+            Err(error) => {
+                tracing::warn!(%error, "cannot listen for SIGTERM");
+                std::future::pending::<()>().await;
+            }
+        }
+    };
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        () = terminate => {}
+    }
+    tracing::info!("shutdown requested");
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    let client = cli.client.to_config().context("bad client settings")?;
+    let mut config = WorkerConfig::new(client);
+    if let Some(threads) = cli.threads {
+        config.threads = threads as usize;
+    }
+    config.batch = cli.batch.map(|batch| batch as usize);
+    config.connect_timeout = cli.connect_timeout.map(Duration::from_secs);
+    config.drain_timeout = Duration::from_secs(cli.drain_timeout);
+    // The runtime only moves messages; the trials run on the worker's own threads.
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?;
+    let summary = runtime.block_on(evolve_worker::run(config, shutdown_signal()))?;
+    tracing::info!(?summary, "done");
+    Ok(())
+}

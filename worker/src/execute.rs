@@ -1,0 +1,263 @@
+//! Running one job: a pure translation from the wire's [`Job`] to the model crates' trial
+//! functions and back to a [`JobResult`]. Stateless (everything comes from the job), no I/O, no
+//! clock: the same job gives the same bits on any worker of the same build.
+//!
+//! Not the place for scheduling or networking ([`crate::run`] does that). A job that cannot be
+//! run (wrong genome length, a behaviour that has no fitness trial) is an [`ExecuteError`], never
+//! a panic. A trial whose physics diverged is a result like any other: the fitness `sim` reports
+//! and the termination `"diverged at step N"`.
+
+use brain::mlp::Mlp;
+use evo::behaviour::{MLP_GENOME_LENGTH, SALIENCE_GENOME_LENGTH};
+use proto::v1::{Behaviour, FitnessTrial, ForagingTrial, Job, JobResult, job::Task};
+use sim::{Termination, TrialBehaviour, TrialOptions};
+use thiserror::Error;
+
+/// Why a job cannot be run.
+#[derive(Debug, Error, PartialEq)]
+pub enum ExecuteError {
+    #[error("job {job_id} has no task")]
+    NoTask { job_id: i64 },
+    #[error(
+        "job {job_id}: behaviour {behaviour} has no fitness trial (only wall-seek and corner-seek)"
+    )]
+    NoFitnessTrial { job_id: i64, behaviour: String },
+    #[error("job {job_id}: {what} has {actual} weights, expected {expected}")]
+    WrongLength {
+        job_id: i64,
+        what: &'static str,
+        expected: usize,
+        actual: usize,
+    },
+    #[error("job {job_id}: {what} contains a non-finite weight")]
+    NonFinite { job_id: i64, what: &'static str },
+    #[error("job {job_id}: invalid trial: {reason}")]
+    InvalidTrial { job_id: i64, reason: String },
+    #[error("job {job_id}: the trial gave a non-finite fitness ({fitness})")]
+    NonFiniteFitness { job_id: i64, fitness: f64 },
+}
+
+/// Runs `job` and returns its result (with the job's id and lease token).
+pub fn execute(job: &Job) -> Result<JobResult, ExecuteError> {
+    let job_id = job.job_id;
+    let mut result = match &job.task {
+        None => return Err(ExecuteError::NoTask { job_id }),
+        Some(Task::FitnessTrial(trial)) => fitness_trial(job_id, job.seed, trial)?,
+        Some(Task::ForagingTrial(trial)) => foraging_trial(job_id, job.seed, trial)?,
+    };
+    if !result.fitness.is_finite() {
+        return Err(ExecuteError::NonFiniteFitness {
+            job_id,
+            fitness: result.fitness,
+        });
+    }
+    result.job_id = job_id;
+    result.lease_token = job.lease_token.clone();
+    Ok(result)
+}
+
+fn checked<'a>(
+    job_id: i64,
+    what: &'static str,
+    weights: &'a [f64],
+    expected: usize,
+) -> Result<&'a [f64], ExecuteError> {
+    if weights.len() != expected {
+        return Err(ExecuteError::WrongLength {
+            job_id,
+            what,
+            expected,
+            actual: weights.len(),
+        });
+    }
+    if weights.iter().any(|w| !w.is_finite()) {
+        return Err(ExecuteError::NonFinite { job_id, what });
+    }
+    Ok(weights)
+}
+
+fn mlp(job_id: i64, what: &'static str, weights: &[f64]) -> Result<Mlp, ExecuteError> {
+    let weights = checked(job_id, what, weights, MLP_GENOME_LENGTH)?;
+    Mlp::from_weights(weights).map_err(|error| ExecuteError::InvalidTrial {
+        job_id,
+        reason: error.to_string(),
+    })
+}
+
+fn termination_text(termination: Termination) -> String {
+    match termination {
+        Termination::Completed => "completed".to_owned(),
+        Termination::Diverged { step } => format!("diverged at step {step}"),
+    }
+}
+
+fn fitness_trial(job_id: i64, seed: u64, trial: &FitnessTrial) -> Result<JobResult, ExecuteError> {
+    let behaviour = match Behaviour::try_from(trial.behaviour) {
+        Ok(Behaviour::WallSeek) => TrialBehaviour::WallSeek,
+        Ok(Behaviour::CornerSeek) => TrialBehaviour::CornerSeek,
+        Ok(other) => {
+            return Err(ExecuteError::NoFitnessTrial {
+                job_id,
+                behaviour: other.as_str_name().to_owned(),
+            });
+        }
+        Err(_) => {
+            return Err(ExecuteError::NoFitnessTrial {
+                job_id,
+                behaviour: format!("#{}", trial.behaviour),
+            });
+        }
+    };
+    let controller = mlp(job_id, "the genome", &trial.weights)?;
+    let options = TrialOptions {
+        control_steps: if trial.control_steps == 0 {
+            sim::trial::DEFAULT_CONTROL_STEPS
+        } else {
+            trial.control_steps
+        },
+        ..TrialOptions::default()
+    };
+    let report = sim::run_trial(behaviour, &controller, seed, &options).map_err(|error| {
+        ExecuteError::InvalidTrial {
+            job_id,
+            reason: error.to_string(),
+        }
+    })?;
+    Ok(JobResult {
+        fitness: report.fitness,
+        steps: report.steps,
+        termination: termination_text(report.termination),
+        ..JobResult::default()
+    })
+}
+
+fn foraging_trial(
+    job_id: i64,
+    _seed: u64,
+    trial: &ForagingTrial,
+) -> Result<JobResult, ExecuteError> {
+    mlp(job_id, "the wall-seek genome", &trial.wall_seek_weights)?;
+    mlp(job_id, "the corner-seek genome", &trial.corner_seek_weights)?;
+    mlp(
+        job_id,
+        "the cylinder-seek network",
+        &trial.cylinder_seek_weights,
+    )?;
+    checked(
+        job_id,
+        "the salience genome",
+        &trial.salience_weights,
+        SALIENCE_GENOME_LENGTH,
+    )?;
+    Err(ExecuteError::InvalidTrial {
+        job_id,
+        reason: "foraging trials are not supported by this worker build".to_owned(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wall_seek_job(weights: Vec<f64>, seed: u64) -> Job {
+        Job {
+            job_id: 7,
+            lease_token: "lease".to_owned(),
+            seed,
+            task: Some(Task::FitnessTrial(FitnessTrial {
+                behaviour: Behaviour::WallSeek as i32,
+                weights,
+                control_steps: 300,
+            })),
+        }
+    }
+
+    fn genome() -> Vec<f64> {
+        (0..40)
+            .map(|i| ((i * 37 % 17) as f64 - 8.0) / 8.0)
+            .collect()
+    }
+
+    #[test]
+    fn the_same_job_gives_the_same_bits() {
+        let job = wall_seek_job(genome(), 42);
+        let first = execute(&job).expect("runs");
+        let second = execute(&job).expect("runs");
+        assert_eq!(first.fitness.to_bits(), second.fitness.to_bits());
+        assert_eq!(first, second);
+        assert_eq!(first.job_id, 7);
+        assert_eq!(first.lease_token, "lease");
+        assert_eq!(first.steps, 300);
+        assert!(first.foraging.is_none());
+    }
+
+    #[test]
+    fn the_result_is_the_sim_trial() {
+        let job = wall_seek_job(genome(), 9);
+        let controller = Mlp::from_weights(&genome()).expect("40 weights");
+        let options = TrialOptions {
+            control_steps: 300,
+            ..TrialOptions::default()
+        };
+        let report =
+            sim::run_trial(TrialBehaviour::WallSeek, &controller, 9, &options).expect("trial");
+        let result = execute(&job).expect("runs");
+        assert_eq!(result.fitness.to_bits(), report.fitness.to_bits());
+        assert_eq!(result.termination, termination_text(report.termination));
+    }
+
+    #[test]
+    fn bad_jobs_are_errors_not_panics() {
+        let short = wall_seek_job(vec![0.5; 39], 1);
+        assert!(matches!(
+            execute(&short),
+            Err(ExecuteError::WrongLength {
+                expected: 40,
+                actual: 39,
+                ..
+            })
+        ));
+        let mut nan = genome();
+        nan[3] = f64::NAN;
+        assert!(matches!(
+            execute(&wall_seek_job(nan, 1)),
+            Err(ExecuteError::NonFinite { .. })
+        ));
+        let mut salience = wall_seek_job(genome(), 1);
+        if let Some(Task::FitnessTrial(trial)) = &mut salience.task {
+            trial.behaviour = Behaviour::Salience as i32;
+        }
+        assert!(matches!(
+            execute(&salience),
+            Err(ExecuteError::NoFitnessTrial { .. })
+        ));
+        let mut unknown = wall_seek_job(genome(), 1);
+        if let Some(Task::FitnessTrial(trial)) = &mut unknown.task {
+            trial.behaviour = 99;
+        }
+        assert!(matches!(
+            execute(&unknown),
+            Err(ExecuteError::NoFitnessTrial { .. })
+        ));
+        let empty = Job {
+            job_id: 3,
+            ..Job::default()
+        };
+        assert_eq!(execute(&empty), Err(ExecuteError::NoTask { job_id: 3 }));
+        let foraging = Job {
+            job_id: 4,
+            task: Some(Task::ForagingTrial(ForagingTrial {
+                wall_seek_weights: genome(),
+                corner_seek_weights: genome(),
+                cylinder_seek_weights: genome(),
+                salience_weights: vec![0.0; 24],
+                duration_seconds: 10.0,
+            })),
+            ..Job::default()
+        };
+        assert!(matches!(
+            execute(&foraging),
+            Err(ExecuteError::WrongLength { expected: 25, .. })
+        ));
+    }
+}

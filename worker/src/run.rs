@@ -1,0 +1,824 @@
+//! The worker's loop: register, lease jobs in batches, run them on a pool of plain threads,
+//! heartbeat, submit the results, and hand back what is left at shutdown. This module moves jobs
+//! and results between the coordinator and the threads; it computes nothing itself (that is
+//! [`crate::execute`]).
+//!
+//! # Design
+//! - One async task talks to the server, strictly one call at a time, so a heartbeat's answer and
+//!   a lease never race. Every call has a deadline ([`RPC_TIMEOUT`]).
+//! - `threads` std threads take jobs from a shared queue (a mutex and a condition variable, held
+//!   only while pushing or popping, never across an `.await`) and send results back on a tokio
+//!   channel.
+//! - Jobs in hand (queued + running + results not yet submitted) are kept near `2 × threads`
+//!   (the lease batch): the worker leases again as soon as they fall to half of that, and right
+//!   after each submission (which may have completed a generation), so the threads always have the
+//!   next job queued while the network is in flight.
+//! - Results are submitted as soon as they arrive, batched with whatever else finished meanwhile.
+//!   If the server rejects a batch because one of its jobs is no longer ours (lease expired,
+//!   already done, unknown), the others are resubmitted one by one and the stale ones dropped.
+//! - When the server is away (unavailable, timeouts) every call backs off exponentially (100 ms
+//!   doubling to 10 s, with ±25 % jitter from an OS-seeded RNG; this is not model code) and the
+//!   threads keep working through the queue. If the server no longer knows the worker
+//!   (`NOT_FOUND` on a heartbeat or lease, e.g. after a restart on a new database) the worker
+//!   registers again.
+//! - Shutdown: jobs not started are released at once; the running ones finish (bounded by
+//!   [`WorkerConfig::drain_timeout`]) and are submitted; then [`run`] returns.
+
+use std::{
+    collections::{BTreeSet, VecDeque},
+    future::Future,
+    sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError},
+    time::Duration,
+};
+
+use proto::v1::{
+    HeartbeatRequest, Job, JobResult, LeaseJobsRequest, RegisterRequest, ReleaseJobsRequest,
+    SubmitResultsRequest,
+};
+use rand::Rng;
+use thiserror::Error;
+use tokio::{
+    sync::mpsc,
+    time::{Instant, MissedTickBehavior},
+};
+use tonic::{Code, Status};
+use tracing::{debug, error, info, warn};
+
+use crate::{
+    connect::{ClientConfig, ConnectError, WorkerClient},
+    execute::{ExecuteError, execute},
+};
+
+/// Deadline of every call to the server.
+pub const RPC_TIMEOUT: Duration = Duration::from_secs(10);
+/// First wait after a failed call.
+pub const BACKOFF_MIN: Duration = Duration::from_millis(100);
+/// Longest wait between attempts.
+pub const BACKOFF_MAX: Duration = Duration::from_secs(10);
+/// Longest wait for new jobs when the server has none, whatever it asks for.
+pub const MAX_IDLE_POLL: Duration = Duration::from_secs(1);
+
+/// How a worker runs.
+#[derive(Clone, Debug)]
+pub struct WorkerConfig {
+    pub client: ClientConfig,
+    /// Trial threads (at least 1).
+    pub threads: usize,
+    /// Jobs to keep in hand; `None`: twice the threads.
+    pub batch: Option<usize>,
+    /// Give up at start if the server has not answered within this time (`None`: keep trying).
+    pub connect_timeout: Option<Duration>,
+    /// How long shutdown waits for the trials in progress.
+    pub drain_timeout: Duration,
+    /// The name the worker registers under.
+    pub hostname: String,
+}
+
+impl WorkerConfig {
+    /// A configuration for `client` with one thread per available core.
+    pub fn new(client: ClientConfig) -> WorkerConfig {
+        WorkerConfig {
+            client,
+            threads: default_threads(),
+            batch: None,
+            connect_timeout: None,
+            drain_timeout: Duration::from_secs(60),
+            hostname: local_hostname(),
+        }
+    }
+
+    fn jobs_in_hand(&self) -> usize {
+        self.batch.unwrap_or(2 * self.threads).max(1)
+    }
+}
+
+/// The number of cores available to this process (1 if unknown).
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// This machine's host name, for the server's worker list.
+pub fn local_hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .map(|name| name.trim().to_owned())
+        .filter(|name| !name.is_empty())
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_else(|| "unknown".to_owned())
+}
+
+/// What a worker did before it stopped.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct WorkerSummary {
+    /// Results the server accepted.
+    pub submitted: u64,
+    /// Results dropped because the job was no longer ours.
+    pub dropped: u64,
+    /// Jobs handed back (at shutdown or because they could not be run).
+    pub released: u64,
+    /// Jobs that could not be run (bad job contents).
+    pub failed: u64,
+}
+
+/// Why a worker stopped with an error.
+#[derive(Debug, Error)]
+pub enum WorkerError {
+    #[error(transparent)]
+    Config(#[from] ConnectError),
+    #[error("--threads must be at least 1")]
+    NoThreads,
+    #[error("the server refused the worker's credentials: {0}")]
+    Unauthenticated(String),
+    #[error("the server at {url} did not answer within {seconds} s (last error: {last})")]
+    ConnectTimeout {
+        url: String,
+        seconds: u64,
+        last: String,
+    },
+    #[error("cannot start a trial thread: {0}")]
+    Spawn(#[source] std::io::Error),
+}
+
+/// A function that runs one job (the real one is [`execute`]; tests may inject another).
+pub type Executor = Arc<dyn Fn(&Job) -> Result<JobResult, ExecuteError> + Send + Sync>;
+
+/// Runs a worker until `shutdown` completes, executing jobs with [`execute`].
+pub async fn run(
+    config: WorkerConfig,
+    shutdown: impl Future<Output = ()>,
+) -> Result<WorkerSummary, WorkerError> {
+    run_with(config, Arc::new(execute), shutdown).await
+}
+
+/// Runs a worker until `shutdown` completes, executing jobs with `executor`.
+pub async fn run_with(
+    config: WorkerConfig,
+    executor: Executor,
+    shutdown: impl Future<Output = ()>,
+) -> Result<WorkerSummary, WorkerError> {
+    if config.threads == 0 {
+        return Err(WorkerError::NoThreads);
+    }
+    let channel = config.client.lazy_channel()?;
+    let client = config.client.worker_client_on(channel)?;
+    let (done_tx, done_rx) = mpsc::unbounded_channel();
+    let pool = Pool::start(config.threads, executor, done_tx)?;
+    let mut worker = Worker {
+        client,
+        config,
+        pool,
+        done_rx,
+        session: None,
+        unsubmitted: Vec::new(),
+        running: BTreeSet::new(),
+        stale: BTreeSet::new(),
+        backoff: Backoff::default(),
+        summary: WorkerSummary::default(),
+    };
+    let outcome = worker.main_loop(shutdown).await;
+    worker.pool.close();
+    outcome.map(|()| worker.summary)
+}
+
+/// A registration with the server.
+#[derive(Clone, Debug)]
+struct Session {
+    worker_id: String,
+    heartbeat_interval: Duration,
+}
+
+/// A finished job on its way back from a thread.
+struct Done {
+    job: Job,
+    outcome: Result<JobResult, ExecuteError>,
+}
+
+/// How a failed call should be handled.
+enum Failure {
+    /// The server is away or overloaded: wait and try again.
+    Retry(Status),
+    /// The server forgot this worker: register again.
+    Unknown(Status),
+    /// The credentials are wrong: stop.
+    Fatal(WorkerError),
+    /// The request itself was refused (e.g. a stale job in a batch).
+    Rejected(Status),
+}
+
+fn classify(status: Status, unknown_means_reregister: bool) -> Failure {
+    match status.code() {
+        Code::Unauthenticated | Code::PermissionDenied => {
+            Failure::Fatal(WorkerError::Unauthenticated(status.message().to_owned()))
+        }
+        Code::NotFound if unknown_means_reregister => Failure::Unknown(status),
+        Code::Unavailable
+        | Code::DeadlineExceeded
+        | Code::Unknown
+        | Code::Cancelled
+        | Code::ResourceExhausted
+        | Code::Aborted
+        | Code::Internal => Failure::Retry(status),
+        _ => Failure::Rejected(status),
+    }
+}
+
+async fn call<T>(
+    future: impl Future<Output = Result<tonic::Response<T>, Status>>,
+) -> Result<T, Status> {
+    match tokio::time::timeout(RPC_TIMEOUT, future).await {
+        Ok(result) => result.map(tonic::Response::into_inner),
+        Err(_) => Err(Status::deadline_exceeded(
+            "the server did not answer in time",
+        )),
+    }
+}
+
+/// Exponential backoff with jitter.
+#[derive(Debug, Default)]
+struct Backoff {
+    failures: u32,
+}
+
+impl Backoff {
+    fn next_delay(&mut self) -> Duration {
+        let doubling = BACKOFF_MIN.saturating_mul(1 << self.failures.min(16));
+        self.failures = self.failures.saturating_add(1);
+        let base = doubling.min(BACKOFF_MAX);
+        base.mul_f64(rand::rng().random_range(0.75..1.25))
+    }
+
+    fn reset(&mut self) {
+        self.failures = 0;
+    }
+}
+
+struct Worker {
+    client: WorkerClient,
+    config: WorkerConfig,
+    pool: Pool,
+    done_rx: mpsc::UnboundedReceiver<Done>,
+    session: Option<Session>,
+    /// Finished results not yet accepted by the server.
+    unsubmitted: Vec<JobResult>,
+    /// Jobs a thread has taken (or queued) and not finished: every job in hand but unsubmitted.
+    running: BTreeSet<i64>,
+    /// Jobs the server no longer gives us: their results are dropped when they come.
+    stale: BTreeSet<i64>,
+    backoff: Backoff,
+    summary: WorkerSummary,
+}
+
+impl Worker {
+    fn in_hand(&self) -> usize {
+        self.running.len() + self.unsubmitted.len()
+    }
+
+    async fn main_loop(&mut self, shutdown: impl Future<Output = ()>) -> Result<(), WorkerError> {
+        tokio::pin!(shutdown);
+        let started = Instant::now();
+        let mut last_error = String::new();
+        // Register first, patiently.
+        loop {
+            match self.register().await {
+                Ok(()) => break,
+                Err(Failure::Fatal(error)) => return Err(error),
+                Err(
+                    Failure::Retry(status) | Failure::Unknown(status) | Failure::Rejected(status),
+                ) => {
+                    last_error = status.message().to_owned();
+                    let delay = self.backoff.next_delay();
+                    warn!(
+                        server = %self.config.client.server,
+                        error = %last_error,
+                        "waiting for the server; retrying in {:.1} s",
+                        delay.as_secs_f64()
+                    );
+                    if let Some(limit) = self.config.connect_timeout
+                        && started.elapsed() + delay > limit
+                    {
+                        return Err(WorkerError::ConnectTimeout {
+                            url: self.config.client.server.clone(),
+                            seconds: limit.as_secs(),
+                            last: last_error,
+                        });
+                    }
+                    tokio::select! {
+                        () = &mut shutdown => return Ok(()),
+                        () = tokio::time::sleep(delay) => {}
+                    }
+                }
+            }
+        }
+        let _ = last_error;
+        let mut heartbeat = self.heartbeat_timer();
+        let mut next_lease = Instant::now();
+        let mut retry_at: Option<Instant> = None;
+        loop {
+            let want_lease = self.in_hand() <= self.config.jobs_in_hand() / 2;
+            tokio::select! {
+                () = &mut shutdown => break,
+                done = self.done_rx.recv() => {
+                    if let Some(done) = done {
+                        self.finished(done);
+                    }
+                    while let Ok(done) = self.done_rx.try_recv() {
+                        self.finished(done);
+                    }
+                }
+                _ = heartbeat.tick(), if retry_at.is_none() => {
+                    match self.heartbeat().await {
+                        Ok(()) => self.backoff.reset(),
+                        Err(failure) => retry_at = self.failed(failure, &mut heartbeat).await?,
+                    }
+                }
+                () = tokio::time::sleep_until(next_lease), if want_lease && retry_at.is_none() => {
+                    match self.lease().await {
+                        Ok(Some(wait)) => next_lease = Instant::now() + wait,
+                        Ok(None) => next_lease = Instant::now(),
+                        Err(failure) => retry_at = self.failed(failure, &mut heartbeat).await?,
+                    }
+                }
+                () = sleep_until_option(retry_at) => {
+                    retry_at = None;
+                    next_lease = Instant::now();
+                }
+            }
+            if retry_at.is_none() && !self.unsubmitted.is_empty() {
+                match self.submit().await {
+                    Ok(()) => next_lease = Instant::now(),
+                    Err(failure) => retry_at = self.failed(failure, &mut heartbeat).await?,
+                }
+            }
+        }
+        self.shut_down().await;
+        Ok(())
+    }
+
+    fn heartbeat_timer(&self) -> tokio::time::Interval {
+        let period = self
+            .session
+            .as_ref()
+            .map_or(Duration::from_secs(5), |session| session.heartbeat_interval);
+        let mut timer = tokio::time::interval_at(Instant::now() + period, period);
+        timer.set_missed_tick_behavior(MissedTickBehavior::Delay);
+        timer
+    }
+
+    /// Handles a failed call; returns when to try again (`None`: at once).
+    async fn failed(
+        &mut self,
+        failure: Failure,
+        heartbeat: &mut tokio::time::Interval,
+    ) -> Result<Option<Instant>, WorkerError> {
+        match failure {
+            Failure::Fatal(error) => Err(error),
+            Failure::Retry(status) => {
+                let delay = self.backoff.next_delay();
+                warn!(
+                    code = ?status.code(),
+                    error = status.message(),
+                    "server unavailable; retrying in {:.1} s",
+                    delay.as_secs_f64()
+                );
+                Ok(Some(Instant::now() + delay))
+            }
+            Failure::Unknown(status) => {
+                info!(
+                    error = status.message(),
+                    "the server does not know this worker; registering again"
+                );
+                match self.register().await {
+                    Ok(()) => {
+                        *heartbeat = self.heartbeat_timer();
+                        Ok(None)
+                    }
+                    Err(Failure::Fatal(error)) => Err(error),
+                    Err(_) => Ok(Some(Instant::now() + self.backoff.next_delay())),
+                }
+            }
+            Failure::Rejected(status) => {
+                error!(code = ?status.code(), error = status.message(), "the server refused a request");
+                Ok(Some(Instant::now() + self.backoff.next_delay()))
+            }
+        }
+    }
+
+    async fn register(&mut self) -> Result<(), Failure> {
+        let request = RegisterRequest {
+            hostname: self.config.hostname.clone(),
+            threads: u32::try_from(self.config.threads).unwrap_or(u32::MAX),
+            version: env!("CARGO_PKG_VERSION").to_owned(),
+        };
+        let response = call(self.client.register(request))
+            .await
+            .map_err(|status| classify(status, false))?;
+        let heartbeat_ms = if response.heartbeat_interval_ms > 0 {
+            u64::from(response.heartbeat_interval_ms)
+        } else {
+            // No interval given: a third of the lease, or 5 s.
+            (u64::from(response.lease_seconds) * 1000 / 3).clamp(100, 5000)
+        };
+        info!(
+            worker_id = %response.worker_id,
+            lease_seconds = response.lease_seconds,
+            heartbeat_ms,
+            threads = self.config.threads,
+            "registered with {}",
+            self.config.client.server
+        );
+        self.session = Some(Session {
+            worker_id: response.worker_id,
+            heartbeat_interval: Duration::from_millis(heartbeat_ms),
+        });
+        self.backoff.reset();
+        Ok(())
+    }
+
+    fn worker_id(&self) -> String {
+        self.session
+            .as_ref()
+            .map(|s| s.worker_id.clone())
+            .unwrap_or_default()
+    }
+
+    /// Leases jobs up to the target in hand; returns how long to wait when the server had none.
+    async fn lease(&mut self) -> Result<Option<Duration>, Failure> {
+        let wanted = self.config.jobs_in_hand().saturating_sub(self.in_hand());
+        if wanted == 0 {
+            return Ok(None);
+        }
+        let request = LeaseJobsRequest {
+            worker_id: self.worker_id(),
+            max_jobs: u32::try_from(wanted).unwrap_or(u32::MAX),
+        };
+        let response = call(self.client.lease_jobs(request))
+            .await
+            .map_err(|status| classify(status, true))?;
+        self.backoff.reset();
+        if response.jobs.is_empty() {
+            let wait = Duration::from_millis(u64::from(response.retry_after_ms.max(20)));
+            return Ok(Some(wait.min(MAX_IDLE_POLL)));
+        }
+        debug!(count = response.jobs.len(), "leased jobs");
+        for job in &response.jobs {
+            self.running.insert(job.job_id);
+            self.stale.remove(&job.job_id);
+        }
+        self.pool.push(response.jobs);
+        Ok(None)
+    }
+
+    async fn heartbeat(&mut self) -> Result<(), Failure> {
+        let request = HeartbeatRequest {
+            worker_id: self.worker_id(),
+        };
+        let response = call(self.client.heartbeat(request))
+            .await
+            .map_err(|status| classify(status, true))?;
+        let held: BTreeSet<i64> = response.held_job_ids.into_iter().collect();
+        let dropped_queued = self.pool.retain(|job| held.contains(&job.job_id));
+        for job in &dropped_queued {
+            self.running.remove(&job.job_id);
+        }
+        let lost: Vec<i64> = self
+            .running
+            .iter()
+            .copied()
+            .filter(|id| !held.contains(id))
+            .collect();
+        self.stale.extend(lost.iter().copied());
+        let before = self.unsubmitted.len();
+        self.unsubmitted
+            .retain(|result| held.contains(&result.job_id));
+        let dropped = dropped_queued.len() + lost.len() + (before - self.unsubmitted.len());
+        if dropped > 0 {
+            info!(
+                queued = dropped_queued.len(),
+                running = lost.len(),
+                finished = before - self.unsubmitted.len(),
+                "dropping jobs whose lease the server re-queued"
+            );
+            self.summary.dropped += (dropped_queued.len() + before - self.unsubmitted.len()) as u64;
+        }
+        Ok(())
+    }
+
+    fn finished(&mut self, done: Done) {
+        let job_id = done.job.job_id;
+        self.running.remove(&job_id);
+        if self.stale.remove(&job_id) {
+            self.summary.dropped += 1;
+            debug!(job_id, "dropping the result of a job no longer held");
+            return;
+        }
+        match done.outcome {
+            Ok(result) => self.unsubmitted.push(result),
+            Err(error) => {
+                error!(job_id, %error, "cannot run job; handing it back");
+                self.summary.failed += 1;
+                self.pool.to_release.push(job_id);
+            }
+        }
+    }
+
+    async fn submit(&mut self) -> Result<(), Failure> {
+        self.release_failed().await?;
+        if self.unsubmitted.is_empty() {
+            return Ok(());
+        }
+        let results = self.unsubmitted.clone();
+        let request = SubmitResultsRequest {
+            worker_id: self.worker_id(),
+            results: results.clone(),
+        };
+        match call(self.client.submit_results(request)).await {
+            Ok(response) => {
+                self.summary.submitted += u64::from(response.accepted);
+                self.unsubmitted.clear();
+                self.backoff.reset();
+                Ok(())
+            }
+            Err(status) if is_stale(&status) && results.len() > 1 => {
+                debug!(
+                    error = status.message(),
+                    "batch refused; submitting one by one"
+                );
+                self.submit_singly().await
+            }
+            Err(status) if is_stale(&status) => {
+                info!(
+                    job_id = results[0].job_id,
+                    error = status.message(),
+                    "dropping a stale result"
+                );
+                self.summary.dropped += 1;
+                self.unsubmitted.clear();
+                Ok(())
+            }
+            Err(status) => match classify(status, false) {
+                Failure::Rejected(status) => {
+                    // Invalid content (e.g. a non-finite fitness): resubmitting cannot help.
+                    error!(code = ?status.code(), error = status.message(), "results refused; dropping them");
+                    self.summary.dropped += results.len() as u64;
+                    self.unsubmitted.clear();
+                    Ok(())
+                }
+                other => Err(other),
+            },
+        }
+    }
+
+    async fn submit_singly(&mut self) -> Result<(), Failure> {
+        while let Some(result) = self.unsubmitted.last().cloned() {
+            let request = SubmitResultsRequest {
+                worker_id: self.worker_id(),
+                results: vec![result.clone()],
+            };
+            match call(self.client.submit_results(request)).await {
+                Ok(response) => self.summary.submitted += u64::from(response.accepted),
+                Err(status) => match classify(status, false) {
+                    Failure::Rejected(status) => {
+                        info!(
+                            job_id = result.job_id,
+                            error = status.message(),
+                            "dropping a refused result"
+                        );
+                        self.summary.dropped += 1;
+                    }
+                    other => return Err(other),
+                },
+            }
+            self.unsubmitted.pop();
+        }
+        Ok(())
+    }
+
+    /// Hands back jobs that could not be run.
+    async fn release_failed(&mut self) -> Result<(), Failure> {
+        if self.pool.to_release.is_empty() {
+            return Ok(());
+        }
+        let ids = self.pool.to_release.clone();
+        self.release(ids).await?;
+        self.pool.to_release.clear();
+        Ok(())
+    }
+
+    async fn release(&mut self, job_ids: Vec<i64>) -> Result<(), Failure> {
+        let count = job_ids.len();
+        let request = ReleaseJobsRequest {
+            worker_id: self.worker_id(),
+            job_ids,
+        };
+        match call(self.client.release_jobs(request)).await {
+            Ok(response) => {
+                self.summary.released += u64::from(response.released);
+                debug!(count, released = response.released, "released jobs");
+                Ok(())
+            }
+            Err(status) => match classify(status, false) {
+                Failure::Rejected(status) => {
+                    warn!(
+                        error = status.message(),
+                        "release refused; the leases will expire"
+                    );
+                    Ok(())
+                }
+                other => Err(other),
+            },
+        }
+    }
+
+    /// Releases the jobs not started, lets the running ones finish (bounded) and submits them.
+    async fn shut_down(&mut self) {
+        let queued: Vec<i64> = self
+            .pool
+            .drain()
+            .into_iter()
+            .map(|job| job.job_id)
+            .collect();
+        for id in &queued {
+            self.running.remove(id);
+        }
+        info!(
+            released = queued.len(),
+            running = self.running.len(),
+            "shutting down: handing back the jobs not started, finishing the running ones"
+        );
+        let mut to_release = queued;
+        to_release.append(&mut self.pool.to_release);
+        if !to_release.is_empty()
+            && let Err(failure) = self.release(to_release).await
+        {
+            warn!(error = %failure_message(&failure), "could not release jobs; their leases will expire");
+        }
+        let deadline = Instant::now() + self.config.drain_timeout;
+        while !self.running.is_empty() {
+            match tokio::time::timeout_at(deadline, self.done_rx.recv()).await {
+                Ok(Some(done)) => self.finished(done),
+                Ok(None) => break,
+                Err(_) => {
+                    warn!(
+                        running = self.running.len(),
+                        "trials still running at the drain deadline"
+                    );
+                    break;
+                }
+            }
+        }
+        // A few attempts to submit what finished; the leases expire if the server is away.
+        for _ in 0..3 {
+            if self.unsubmitted.is_empty() && self.pool.to_release.is_empty() {
+                break;
+            }
+            match self.submit().await {
+                Ok(()) => {}
+                Err(failure) => {
+                    warn!(error = %failure_message(&failure), "could not submit at shutdown");
+                    tokio::time::sleep(self.backoff.next_delay()).await;
+                }
+            }
+        }
+        info!(
+            submitted = self.summary.submitted,
+            dropped = self.summary.dropped,
+            released = self.summary.released,
+            "worker stopped"
+        );
+    }
+}
+
+fn failure_message(failure: &Failure) -> String {
+    match failure {
+        Failure::Fatal(error) => error.to_string(),
+        Failure::Retry(status) | Failure::Unknown(status) | Failure::Rejected(status) => {
+            status.message().to_owned()
+        }
+    }
+}
+
+/// A result the server refuses because the job is no longer this worker's to submit.
+fn is_stale(status: &Status) -> bool {
+    matches!(
+        status.code(),
+        Code::FailedPrecondition | Code::AlreadyExists | Code::NotFound
+    )
+}
+
+async fn sleep_until_option(deadline: Option<Instant>) {
+    match deadline {
+        Some(deadline) => tokio::time::sleep_until(deadline).await,
+        None => std::future::pending().await,
+    }
+}
+
+/// The trial threads and their queue.
+struct Pool {
+    queue: Arc<Queue>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+    /// Jobs to hand back (they could not be run).
+    to_release: Vec<i64>,
+}
+
+#[derive(Default)]
+struct Queue {
+    state: Mutex<QueueState>,
+    ready: Condvar,
+}
+
+#[derive(Default)]
+struct QueueState {
+    jobs: VecDeque<Job>,
+    closed: bool,
+}
+
+impl Queue {
+    fn lock(&self) -> MutexGuard<'_, QueueState> {
+        self.state.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+impl Pool {
+    fn start(
+        threads: usize,
+        executor: Executor,
+        done: mpsc::UnboundedSender<Done>,
+    ) -> Result<Pool, WorkerError> {
+        let queue = Arc::new(Queue::default());
+        let mut handles = Vec::with_capacity(threads);
+        for index in 0..threads {
+            let queue = Arc::clone(&queue);
+            let executor = Arc::clone(&executor);
+            let done = done.clone();
+            let handle = std::thread::Builder::new()
+                .name(format!("trial-{index}"))
+                .spawn(move || trial_thread(&queue, &*executor, &done))
+                .map_err(WorkerError::Spawn)?;
+            handles.push(handle);
+        }
+        Ok(Pool {
+            queue,
+            threads: handles,
+            to_release: Vec::new(),
+        })
+    }
+
+    fn push(&self, jobs: Vec<Job>) {
+        self.queue.lock().jobs.extend(jobs);
+        self.queue.ready.notify_all();
+    }
+
+    /// Keeps the queued jobs for which `keep` holds; returns the others.
+    fn retain(&self, keep: impl Fn(&Job) -> bool) -> Vec<Job> {
+        let mut state = self.queue.lock();
+        let (kept, dropped) = std::mem::take(&mut state.jobs)
+            .into_iter()
+            .partition(|job| keep(job));
+        state.jobs = kept;
+        dropped.into()
+    }
+
+    /// Takes every queued job out.
+    fn drain(&self) -> Vec<Job> {
+        self.queue.lock().jobs.drain(..).collect()
+    }
+
+    /// Lets the threads finish the queue and exit (the process does not wait for them).
+    fn close(&mut self) {
+        self.queue.lock().closed = true;
+        self.queue.ready.notify_all();
+        for handle in self.threads.drain(..) {
+            if handle.is_finished() {
+                let _ = handle.join();
+            }
+        }
+    }
+}
+
+fn trial_thread(
+    queue: &Queue,
+    executor: &(dyn Fn(&Job) -> Result<JobResult, ExecuteError> + Send + Sync),
+    done: &mpsc::UnboundedSender<Done>,
+) {
+    loop {
+        let job = {
+            let mut state = queue.lock();
+            loop {
+                if let Some(job) = state.jobs.pop_front() {
+                    break job;
+                }
+                if state.closed {
+                    return;
+                }
+                state = queue
+                    .ready
+                    .wait(state)
+                    .unwrap_or_else(PoisonError::into_inner);
+            }
+        };
+        let outcome = executor(&job);
+        if done.send(Done { job, outcome }).is_err() {
+            return;
+        }
+    }
+}
