@@ -23,7 +23,11 @@ pub type IrReadings = [u16; IR_SENSOR_COUNT];
 pub fn binary_inputs(readings: &IrReadings) -> [f64; NETWORK_INPUT_SENSORS] {
     let mut inputs = [0.0; NETWORK_INPUT_SENSORS];
     for (input, &reading) in inputs.iter_mut().zip(readings.iter()) {
-        *input = if reading > IR_BINARY_THRESHOLD { 1.0 } else { 0.0 };
+        *input = if reading > IR_BINARY_THRESHOLD {
+            1.0
+        } else {
+            0.0
+        };
     }
     inputs
 }
@@ -94,6 +98,12 @@ mod tests {
     #[test]
     fn motor_commands_are_clamped_and_nan_stops() {
         let command = MotorCommand::clamped(35.0, f64::NAN);
-        assert_eq!(command, MotorCommand { left: 20.0, right: 0.0 });
+        assert_eq!(
+            command,
+            MotorCommand {
+                left: 20.0,
+                right: 0.0
+            }
+        );
     }
 }

@@ -124,7 +124,10 @@ mod tests {
 
     #[test]
     fn wrong_length_and_non_finite_genomes_are_rejected() {
-        assert_eq!(Mlp::from_weights(&[0.0; 39]), Err(MlpError::WrongLength(39)));
+        assert_eq!(
+            Mlp::from_weights(&[0.0; 39]),
+            Err(MlpError::WrongLength(39))
+        );
         let mut weights = [0.0; WEIGHT_COUNT];
         weights[7] = f64::NAN;
         assert!(matches!(
