@@ -1,2 +1,690 @@
 //! Test harness for the integration tests: finds the built binaries, starts them on loopback
-//! ports with temporary databases, and stops them.
+//! ports with temporary databases, sends them signals, reads the store read-only, and waits with
+//! deadlines. Every child process is killed when its handle is dropped, and every wait has a
+//! deadline, so a failing test fails instead of hanging.
+//!
+//! Not a test itself, and not a client library (the tests use `evolve_worker::connect` for that).
+
+use std::{
+    fs::File,
+    future::Future,
+    net::TcpListener,
+    path::{Path, PathBuf},
+    process::{Child, Command, ExitStatus, Stdio},
+    time::{Duration, Instant},
+};
+
+use anyhow::{Context, Result, bail};
+use evolve_worker::{ClientConfig, UserClient};
+use proto::v1::{Behaviour, CreateRunRequest, GetStatusRequest, Run, RunParameters, RunState};
+use sqlx::{
+    Row,
+    sqlite::{SqliteConnectOptions, SqlitePool, SqlitePoolOptions},
+};
+
+/// The token every test server is started with.
+pub const TEST_TOKEN: &str = "integration-test-token";
+
+/// The target directory's profile folder (`target/<profile>/`) of the running test executable.
+pub fn profile_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test executable has a path");
+    let mut dir = exe
+        .parent()
+        .expect("the test executable is in a folder")
+        .to_path_buf();
+    // Test executables live in target/<profile>/deps, binaries of `cargo run` in target/<profile>.
+    if dir.ends_with("deps") {
+        dir.pop();
+    }
+    dir
+}
+
+/// The path of a built workspace binary (`evolve-server`, `evolve-worker`, `evolve-cli`).
+pub fn binary(name: &str) -> PathBuf {
+    let path = profile_dir().join(name);
+    assert!(
+        path.is_file(),
+        "{} not found: build it first (cargo test --workspace builds every binary; or cargo build \
+         -p {name})",
+        path.display()
+    );
+    path
+}
+
+/// A port on 127.0.0.1 that was free a moment ago.
+pub fn free_port() -> u16 {
+    let listener = TcpListener::bind("127.0.0.1:0").expect("bind an ephemeral port");
+    listener.local_addr().expect("bound address").port()
+}
+
+/// Polls `check` every 50 ms until it yields a value or `timeout` passes.
+pub async fn wait_for<T, F, Fut>(what: &str, timeout: Duration, mut check: F) -> Result<T>
+where
+    F: FnMut() -> Fut,
+    Fut: Future<Output = Option<T>>,
+{
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(value) = check().await {
+            return Ok(value);
+        }
+        if Instant::now() >= deadline {
+            bail!(
+                "timed out after {:.0} s waiting for {what}",
+                timeout.as_secs_f64()
+            );
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// Sends `signal` to a child process.
+pub fn signal(child: &Child, signal: libc::c_int) {
+    let pid = libc::pid_t::try_from(child.id()).expect("pid fits");
+    // SAFETY: kill(2) with a pid we own and a valid signal number has no memory effects.
+    let _ = unsafe { libc::kill(pid, signal) };
+}
+
+/// Waits for a child to exit, killing it (SIGKILL) at the deadline.
+pub async fn wait_exit(child: &mut Child, timeout: Duration) -> Result<ExitStatus> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(status) = child.try_wait()? {
+            return Ok(status);
+        }
+        if Instant::now() >= deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            bail!(
+                "process {} did not exit within {:.0} s",
+                child.id(),
+                timeout.as_secs_f64()
+            );
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+fn kill_and_reap(child: &mut Option<Child>) {
+    if let Some(mut child) = child.take() {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+}
+
+fn log_file(path: &Path) -> Result<(File, File)> {
+    let file = File::options().create(true).append(true).open(path)?;
+    let clone = file.try_clone()?;
+    Ok((file, clone))
+}
+
+/// Settings of a test server.
+#[derive(Clone, Debug)]
+pub struct ServerOptions {
+    /// Seconds a lease lasts without a heartbeat.
+    pub lease_seconds: u32,
+    /// Start with an empty database (no default experiment).
+    pub empty: bool,
+    /// More flags for `evolve-server start`.
+    pub extra_args: Vec<String>,
+}
+
+impl Default for ServerOptions {
+    fn default() -> Self {
+        ServerOptions {
+            lease_seconds: 3,
+            empty: true,
+            extra_args: Vec::new(),
+        }
+    }
+}
+
+/// A real `evolve-server` process on a loopback port with a database in a temporary folder.
+pub struct ServerProcess {
+    child: Option<Child>,
+    pub port: u16,
+    pub db_path: PathBuf,
+    pub log_path: PathBuf,
+    options: ServerOptions,
+}
+
+impl ServerProcess {
+    /// Starts a server with its database in `dir` and waits until it answers.
+    pub async fn start(dir: &Path, options: ServerOptions) -> Result<ServerProcess> {
+        let mut server = ServerProcess {
+            child: None,
+            port: free_port(),
+            db_path: dir.join("evolve.db"),
+            log_path: dir.join("server.log"),
+            options,
+        };
+        server.spawn().await?;
+        Ok(server)
+    }
+
+    /// The command line after `evolve-server`.
+    pub fn args(&self) -> Vec<String> {
+        let mut args = vec![
+            "start".to_owned(),
+            "--listen".to_owned(),
+            format!("127.0.0.1:{}", self.port),
+            "--db".to_owned(),
+            self.db_path.display().to_string(),
+            "--token".to_owned(),
+            TEST_TOKEN.to_owned(),
+            "--lease-seconds".to_owned(),
+            self.options.lease_seconds.to_string(),
+        ];
+        if self.options.empty {
+            args.push("--empty".to_owned());
+        }
+        args.extend(self.options.extra_args.iter().cloned());
+        args
+    }
+
+    async fn spawn(&mut self) -> Result<()> {
+        let (out, err) = log_file(&self.log_path)?;
+        let child = Command::new(binary("evolve-server"))
+            .args(self.args())
+            .env("RUST_LOG", "info")
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .context("start evolve-server")?;
+        self.child = Some(child);
+        self.wait_ready(Duration::from_secs(20)).await
+    }
+
+    /// Waits until the server answers a status request.
+    pub async fn wait_ready(&mut self, timeout: Duration) -> Result<()> {
+        let config = self.client_config();
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(child) = &mut self.child
+                && let Some(status) = child.try_wait()?
+            {
+                bail!(
+                    "evolve-server exited with {status} at start; log:\n{}",
+                    self.log()
+                );
+            }
+            if let Ok(mut client) = config.user_client().await
+                && client.get_status(GetStatusRequest {}).await.is_ok()
+            {
+                return Ok(());
+            }
+            if Instant::now() >= deadline {
+                bail!(
+                    "evolve-server did not answer within {timeout:?}; log:\n{}",
+                    self.log()
+                );
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+
+    /// `http://127.0.0.1:<port>`.
+    pub fn url(&self) -> String {
+        format!("http://127.0.0.1:{}", self.port)
+    }
+
+    /// How to reach this server (with the test token).
+    pub fn client_config(&self) -> ClientConfig {
+        ClientConfig::new(self.url()).with_token(TEST_TOKEN)
+    }
+
+    /// A connected user-service client.
+    pub async fn user_client(&self) -> Result<UserClient> {
+        Ok(self.client_config().user_client().await?)
+    }
+
+    /// Kills the server with SIGKILL and reaps it.
+    pub fn kill9(&mut self) {
+        kill_and_reap(&mut self.child);
+    }
+
+    /// Starts the server again on the same port and database.
+    pub async fn restart(&mut self) -> Result<()> {
+        self.kill9();
+        self.spawn().await
+    }
+
+    /// Stops the server with SIGTERM and waits for it to exit.
+    pub async fn stop(&mut self) -> Result<ExitStatus> {
+        let Some(mut child) = self.child.take() else {
+            bail!("server not running")
+        };
+        signal(&child, libc::SIGTERM);
+        wait_exit(&mut child, Duration::from_secs(15)).await
+    }
+
+    /// The server's log so far.
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(&self.log_path).unwrap_or_default()
+    }
+}
+
+impl Drop for ServerProcess {
+    fn drop(&mut self) {
+        kill_and_reap(&mut self.child);
+    }
+}
+
+/// A real `evolve-worker` process.
+pub struct WorkerProcess {
+    child: Option<Child>,
+    pub log_path: PathBuf,
+}
+
+impl WorkerProcess {
+    /// Starts a worker with `threads` threads against `server`, logging to `log_path`.
+    pub fn start(server: &ServerProcess, threads: u32, log_path: PathBuf) -> Result<WorkerProcess> {
+        WorkerProcess::start_with(server, threads, log_path, &[])
+    }
+
+    /// As [`WorkerProcess::start`], with more flags.
+    pub fn start_with(
+        server: &ServerProcess,
+        threads: u32,
+        log_path: PathBuf,
+        extra_args: &[&str],
+    ) -> Result<WorkerProcess> {
+        let (out, err) = log_file(&log_path)?;
+        let child = Command::new(binary("evolve-worker"))
+            .arg("--server")
+            .arg(server.url())
+            .arg("--token")
+            .arg(TEST_TOKEN)
+            .arg("--threads")
+            .arg(threads.to_string())
+            .args(extra_args)
+            .env("RUST_LOG", "info")
+            .env_remove("EVOLVE_SERVER")
+            .env_remove("EVOLVE_TOKEN")
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .context("start evolve-worker")?;
+        Ok(WorkerProcess {
+            child: Some(child),
+            log_path,
+        })
+    }
+
+    fn child(&self) -> &Child {
+        self.child.as_ref().expect("worker running")
+    }
+
+    /// The worker's process id.
+    pub fn pid(&self) -> u32 {
+        self.child().id()
+    }
+
+    /// Kills the worker with SIGKILL and reaps it.
+    pub fn kill9(&mut self) {
+        kill_and_reap(&mut self.child);
+    }
+
+    /// Stops the process (SIGSTOP): it keeps its connections but does nothing.
+    pub fn pause(&self) {
+        signal(self.child(), libc::SIGSTOP);
+    }
+
+    /// Lets a paused process run again (SIGCONT).
+    pub fn resume(&self) {
+        signal(self.child(), libc::SIGCONT);
+    }
+
+    /// Asks the worker to shut down (SIGTERM) and waits for its exit status.
+    pub async fn terminate(&mut self, timeout: Duration) -> Result<ExitStatus> {
+        let Some(mut child) = self.child.take() else {
+            bail!("worker not running")
+        };
+        signal(&child, libc::SIGTERM);
+        wait_exit(&mut child, timeout).await
+    }
+
+    /// Whether the process has exited.
+    pub fn has_exited(&mut self) -> bool {
+        match &mut self.child {
+            Some(child) => !matches!(child.try_wait(), Ok(None)),
+            None => true,
+        }
+    }
+
+    /// The worker's log so far.
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(&self.log_path).unwrap_or_default()
+    }
+}
+
+impl Drop for WorkerProcess {
+    fn drop(&mut self) {
+        if let Some(child) = &self.child {
+            // A stopped process must be continued to die promptly on some kernels' accounting.
+            signal(child, libc::SIGCONT);
+        }
+        kill_and_reap(&mut self.child);
+    }
+}
+
+/// Small but real run parameters: `population` genomes, `generations` generations, one
+/// `trials`-trial evaluation of `control_steps` steps each.
+pub fn small_run(
+    behaviour: Behaviour,
+    population: u32,
+    generations: u32,
+    trials: u32,
+    control_steps: u32,
+    seed: u64,
+) -> RunParameters {
+    RunParameters {
+        behaviour: behaviour as i32,
+        population,
+        generations,
+        trials_per_genome: trials,
+        seed,
+        control_steps,
+        ..RunParameters::default()
+    }
+}
+
+/// Creates a run through `UserService.CreateRun`.
+pub async fn create_run(
+    client: &mut UserClient,
+    name: &str,
+    parameters: RunParameters,
+) -> Result<Run> {
+    let request = CreateRunRequest {
+        name: name.to_owned(),
+        parameters: Some(parameters),
+    };
+    Ok(client
+        .create_run(request)
+        .await
+        .context("CreateRun")?
+        .into_inner())
+}
+
+/// The run `run_id` as the server reports it (a fresh connection each time, so it survives
+/// server restarts).
+pub async fn run_status(config: &ClientConfig, run_id: i64) -> Result<Run> {
+    let mut client = config.user_client().await?;
+    let status = client.get_status(GetStatusRequest {}).await?.into_inner();
+    status
+        .runs
+        .into_iter()
+        .find(|run| run.run_id == run_id)
+        .with_context(|| format!("run {run_id} not in the status"))
+}
+
+/// Waits until the run is finished (polling the server; tolerant of it being away for a while).
+pub async fn wait_finished(config: &ClientConfig, run_id: i64, timeout: Duration) -> Result<Run> {
+    wait_for(&format!("run {run_id} to finish"), timeout, || async {
+        match run_status(config, run_id).await {
+            Ok(run) if run.state == RunState::Finished as i32 => Some(run),
+            _ => None,
+        }
+    })
+    .await
+}
+
+/// Waits until the run has `jobs` or more jobs done.
+pub async fn wait_jobs_done(
+    config: &ClientConfig,
+    run_id: i64,
+    jobs: u64,
+    timeout: Duration,
+) -> Result<Run> {
+    wait_for(
+        &format!("run {run_id} to have {jobs} jobs done"),
+        timeout,
+        || async {
+            match run_status(config, run_id).await {
+                Ok(run) if run.jobs_done >= jobs || run.state == RunState::Finished as i32 => {
+                    Some(run)
+                }
+                _ => None,
+            }
+        },
+    )
+    .await
+}
+
+/// One row of the `jobs` table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JobRow {
+    pub job_id: i64,
+    pub genome_id: i64,
+    pub generation: i64,
+    pub trial: i64,
+    pub seed: u64,
+    pub state: String,
+    pub fitness: Option<f64>,
+    pub steps: Option<i64>,
+    pub termination: Option<String>,
+}
+
+/// One row of the `genomes` table, weights decoded.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GenomeRow {
+    pub genome_id: i64,
+    pub generation: i64,
+    pub index: i64,
+    pub weights: Vec<f64>,
+    pub fitness: Option<f64>,
+    pub parent_a: Option<i64>,
+    pub parent_b: Option<i64>,
+}
+
+/// A run's history in a form that compares bit for bit across runs: per genome, its place,
+/// the bits of its weights and fitness, its parents by place, and per job its seed and the bits
+/// of its fitness.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct History {
+    pub genomes: Vec<GenomeHistory>,
+    pub jobs: Vec<JobHistory>,
+}
+
+/// (generation, index, weight bits, fitness bits, parents as (generation, index)).
+pub type GenomeHistory = (i64, i64, Vec<u64>, Option<u64>, Vec<(i64, i64)>);
+/// (generation, index, trial, seed, state, fitness bits).
+pub type JobHistory = (i64, i64, i64, u64, String, Option<u64>);
+
+/// The store, opened read-only.
+pub struct Store {
+    pool: SqlitePool,
+}
+
+impl Store {
+    /// Opens the database at `path` read-only.
+    pub async fn open(path: &Path) -> Result<Store> {
+        let options = SqliteConnectOptions::new().filename(path).read_only(true);
+        let pool = SqlitePoolOptions::new()
+            .max_connections(1)
+            .connect_with(options)
+            .await
+            .with_context(|| format!("open {} read-only", path.display()))?;
+        Ok(Store { pool })
+    }
+
+    /// `PRAGMA integrity_check`'s answer (`"ok"` when sound).
+    pub async fn integrity_check(&self) -> Result<String> {
+        let rows = sqlx::query("PRAGMA integrity_check")
+            .fetch_all(&self.pool)
+            .await?;
+        let lines: Vec<String> = rows.iter().map(|row| row.get::<String, _>(0)).collect();
+        Ok(lines.join("\n"))
+    }
+
+    /// Every job of a run, by job id.
+    pub async fn jobs(&self, run_id: i64) -> Result<Vec<JobRow>> {
+        let rows = sqlx::query(
+            "SELECT job_id, genome_id, generation, trial, seed, state, fitness, steps, termination \
+             FROM jobs WHERE run_id = ? ORDER BY job_id",
+        )
+        .bind(run_id)
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(rows
+            .iter()
+            .map(|row| JobRow {
+                job_id: row.get(0),
+                genome_id: row.get(1),
+                generation: row.get(2),
+                trial: row.get(3),
+                seed: row.get::<i64, _>(4) as u64,
+                state: row.get(5),
+                fitness: row.get(6),
+                steps: row.get(7),
+                termination: row.get(8),
+            })
+            .collect())
+    }
+
+    /// Every genome of a run, by generation and index.
+    pub async fn genomes(&self, run_id: i64) -> Result<Vec<GenomeRow>> {
+        let rows = sqlx::query(
+            "SELECT genome_id, generation, idx, weights, fitness, parent_a, parent_b FROM genomes \
+             WHERE run_id = ? ORDER BY generation, idx",
+        )
+        .bind(run_id)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|row| {
+                let blob: Vec<u8> = row.get(3);
+                if !blob.len().is_multiple_of(8) {
+                    bail!("genome weights blob of {} bytes", blob.len());
+                }
+                let weights = blob
+                    .chunks_exact(8)
+                    .map(|chunk| f64::from_le_bytes(chunk.try_into().expect("8 bytes")))
+                    .collect();
+                Ok(GenomeRow {
+                    genome_id: row.get(0),
+                    generation: row.get(1),
+                    index: row.get(2),
+                    weights,
+                    fitness: row.get(4),
+                    parent_a: row.get(5),
+                    parent_b: row.get(6),
+                })
+            })
+            .collect()
+    }
+
+    /// A run's state column (`waiting`, `running`, `finished`).
+    pub async fn run_state(&self, run_id: i64) -> Result<String> {
+        Ok(sqlx::query("SELECT state FROM runs WHERE run_id = ?")
+            .bind(run_id)
+            .fetch_one(&self.pool)
+            .await?
+            .get(0))
+    }
+
+    /// The run's history in comparable form.
+    pub async fn history(&self, run_id: i64) -> Result<History> {
+        let genomes = self.genomes(run_id).await?;
+        let place: std::collections::BTreeMap<i64, (i64, i64)> = genomes
+            .iter()
+            .map(|g| (g.genome_id, (g.generation, g.index)))
+            .collect();
+        let jobs = self.jobs(run_id).await?;
+        let mut job_rows: Vec<_> = jobs
+            .iter()
+            .map(|job| {
+                let (generation, index) = place.get(&job.genome_id).copied().unwrap_or((-1, -1));
+                (
+                    generation,
+                    index,
+                    job.trial,
+                    job.seed,
+                    job.state.clone(),
+                    job.fitness.map(f64::to_bits),
+                )
+            })
+            .collect();
+        job_rows.sort_by_key(|job| (job.0, job.1, job.2));
+        Ok(History {
+            genomes: genomes
+                .iter()
+                .map(|g| {
+                    let parents = [g.parent_a, g.parent_b]
+                        .into_iter()
+                        .flatten()
+                        .map(|id| place.get(&id).copied().unwrap_or((-1, -1)))
+                        .collect();
+                    (
+                        g.generation,
+                        g.index,
+                        g.weights.iter().map(|w| w.to_bits()).collect(),
+                        g.fitness.map(f64::to_bits),
+                        parents,
+                    )
+                })
+                .collect(),
+            jobs: job_rows,
+        })
+    }
+
+    /// Closes the pool.
+    pub async fn close(self) {
+        self.pool.close().await;
+    }
+}
+
+/// Checks the bookkeeping of a finished run: every job done exactly once with a finite fitness
+/// and every evaluated genome's fitness the mean of its jobs (summed in trial order). Returns the
+/// number of jobs.
+pub fn check_jobs_and_fitness(
+    jobs: &[JobRow],
+    genomes: &[GenomeRow],
+    trials: i64,
+) -> Result<usize> {
+    let mut by_genome: std::collections::BTreeMap<i64, Vec<&JobRow>> = Default::default();
+    for job in jobs {
+        if job.state != "done" {
+            bail!("job {} is {} at the end", job.job_id, job.state);
+        }
+        let Some(fitness) = job.fitness else {
+            bail!("job {} done without fitness", job.job_id)
+        };
+        if !fitness.is_finite() {
+            bail!("job {} has fitness {fitness}", job.job_id);
+        }
+        by_genome.entry(job.genome_id).or_default().push(job);
+    }
+    for genome in genomes {
+        let Some(list) = by_genome.get_mut(&genome.genome_id) else {
+            // A genome of a generation never evaluated (the run stopped before it).
+            if genome.fitness.is_some() {
+                bail!("genome {} has a fitness but no jobs", genome.genome_id);
+            }
+            continue;
+        };
+        list.sort_by_key(|job| job.trial);
+        let trial_numbers: Vec<i64> = list.iter().map(|job| job.trial).collect();
+        let expected: Vec<i64> = (0..trials).collect();
+        if trial_numbers != expected {
+            bail!(
+                "genome {} has trials {trial_numbers:?}, expected {expected:?}",
+                genome.genome_id
+            );
+        }
+        let sum: f64 = list.iter().map(|job| job.fitness.unwrap_or(f64::NAN)).sum();
+        let mean = sum / trials as f64;
+        match genome.fitness {
+            Some(fitness) if fitness.to_bits() == mean.to_bits() => {}
+            other => bail!(
+                "genome {} (generation {}, index {}) has fitness {other:?}, its jobs' mean is {mean}",
+                genome.genome_id,
+                genome.generation,
+                genome.index
+            ),
+        }
+    }
+    Ok(jobs.len())
+}
