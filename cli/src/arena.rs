@@ -1,0 +1,67 @@
+//! Conversion of the simulator's arenas and traces into the plotting module's plain shapes.
+
+use sim::{Scenario, Wall};
+
+use crate::plot::{ArenaShapes, CircleShape};
+
+/// The four corners of a (possibly rotated) wall rectangle.
+fn wall_polygon(wall: &Wall) -> Vec<(f64, f64)> {
+    let (sin, cos) = wall.angle.sin_cos();
+    let [hx, hy] = wall.half_extents;
+    [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)]
+        .into_iter()
+        .map(|(x, y)| {
+            (
+                wall.centre[0] + x * cos - y * sin,
+                wall.centre[1] + x * sin + y * cos,
+            )
+        })
+        .collect()
+}
+
+/// The arena's walls and starting cylinders, drawn over the region the walls cover.
+pub fn scenario_shapes(scenario: &Scenario) -> ArenaShapes {
+    let walls: Vec<Vec<(f64, f64)>> = scenario.walls.iter().map(wall_polygon).collect();
+    let corners = walls.iter().flatten();
+    let min = corners
+        .clone()
+        .fold((0.0f64, 0.0f64), |(x, y), p| (x.min(p.0), y.min(p.1)));
+    let max = corners.fold((scenario.width, scenario.height), |(x, y), p| {
+        (x.max(p.0), y.max(p.1))
+    });
+    ArenaShapes {
+        min,
+        max,
+        walls,
+        cylinders: scenario
+            .cylinders
+            .iter()
+            .map(|c| CircleShape {
+                center: (c.x, c.y),
+                radius: c.radius,
+            })
+            .collect(),
+        final_cylinders: Vec::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rotated_wall_keeps_its_size() {
+        let wall = Wall::segment([0.0, 0.0], [1.0, 1.0], 0.02);
+        let corners = wall_polygon(&wall);
+        let side = |a: (f64, f64), b: (f64, f64)| (a.0 - b.0).hypot(a.1 - b.1);
+        assert!((side(corners[0], corners[1]) - 2f64.sqrt()).abs() < 1e-9);
+        assert!((side(corners[1], corners[2]) - 0.02).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_region_covers_the_outer_walls() {
+        let shapes = scenario_shapes(&Scenario::wall_seek());
+        assert!(shapes.min.0 < 0.0 && shapes.max.0 > 1.0);
+        assert_eq!(shapes.walls.len(), Scenario::wall_seek().walls.len());
+    }
+}

@@ -1,0 +1,175 @@
+//! The `evolve-cli` binary from the outside: flags, messages, exit codes and outputs.
+
+use std::process::{Command, Output};
+
+use evo::{Behaviour, GenomeFile};
+
+fn cli(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_evolve-cli"))
+        .args(args)
+        .env_remove("EVOLVE_SERVER")
+        .env_remove("EVOLVE_TOKEN")
+        .output()
+        .expect("the binary runs")
+}
+
+fn stdout(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+#[test]
+fn help_lists_the_commands() {
+    let output = cli(&["--help"]);
+    assert!(output.status.success());
+    let text = stdout(&output);
+    for command in [
+        "replay",
+        "bench",
+        "bg",
+        "fetch-best",
+        "status",
+        "watch",
+        "runs",
+    ] {
+        assert!(
+            text.contains(command),
+            "--help does not mention {command}:\n{text}"
+        );
+    }
+}
+
+#[test]
+fn an_unknown_flag_is_a_usage_error() {
+    let output = cli(&["bg", "--saliences", "0.1", "--no-such-flag"]);
+    assert_eq!(output.status.code(), Some(2), "{}", stderr(&output));
+    assert!(stderr(&output).contains("--no-such-flag"));
+}
+
+#[test]
+fn replay_of_a_missing_genome_file_fails_with_its_name() {
+    let output = cli(&[
+        "replay",
+        "--behaviour",
+        "wall-seek",
+        "--genome",
+        "/nonexistent/genome.json",
+        "--seed",
+        "1",
+    ]);
+    assert_eq!(output.status.code(), Some(1));
+    let message = stderr(&output);
+    assert!(message.contains("/nonexistent/genome.json"), "{message}");
+    assert_eq!(
+        message.trim().lines().count(),
+        1,
+        "one-line message expected: {message}"
+    );
+}
+
+#[test]
+fn a_broken_genome_file_is_rejected_clearly() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("short.json");
+    std::fs::write(&path, r#"{"behaviour":"wall-seek","weights":[1.0,2.0]}"#).expect("write");
+    let path = path.to_str().expect("utf-8 path");
+    let output = cli(&[
+        "replay",
+        "--behaviour",
+        "wall-seek",
+        "--genome",
+        path,
+        "--seed",
+        "1",
+    ]);
+    assert_eq!(output.status.code(), Some(1));
+    let message = stderr(&output);
+    assert!(
+        message.contains("40") && message.contains("found 2"),
+        "{message}"
+    );
+}
+
+#[test]
+fn bg_prints_the_spec_check_values() {
+    let output = cli(&["bg", "--saliences", "0.4,0.6,0,0,0", "--json"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let report: serde_json::Value = serde_json::from_str(&stdout(&output)).expect("JSON");
+    let gpi: Vec<f64> = report["outputs"]["gpi"]
+        .as_array()
+        .expect("gpi array")
+        .iter()
+        .map(|v| v.as_f64().expect("number"))
+        .collect();
+    let expected = [0.2335, 0.0415, 0.4775, 0.4775, 0.4775];
+    assert_eq!(gpi.len(), 5);
+    for (got, want) in gpi.iter().zip(expected) {
+        assert!((got - want).abs() < 5e-4, "GPi {gpi:?} vs {expected:?}");
+    }
+}
+
+#[test]
+fn bg_sweep_draws_the_map() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("map.png");
+    let output = cli(&[
+        "bg",
+        "sweep",
+        "--out",
+        path.to_str().expect("utf-8"),
+        "--steps",
+        "150",
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(std::fs::metadata(&path).expect("PNG written").len() > 1000);
+}
+
+#[test]
+fn replay_twice_gives_identical_output_and_a_plot() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let genome = dir.path().join("avoider.json");
+    GenomeFile::new(
+        Behaviour::WallSeek,
+        forage::reference_controllers::wall_avoider_weights().to_vec(),
+    )
+    .write(&genome)
+    .expect("write genome");
+    let plot = dir.path().join("trajectory.png");
+    let args = [
+        "replay",
+        "--behaviour",
+        "wall-seek",
+        "--genome",
+        genome.to_str().expect("utf-8"),
+        "--seed",
+        "11",
+        "--json",
+    ];
+    let first = cli(&args);
+    assert!(first.status.success(), "{}", stderr(&first));
+    let mut with_plot = args.to_vec();
+    with_plot.extend(["--plot", plot.to_str().expect("utf-8")]);
+    let second = cli(&with_plot);
+    assert!(second.status.success(), "{}", stderr(&second));
+    assert_eq!(stdout(&first), stdout(&second));
+    let report: serde_json::Value = serde_json::from_str(&stdout(&first)).expect("JSON");
+    assert_eq!(report["steps"], 3000);
+    assert!(report["fitness"].as_f64().expect("fitness") > 0.0);
+    assert!(std::fs::metadata(&plot).expect("plot written").len() > 1000);
+}
+
+#[test]
+fn an_unreachable_server_is_named_in_the_message() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .expect("bind")
+        .local_addr()
+        .expect("address")
+        .port();
+    let url = format!("http://127.0.0.1:{port}");
+    let output = cli(&["fetch-best", "--behaviour", "corner-seek", "--server", &url]);
+    assert_eq!(output.status.code(), Some(1));
+    assert!(stderr(&output).contains(&url), "{}", stderr(&output));
+}
