@@ -172,6 +172,7 @@ pub async fn run_with(
         unsubmitted: Vec::new(),
         running: BTreeSet::new(),
         stale: BTreeSet::new(),
+        to_release: Vec::new(),
         backoff: Backoff::default(),
         summary: WorkerSummary::default(),
     };
@@ -264,6 +265,8 @@ struct Worker {
     running: BTreeSet<i64>,
     /// Jobs the server no longer gives us: their results are dropped when they come.
     stale: BTreeSet<i64>,
+    /// Jobs to hand back (they could not be run).
+    to_release: Vec<i64>,
     backoff: Backoff,
     summary: WorkerSummary,
 }
@@ -516,7 +519,7 @@ impl Worker {
             Err(error) => {
                 error!(job_id, %error, "cannot run job; handing it back");
                 self.summary.failed += 1;
-                self.pool.to_release.push(job_id);
+                self.to_release.push(job_id);
             }
         }
     }
@@ -595,12 +598,12 @@ impl Worker {
 
     /// Hands back jobs that could not be run.
     async fn release_failed(&mut self) -> Result<(), Failure> {
-        if self.pool.to_release.is_empty() {
+        if self.to_release.is_empty() {
             return Ok(());
         }
-        let ids = self.pool.to_release.clone();
+        let ids = self.to_release.clone();
         self.release(ids).await?;
-        self.pool.to_release.clear();
+        self.to_release.clear();
         Ok(())
     }
 
@@ -646,7 +649,7 @@ impl Worker {
             "shutting down: handing back the jobs not started, finishing the running ones"
         );
         let mut to_release = queued;
-        to_release.append(&mut self.pool.to_release);
+        to_release.append(&mut self.to_release);
         if !to_release.is_empty()
             && let Err(failure) = self.release(to_release).await
         {
@@ -668,7 +671,7 @@ impl Worker {
         }
         // A few attempts to submit what finished; the leases expire if the server is away.
         for _ in 0..3 {
-            if self.unsubmitted.is_empty() && self.pool.to_release.is_empty() {
+            if self.unsubmitted.is_empty() && self.to_release.is_empty() {
                 break;
             }
             match self.submit().await {
@@ -716,8 +719,6 @@ async fn sleep_until_option(deadline: Option<Instant>) {
 struct Pool {
     queue: Arc<Queue>,
     threads: Vec<std::thread::JoinHandle<()>>,
-    /// Jobs to hand back (they could not be run).
-    to_release: Vec<i64>,
 }
 
 #[derive(Default)]
@@ -759,7 +760,6 @@ impl Pool {
         Ok(Pool {
             queue,
             threads: handles,
-            to_release: Vec::new(),
         })
     }
 

@@ -17,7 +17,14 @@ fn help_exits_zero_and_lists_the_flags() {
     let output = worker(&["--help"]);
     assert!(output.status.success());
     let text = String::from_utf8_lossy(&output.stdout);
-    for flag in ["--server", "--threads", "--token", "--token-file", "--tls-ca", "--batch"] {
+    for flag in [
+        "--server",
+        "--threads",
+        "--token",
+        "--token-file",
+        "--tls-ca",
+        "--batch",
+    ] {
         assert!(text.contains(flag), "help lacks {flag}: {text}");
     }
 }
