@@ -4,7 +4,7 @@
 //! [`crate::cylinder_seek`]. No I/O, no clock: the same patterns and options give the same
 //! network bit for bit.
 //!
-//! # The procedure [choice]
+//! # The procedure \[choice\]
 //!
 //! - **Error**: the total squared error over every pattern and output,
 //!   `E = Σ_p Σ_o (t_po − y_po)²` (no ½ factor, so the stop criterion `E < 0.02` is the stricter

@@ -5,7 +5,7 @@
 //! [`crate::backprop`], and driving the robot is the caller's (the network's inputs are the
 //! binarised sensors 0–5 of [`crate::body::binary_inputs`]).
 //!
-//! # The 15 patterns [choice]
+//! # The 15 patterns \[choice\]
 //!
 //! Inputs are sensors 0–5 binarised at 750, i.e. an object within about 13 mm of a sensor. With
 //! the SPEC §1 layout (sensors 2 and 3 at (25, ±6) mm pointing ±10°, 1 and 4 at ±45°, 0 and 5 at
@@ -51,6 +51,8 @@ pub const DEFAULT_SEED: u64 = 1818;
 pub const DEFAULT_LEARNING_RATE: f64 = 0.5;
 /// The default run's iteration cap.
 pub const DEFAULT_MAX_ITERATIONS: usize = 200_000;
+/// Iterations the default run takes to converge (the paper needed 1818).
+pub const DEFAULT_ITERATIONS: usize = 1313;
 /// The paper's stop criterion: total error below 0.02.
 pub const TARGET_ERROR: f64 = 0.02;
 
@@ -100,7 +102,8 @@ pub fn patterns() -> [Pattern; PATTERN_COUNT] {
 }
 
 /// The default training options: seed [`DEFAULT_SEED`], learning rate
-/// [`DEFAULT_LEARNING_RATE`], no momentum, target [`TARGET_ERROR`].
+/// [`DEFAULT_LEARNING_RATE`], no momentum, target [`TARGET_ERROR`], initial weights uniform in
+/// (−0.5, 0.5).
 pub fn default_options() -> TrainingOptions {
     TrainingOptions {
         learning_rate: DEFAULT_LEARNING_RATE,
@@ -118,7 +121,7 @@ pub fn train_with(options: &TrainingOptions) -> Result<TrainingReport, BackpropE
 }
 
 /// The default training run: [`patterns`] with [`default_options`]. Deterministic; converges
-/// below [`TARGET_ERROR`] (the iteration count is pinned by a test).
+/// below [`TARGET_ERROR`] after [`DEFAULT_ITERATIONS`] iterations (pinned by a test).
 pub fn train_default() -> TrainingReport {
     match train_with(&default_options()) {
         Ok(report) => report,

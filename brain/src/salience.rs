@@ -18,7 +18,7 @@
 //! output with all saliences 0 ([`crate::basal_ganglia::resting_gpi`], ≈ 0.1686 for five
 //! channels). A suppressed channel (y_GPi above rest) gets 0, a fully disinhibited one 1.
 //!
-//! # How salience enters the model [choice]
+//! # How salience enters the model \[choice\]
 //!
 //! The GPR intrinsic model selects cleanly only for a winner input of roughly 0.6 to 1.15 (with
 //! the other channels some 0.2 or more below it): above about 1.2 the winner's own STN drive
@@ -36,7 +36,7 @@
 //! - 0.4 puts the strongest sum reachable with the hand-picked weights (cylinder-deposit with
 //!   persistence, 3.6 → 1.44) just inside the band where the persistence loop limits itself: a
 //!   slightly saturated winner's y_GPi rises a little, its persistence falls a little, and it
-//!   settles with y_GPi ≤ 0.04, still below the selection's 0.1 "off" threshold (tested);
+//!   settles with y_GPi of a few hundredths (tested: below 0.05), still below the selection's 0.1 "off" threshold (tested);
 //! - and a lone bid of about 0.8 raw (0.32 scaled), with no persistence yet, still wins from
 //!   rest through that same loop within half a second (tested), so a fresh behaviour can start.
 //!
@@ -331,7 +331,7 @@ impl SalienceWeights {
     }
 }
 
-/// How raw saliences are mapped before they enter the basal ganglia ([choice], see the module
+/// How raw saliences are mapped before they enter the basal ganglia (\[choice\], see the module
 /// docs). [`SalienceInput::DEFAULT`] is `Scale(0.4)`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]

@@ -3,7 +3,7 @@
 //! This reads GPi outputs only; it neither runs the model ([`crate::basal_ganglia`]) nor gates
 //! the motors (the foraging loop gives the winner alone access to wheels and gripper).
 //!
-//! # The rule [choice]
+//! # The rule \[choice\]
 //!
 //! The GPi output is inhibitory: near 0 means selected. With hysteresis, as the authors'
 //! Simulink GPR model did:
@@ -17,7 +17,7 @@
 //! Why these values: they are the authors' own, and they fit the default salience mapping
 //! ([`crate::salience::SalienceInput::DEFAULT`]): a winner fully disinhibited from rest crosses
 //! 0.025 within a few tens of steps, and a winner held in the persistence loop's self-limiting
-//! band settles at y_GPi ≤ 0.04, inside the hysteresis band, while losers sit at 0.2 or more.
+//! band settles at y_GPi of a few hundredths, inside the hysteresis band, while losers sit at 0.2 or more.
 //! Without the band the selection would flicker whenever a strong winner's y_GPi hovers around a
 //! single threshold.
 
