@@ -15,9 +15,10 @@
 //! - **Collision** ([`World::in_collision`]): the robot's body is within
 //!   [`CONTACT_TOLERANCE`] (0.5 mm) of a wall or a free cylinder, computed exactly from the final
 //!   positions of the step.
-//! - **IR sensing**: each sensor casts its rays through rapier's query pipeline, excluding the
-//!   robot's own collider; a cheap bounding-box test first skips all casts when no collider is
-//!   within sensing range. Readings are computed once per step and cached.
+//! - **IR sensing**: one bounding-box query of rapier's query pipeline (the broad phase's BVH,
+//!   excluding the robot's own collider) finds the colliders within sensing range; each sensor's
+//!   rays are then cast against only those of them whose box its 50 mm reach overlaps (none at
+//!   all in open floor). Readings are computed once per step and cached.
 //! - **Gripper physics**: arm and fingers move at their rates (see `robot`). When closing fingers
 //!   pass [`FINGER_GRIP_THRESHOLD`] with the arm down and a free cylinder in reach, the cylinder is
 //!   held: its body is disabled (no collisions, invisible to the IR) and carried at the gripper
@@ -29,9 +30,10 @@
 use brain::body::{GripperCommand, IR_SENSOR_COUNT, IrReadings, MotorCommand};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rapier2d::parry::bounding_volume::BoundingVolume;
 use rapier2d::prelude::{
-    Aabb, ColliderBuilder, ColliderHandle, IntegrationParameters, PhysicsWorld, QueryFilter, Ray,
-    RigidBodyBuilder, RigidBodyHandle, Vector,
+    Aabb, Collider, ColliderBuilder, ColliderHandle, IntegrationParameters, PhysicsWorld,
+    QueryFilter, Ray, RigidBodyBuilder, RigidBodyHandle, Vector,
 };
 
 use crate::robot::{
@@ -54,6 +56,8 @@ pub const CYLINDER_DAMPING: f64 = 5.0;
 /// rapier's length unit: the scale of the simulated objects, in metres.
 const LENGTH_UNIT: f32 = 0.1;
 const RAY_COUNT: usize = IR_SENSOR_COUNT * RAYS_PER_SENSOR;
+/// Colliders within sensing range handled by direct ray casts; beyond this the BVH is used.
+const MAX_NEARBY: usize = 8;
 
 /// What happened during one control step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -432,22 +436,52 @@ impl World {
         let centre = Vector::new(pose.x as f32, pose.y as f32);
         let reach = (ROBOT_RADIUS + IR_RANGE) as f32 + 0.005;
         let sensing_box = Aabb::new(centre - Vector::splat(reach), centre + Vector::splat(reach));
-        if query
-            .intersect_aabb_conservative(sensing_box)
-            .next()
-            .is_none()
-        {
+        // The colliders within sensing range: usually none or one or two walls.
+        let mut nearby: [Option<(&Collider, Aabb)>; MAX_NEARBY] = [None; MAX_NEARBY];
+        let mut count = 0;
+        let mut overflow = false;
+        for (_, collider) in query.intersect_aabb_conservative(sensing_box) {
+            if count < MAX_NEARBY {
+                nearby[count] = Some((collider, collider.compute_aabb()));
+                count += 1;
+            } else {
+                overflow = true;
+            }
+        }
+        if count == 0 {
             self.readings = [0; IR_SENSOR_COUNT];
             return;
         }
+        let nearby = &nearby[..count];
         let (sin, cos) = (pose.heading as f32).sin_cos();
         let rotate = |v: [f32; 2]| Vector::new(cos * v[0] - sin * v[1], sin * v[0] + cos * v[1]);
+        let range = IR_RANGE as f32;
         let mut nearest = [f32::INFINITY; IR_SENSOR_COUNT];
-        for (k, ray) in self.rays.iter().enumerate() {
-            let world_ray = Ray::new(centre + rotate(ray.origin), rotate(ray.direction));
-            if let Some((_, distance)) = query.cast_ray(&world_ray, IR_RANGE as f32, true) {
-                let sensor = &mut nearest[k / RAYS_PER_SENSOR];
-                *sensor = sensor.min(distance);
+        for (sensor, rays) in self.rays.chunks_exact(RAYS_PER_SENSOR).enumerate() {
+            let origin = centre + rotate(rays[0].origin);
+            let sensor_box =
+                Aabb::new(origin - Vector::splat(range), origin + Vector::splat(range));
+            for ray in rays {
+                let world_ray = Ray::new(origin, rotate(ray.direction));
+                let hit = if overflow {
+                    query
+                        .cast_ray(&world_ray, range, true)
+                        .map(|(_, distance)| distance)
+                } else {
+                    nearby
+                        .iter()
+                        .flatten()
+                        .filter(|(_, aabb)| aabb.intersects(&sensor_box))
+                        .filter_map(|(collider, _)| {
+                            collider
+                                .shape()
+                                .cast_ray(collider.position(), &world_ray, range, true)
+                        })
+                        .reduce(f32::min)
+                };
+                if let Some(distance) = hit {
+                    nearest[sensor] = nearest[sensor].min(distance);
+                }
             }
         }
         for (reading, distance) in self.readings.iter_mut().zip(nearest) {

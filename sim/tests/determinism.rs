@@ -1,0 +1,96 @@
+//! Determinism: the same genome, seed and build give bit-identical results; golden values pin
+//! the fitness of fixed genomes so any change to the physics, sensors or fitness shows up here.
+//!
+//! If a deliberate model change moves these values, re-pin them and say why in the commit.
+
+mod common;
+
+use brain::body::{GripperCommand, MotorCommand};
+use common::{arbitrary, avoider, wall_follower};
+use sim::{Scenario, TrialBehaviour, TrialOptions, World, run_trial};
+
+fn traced() -> TrialOptions {
+    TrialOptions {
+        record_trace: true,
+        ..TrialOptions::default()
+    }
+}
+
+#[test]
+fn the_same_seed_gives_identical_traces_and_fitness() {
+    for behaviour in [TrialBehaviour::WallSeek, TrialBehaviour::CornerSeek] {
+        let a = run_trial(behaviour, &avoider(), 11, &traced()).unwrap();
+        let b = run_trial(behaviour, &avoider(), 11, &traced()).unwrap();
+        assert_eq!(a.fitness.to_bits(), b.fitness.to_bits());
+        assert_eq!(a, b);
+        assert_eq!(a.trace.as_ref().map(Vec::len), Some(3000));
+    }
+}
+
+#[test]
+fn different_seeds_give_different_start_poses_and_noise() {
+    let poses: Vec<_> = (0..10)
+        .map(|seed| World::new(&Scenario::wall_seek(), seed).pose())
+        .collect();
+    for (i, a) in poses.iter().enumerate() {
+        for b in &poses[i + 1..] {
+            assert_ne!(a, b);
+        }
+    }
+    // Same start pose, different seeds: the sensor noise differs.
+    let mut scenario = Scenario::corner_seek();
+    scenario.start = sim::StartRegion::Poses(vec![sim::Pose::new(0.5, 0.5, 0.0)]);
+    let readings = |seed| {
+        let mut world = World::new(&scenario, seed);
+        let mut seen = Vec::new();
+        for _ in 0..400 {
+            world.step(
+                MotorCommand {
+                    left: 20.0,
+                    right: 20.0,
+                },
+                GripperCommand::default(),
+            );
+            seen.push(world.ir_readings());
+        }
+        seen
+    };
+    assert_eq!(readings(1), readings(1));
+    assert_ne!(readings(1), readings(2));
+}
+
+#[test]
+fn golden_fitness_values() {
+    let options = TrialOptions::default();
+    let mut lines = Vec::new();
+    for (name, mlp) in [
+        ("avoider", avoider()),
+        ("follower", wall_follower()),
+        ("arbitrary", arbitrary()),
+    ] {
+        for behaviour in [TrialBehaviour::WallSeek, TrialBehaviour::CornerSeek] {
+            for seed in [1u64, 42] {
+                let report = run_trial(behaviour, &mlp, seed, &options).unwrap();
+                lines.push(format!("{name} {behaviour:?} {seed} {:?}", report.fitness));
+            }
+        }
+    }
+    let text = lines.join("\n");
+    println!("{text}");
+    assert_eq!(text, GOLDEN.trim());
+}
+
+const GOLDEN: &str = "
+avoider WallSeek 1 2183.6455552752295
+avoider WallSeek 42 2212.37503054915
+avoider CornerSeek 1 186.18635462498716
+avoider CornerSeek 42 122.87260518277355
+follower WallSeek 1 781.9445153835269
+follower WallSeek 42 1959.2672393621008
+follower CornerSeek 1 298.64337709333813
+follower CornerSeek 42 1.2636302833042707
+arbitrary WallSeek 1 829.2259477040299
+arbitrary WallSeek 42 95.94596828220676
+arbitrary CornerSeek 1 0.0
+arbitrary CornerSeek 42 0.0
+";
