@@ -1,2 +1,172 @@
 //! The evolve coordinator: the genetic algorithm's driver, the job queue with leases, the gRPC
-//! services and the SQLite store.
+//! services and the SQLite store. It never simulates anything: workers evaluate, the coordinator
+//! breeds and stores.
+//!
+//! [`run`] serves `evolve.v1.WorkerService`, `evolve.v1.UserService`, `grpc.health.v1` and server
+//! reflection (v1 and v1alpha) on a listener until a shutdown future resolves. Module map:
+//! [`store`] (SQLite, every state change), [`service`] (the wire), [`params`] (run parameters and
+//! their defaults), [`experiment`] (the default experiment), [`auth`], [`config`], [`clock`].
+
+pub mod auth;
+pub mod clock;
+pub mod config;
+pub mod error;
+pub mod experiment;
+pub mod params;
+pub mod service;
+pub mod store;
+
+use std::{future::Future, sync::Arc};
+
+use proto::v1::{
+    user_service_server::UserServiceServer, worker_service_server::WorkerServiceServer,
+};
+use thiserror::Error;
+use tokio::net::TcpListener;
+use tokio_stream::wrappers::TcpListenerStream;
+use tonic::{
+    service::interceptor::InterceptedService,
+    transport::{Identity, Server, ServerTlsConfig},
+};
+
+pub use config::{ConfigError, FileConfig, ServerConfig};
+pub use error::Error;
+pub use store::Store;
+
+use crate::{
+    auth::TokenCheck,
+    config::MAX_MESSAGE_BYTES,
+    service::{Shared, UserApi, WorkerApi},
+};
+
+/// Why the coordinator stopped with an error.
+#[derive(Debug, Error)]
+pub enum ServerError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("database {path}: {source}")]
+    Store { path: String, source: Error },
+    #[error("cannot set up the default experiment: {0}")]
+    Experiment(Error),
+    #[error("TLS or transport error: {0}")]
+    Transport(#[from] tonic::transport::Error),
+    #[error("cannot build the reflection service: {0}")]
+    Reflection(#[from] tonic_reflection::server::Error),
+}
+
+/// Runs the coordinator on `listener` until `shutdown` resolves: opens (and migrates) the
+/// database, re-queues the leases of a previous process, creates the default experiment on an
+/// empty database, starts the reaper and serves.
+pub async fn run(
+    config: ServerConfig,
+    listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServerError> {
+    config.validate()?;
+    let db = config.db_path.display().to_string();
+    let store_error = |source| ServerError::Store {
+        path: db.clone(),
+        source,
+    };
+    let store = Store::open(&config.db_path, config.lease_seconds)
+        .await
+        .map_err(store_error)?;
+    let requeued = store.requeue_all_leases().await.map_err(store_error)?;
+    if requeued > 0 {
+        tracing::info!("re-queued {requeued} jobs leased before the restart");
+    }
+    let (stop_sender, stopping) = tokio::sync::watch::channel(false);
+    let shared = Arc::new(Shared::new(
+        store.clone(),
+        config.clock.clone(),
+        config.lease_seconds,
+        config.progress_interval,
+        stopping,
+    ));
+    if config.create_default_experiment
+        && !config.experiment.skip
+        && store.is_empty().await.map_err(store_error)?
+    {
+        shared
+            .create_default_experiment(&config.experiment)
+            .await
+            .map_err(ServerError::Experiment)?;
+    }
+
+    let reaper = tokio::spawn(reap(shared.clone(), config.reaper_interval));
+
+    let (health_reporter, health_service) = tonic_health::server::health_reporter();
+    health_reporter
+        .set_serving::<WorkerServiceServer<WorkerApi>>()
+        .await;
+    health_reporter
+        .set_serving::<UserServiceServer<UserApi>>()
+        .await;
+    let reflection_v1 = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()?;
+    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()?;
+
+    let check = TokenCheck::new(config.token.clone());
+    let workers = InterceptedService::new(
+        WorkerServiceServer::new(WorkerApi(shared.clone()))
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES),
+        check.clone(),
+    );
+    let users = InterceptedService::new(
+        UserServiceServer::new(UserApi(shared.clone()))
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES),
+        check,
+    );
+
+    let mut builder = Server::builder();
+    if let Some(tls) = &config.tls {
+        builder = builder
+            .tls_config(ServerTlsConfig::new().identity(Identity::from_pem(&tls.cert, &tls.key)))?;
+    }
+    let address = listener.local_addr().ok();
+    tracing::info!(
+        "evolve-server listening on {} ({}, database {db})",
+        address.map_or_else(|| "?".to_owned(), |a| a.to_string()),
+        if config.tls.is_some() {
+            "TLS"
+        } else {
+            "plaintext"
+        }
+    );
+    let result = builder
+        .add_service(health_service)
+        .add_service(reflection_v1)
+        .add_service(reflection_v1alpha)
+        .add_service(workers)
+        .add_service(users)
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
+            shutdown.await;
+            let _ = stop_sender.send(true);
+        })
+        .await;
+    reaper.abort();
+    store.close().await;
+    tracing::info!("evolve-server stopped");
+    result.map_err(ServerError::from)
+}
+
+/// Re-queues expired leases every `interval`.
+async fn reap(shared: Arc<Shared>, interval: std::time::Duration) {
+    let mut ticker = tokio::time::interval(interval);
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        ticker.tick().await;
+        match shared.store.requeue_expired(shared.clock.now_ms()).await {
+            Ok(0) => {}
+            Ok(n) => tracing::info!("re-queued {n} jobs whose lease expired"),
+            Err(error) => tracing::warn!("reaper: {error}"),
+        }
+    }
+}

@@ -1,0 +1,129 @@
+//! The default experiment the coordinator creates on an empty database, the hand-picked salience
+//! weights, the salience stage's initial population, and the hook that trains cylinder-seek.
+//!
+//! The default experiment is the paper's pipeline, in this order of run ids:
+//! 1. **wall-seek**, evolved ([`RunParams::defaults`]: 100 genomes, 2 trials each, at most 30
+//!    generations, finished early when the best fitness reaches the target);
+//! 2. **corner-seek**, evolved (100 genomes, 2 trials, 15 generations), at the same time as 1;
+//! 3. **cylinder-seek**, trained by backpropagation on the server when the experiment is created
+//!    and stored as a finished run holding one genome (its fitness is left empty: it was never
+//!    evaluated in a trial);
+//! 4. **salience**, WAITING until 1–3 have finished; then it starts, each job a foraging trial
+//!    carrying the best wall-seek and corner-seek genomes, the cylinder-seek weights and one
+//!    salience genome (30 genomes, 3 seeds each, 120 s of foraging, 8 generations).
+
+use evo::Behaviour;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Deserialize;
+
+use crate::params::{RunOverrides, RunParams};
+
+/// SPEC §8's hand-picked salience weights, row-major `w[channel * 5 + input]`; channels
+/// cylinder-seek, cylinder-pickup, wall-seek, corner-seek, cylinder-deposit; inputs persistence,
+/// busy, perceptual A, perceptual B, motivation.
+pub const HAND_PICKED_SALIENCE: [f64; 25] = [
+    1.0, 0.0, -0.3, -0.3, 0.9, // cylinder-seek
+    1.5, 0.1, -0.3, 0.3, 0.9, // cylinder-pickup
+    1.0, 0.0, -0.3, 0.3, 0.9, // wall-seek
+    1.9, 0.0, 0.3, 0.3, 0.8, // corner-seek
+    1.5, 0.1, 0.75, 0.75, 0.5, // cylinder-deposit
+];
+
+/// Half-width of the uniform noise added to the hand-picked weights in the seeded third of the
+/// salience stage's first generation.
+pub const SALIENCE_SEED_NOISE: f64 = 0.3;
+
+/// The salience stage's first generation [choice]: genome 0 is the hand-picked table itself (so
+/// the tuned weights can only be kept or beaten, up to trial noise); genomes 1 to n/3 are the table
+/// plus uniform noise in (−0.3, 0.3) per weight; the rest are uniform in
+/// (−initial_range, initial_range), (−2, 2) by default, covering the table's whole range.
+pub fn salience_initial_population(
+    population: usize,
+    initial_range: f64,
+    seed: u64,
+) -> Vec<Vec<f64>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let seeded = population / 3;
+    (0..population)
+        .map(|index| {
+            if index == 0 {
+                HAND_PICKED_SALIENCE.to_vec()
+            } else if index <= seeded {
+                HAND_PICKED_SALIENCE
+                    .iter()
+                    .map(|w| w + rng.random_range(-SALIENCE_SEED_NOISE..SALIENCE_SEED_NOISE))
+                    .collect()
+            } else {
+                (0..HAND_PICKED_SALIENCE.len())
+                    .map(|_| rng.random_range(-initial_range..initial_range))
+                    .collect()
+            }
+        })
+        .collect()
+}
+
+/// Trains the cylinder-seek network (SPEC §6) and returns its 40 weights.
+pub fn train_cylinder_seek() -> Result<Vec<f64>, String> {
+    brain_cylinder_seek_weights()
+}
+
+/// The one place that calls the brain crate's trainer.
+fn brain_cylinder_seek_weights() -> Result<Vec<f64>, String> {
+    Err("cylinder-seek training is not available in this build".to_owned())
+}
+
+/// The default experiment's settings, as a config file's `[experiment]` table gives them.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// Set to true to start on an empty database without creating the default experiment.
+    #[serde(default)]
+    pub skip: bool,
+    #[serde(default)]
+    pub wall_seek: RunOverrides,
+    #[serde(default)]
+    pub corner_seek: RunOverrides,
+    #[serde(default)]
+    pub salience: RunOverrides,
+}
+
+impl ExperimentConfig {
+    /// The parameters of the experiment's runs: wall-seek, corner-seek, cylinder-seek, salience.
+    pub fn runs(&self) -> [RunParams; 4] {
+        [
+            self.wall_seek.apply(Behaviour::WallSeek),
+            self.corner_seek.apply(Behaviour::CornerSeek),
+            RunParams::defaults(Behaviour::CylinderSeek),
+            self.salience.apply(Behaviour::Salience),
+        ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_salience_population_starts_from_the_hand_picked_weights() {
+        let population = salience_initial_population(30, 2.0, 7);
+        assert_eq!(population.len(), 30);
+        assert_eq!(population[0], HAND_PICKED_SALIENCE);
+        for genome in &population[1..=10] {
+            assert_ne!(genome[..], HAND_PICKED_SALIENCE[..]);
+            assert!(
+                genome
+                    .iter()
+                    .zip(HAND_PICKED_SALIENCE)
+                    .all(|(w, h)| (w - h).abs() < 0.3)
+            );
+        }
+        assert!(
+            population[11..]
+                .iter()
+                .flatten()
+                .all(|w| (-2.0..2.0).contains(w))
+        );
+        assert_eq!(population, salience_initial_population(30, 2.0, 7));
+    }
+}

@@ -1,0 +1,292 @@
+//! Run parameters as the coordinator stores them: the defaults per behaviour (the paper's GA and
+//! this project's default experiment), filling a request's unset fields, and validation.
+
+use evo::{Behaviour, GaParameters};
+use serde::Deserialize;
+
+use crate::error::{Error, Result};
+
+/// Everything that defines a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunParams {
+    pub behaviour: Behaviour,
+    pub population: u32,
+    /// Generation budget: generations 0..generations are evaluated at most.
+    pub generations: u32,
+    pub trials_per_genome: u32,
+    pub seed: u64,
+    pub mutation_probability: f64,
+    pub per_gene_mutation_rate: f64,
+    pub crossover_probability: f64,
+    pub elites: u32,
+    pub tournament_size: u32,
+    /// The run finishes as soon as a generation's best fitness reaches this.
+    pub target_fitness: Option<f64>,
+    pub control_steps: u32,
+    pub foraging_duration_seconds: f64,
+    pub initial_range: f64,
+}
+
+/// Wall-seek's "maximum fitness" criterion [choice]: 80 % of the 3000-step maximum of eq. 1
+/// (full speed, straight, nothing in sight on every step). A robot that cruises straight and turns
+/// away from walls on time gets there; one that spins, hugs walls or stops does not.
+pub const WALL_SEEK_TARGET_FITNESS: f64 = 2400.0;
+
+impl RunParams {
+    /// The defaults of a behaviour: the paper's GA (SPEC §4) with this project's budgets.
+    ///
+    /// | behaviour | population | generations | trials | other |
+    /// |---|---|---|---|---|
+    /// | wall-seek | 100 | 30 | 2 | target fitness [`WALL_SEEK_TARGET_FITNESS`] |
+    /// | corner-seek | 100 | 15 | 2 | no target |
+    /// | salience | 30 | 8 | 3 | 120 s foraging, initial range 2 |
+    /// | cylinder-seek | 1 | 1 | 1 | trained by backpropagation, not evolved |
+    ///
+    /// Two trials per genome [choice] halve the noise of the random start pose at a cost of 2 ×
+    /// 100 × 10 ms per generation, about 1 s on two cores: wall-seek's 30 generations and
+    /// corner-seek's 15 take under a minute each. The salience stage (30 × 3 foraging trials of
+    /// 120 s for 8 generations, about 720 trials of roughly 100 ms) takes about a minute.
+    pub fn defaults(behaviour: Behaviour) -> RunParams {
+        let paper = GaParameters::default();
+        let base = RunParams {
+            behaviour,
+            population: paper.population as u32,
+            generations: 30,
+            trials_per_genome: 2,
+            seed: 1,
+            mutation_probability: paper.mutation_probability,
+            per_gene_mutation_rate: paper.per_gene_mutation_rate,
+            crossover_probability: paper.crossover_probability,
+            elites: paper.elites as u32,
+            tournament_size: paper.tournament_size as u32,
+            target_fitness: None,
+            control_steps: 3000,
+            foraging_duration_seconds: 0.0,
+            initial_range: paper.initial_range,
+        };
+        match behaviour {
+            Behaviour::WallSeek => RunParams {
+                target_fitness: Some(WALL_SEEK_TARGET_FITNESS),
+                ..base
+            },
+            Behaviour::CornerSeek => RunParams {
+                generations: 15,
+                seed: 2,
+                ..base
+            },
+            Behaviour::Salience => RunParams {
+                population: 30,
+                generations: 8,
+                trials_per_genome: 3,
+                seed: 4,
+                control_steps: 0,
+                foraging_duration_seconds: 120.0,
+                initial_range: 2.0,
+                ..base
+            },
+            Behaviour::CylinderSeek => RunParams {
+                population: 1,
+                generations: 1,
+                trials_per_genome: 1,
+                seed: 3,
+                elites: 0,
+                control_steps: 0,
+                ..base
+            },
+        }
+    }
+
+    /// The operators' settings of this run.
+    pub fn ga(&self) -> GaParameters {
+        GaParameters {
+            population: self.population as usize,
+            elites: self.elites as usize,
+            tournament_size: self.tournament_size as usize,
+            crossover_probability: self.crossover_probability,
+            mutation_probability: self.mutation_probability,
+            per_gene_mutation_rate: self.per_gene_mutation_rate,
+            initial_range: self.initial_range,
+        }
+    }
+
+    /// Checks that the run can be evolved; the message names the field at fault.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |text: String| {
+            Err(Error::InvalidArgument(format!(
+                "invalid run parameters: {text}"
+            )))
+        };
+        if self.behaviour == Behaviour::CylinderSeek {
+            return Ok(());
+        }
+        if self.generations == 0 {
+            return bad("generations must be at least 1".into());
+        }
+        if self.trials_per_genome == 0 {
+            return bad("trials_per_genome must be at least 1".into());
+        }
+        if self.trials_per_genome > 1000 || self.population > 100_000 {
+            return bad("population is limited to 100000 and trials_per_genome to 1000".into());
+        }
+        if let Some(target) = self.target_fitness
+            && !target.is_finite()
+        {
+            return bad(format!("target_fitness must be finite, got {target}"));
+        }
+        match self.behaviour {
+            Behaviour::Salience => {
+                if !(self.foraging_duration_seconds.is_finite()
+                    && self.foraging_duration_seconds > 0.0
+                    && self.foraging_duration_seconds <= 3600.0)
+                {
+                    return bad(format!(
+                        "foraging_duration_seconds must be in (0, 3600], got {}",
+                        self.foraging_duration_seconds
+                    ));
+                }
+            }
+            _ => {
+                if self.control_steps == 0 || self.control_steps > 1_000_000 {
+                    return bad(format!(
+                        "control_steps must be in 1..=1000000, got {}",
+                        self.control_steps
+                    ));
+                }
+            }
+        }
+        let ga = self.ga();
+        ga.validate()
+            .map_err(|e| Error::InvalidArgument(format!("invalid run parameters: {e}")))?;
+        if ga.tournaments() > 0 && ga.tournament_size > ga.population {
+            return bad(format!(
+                "tournament_size {} exceeds the population {}",
+                ga.tournament_size, ga.population
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Partial run parameters, as a config file or a request gives them: unset fields keep the
+/// behaviour's defaults.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunOverrides {
+    pub population: Option<u32>,
+    pub generations: Option<u32>,
+    pub trials_per_genome: Option<u32>,
+    pub seed: Option<u64>,
+    pub mutation_probability: Option<f64>,
+    pub per_gene_mutation_rate: Option<f64>,
+    pub crossover_probability: Option<f64>,
+    pub elites: Option<u32>,
+    pub tournament_size: Option<u32>,
+    pub target_fitness: Option<f64>,
+    /// Set to true to run every generation of the budget even if the default has a target.
+    #[serde(default)]
+    pub no_target: bool,
+    pub control_steps: Option<u32>,
+    pub foraging_duration_seconds: Option<f64>,
+    pub initial_range: Option<f64>,
+}
+
+impl RunOverrides {
+    /// The behaviour's defaults with these overrides applied.
+    pub fn apply(&self, behaviour: Behaviour) -> RunParams {
+        let d = RunParams::defaults(behaviour);
+        RunParams {
+            behaviour,
+            population: self.population.unwrap_or(d.population),
+            generations: self.generations.unwrap_or(d.generations),
+            trials_per_genome: self.trials_per_genome.unwrap_or(d.trials_per_genome),
+            seed: self.seed.unwrap_or(d.seed),
+            mutation_probability: self.mutation_probability.unwrap_or(d.mutation_probability),
+            per_gene_mutation_rate: self
+                .per_gene_mutation_rate
+                .unwrap_or(d.per_gene_mutation_rate),
+            crossover_probability: self
+                .crossover_probability
+                .unwrap_or(d.crossover_probability),
+            elites: self.elites.unwrap_or(d.elites),
+            tournament_size: self.tournament_size.unwrap_or(d.tournament_size),
+            target_fitness: if self.no_target {
+                None
+            } else {
+                self.target_fitness.or(d.target_fitness)
+            },
+            control_steps: self.control_steps.unwrap_or(d.control_steps),
+            foraging_duration_seconds: self
+                .foraging_duration_seconds
+                .unwrap_or(d.foraging_duration_seconds),
+            initial_range: self.initial_range.unwrap_or(d.initial_range),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_bad_values_are_named() {
+        for behaviour in Behaviour::ALL {
+            RunParams::defaults(behaviour).validate().unwrap();
+        }
+        let base = RunParams::defaults(Behaviour::WallSeek);
+        let cases = [
+            (
+                RunParams {
+                    population: 0,
+                    ..base.clone()
+                },
+                "population",
+            ),
+            (
+                RunParams {
+                    mutation_probability: -0.5,
+                    ..base.clone()
+                },
+                "mutation_probability",
+            ),
+            (
+                RunParams {
+                    crossover_probability: 2.0,
+                    ..base.clone()
+                },
+                "crossover_probability",
+            ),
+            (
+                RunParams {
+                    generations: 0,
+                    ..base.clone()
+                },
+                "generations",
+            ),
+            (
+                RunParams {
+                    tournament_size: 1,
+                    ..base.clone()
+                },
+                "tournament",
+            ),
+            (
+                RunParams {
+                    elites: 200,
+                    ..base.clone()
+                },
+                "elites",
+            ),
+            (
+                RunParams {
+                    target_fitness: Some(f64::NAN),
+                    ..base.clone()
+                },
+                "target_fitness",
+            ),
+        ];
+        for (params, word) in cases {
+            let message = params.validate().unwrap_err().to_string();
+            assert!(message.contains(word), "{message:?} should name {word}");
+        }
+    }
+}

@@ -1,0 +1,588 @@
+//! The gRPC services: `evolve.v1.WorkerService` and `evolve.v1.UserService`, translating between
+//! the wire and the store, plus the progress feed and the evaluation-rate meter they share. No
+//! evolution logic lives here.
+
+use std::{
+    collections::{BTreeMap, VecDeque},
+    sync::{Arc, Mutex},
+    time::Duration,
+};
+
+use evo::Behaviour;
+use proto::v1 as pb;
+use tokio::sync::{broadcast, mpsc, watch};
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Request, Response, Status};
+
+use crate::{
+    clock::Clock,
+    error::{Error, Result},
+    experiment::{ExperimentConfig, train_cylinder_seek},
+    params::{RunOverrides, RunParams},
+    store::{Changes, Store},
+};
+
+/// Accepted evaluations per whole second, for "evaluations per second over the last minute".
+#[derive(Debug)]
+struct RateMeter {
+    started_ms: i64,
+    seconds: Mutex<VecDeque<(i64, u64)>>,
+}
+
+const RATE_WINDOW_SECONDS: i64 = 60;
+
+impl RateMeter {
+    fn new(now_ms: i64) -> RateMeter {
+        RateMeter {
+            started_ms: now_ms,
+            seconds: Mutex::new(VecDeque::new()),
+        }
+    }
+
+    fn record(&self, now_ms: i64, count: u64) {
+        let second = now_ms.div_euclid(1000);
+        let mut seconds = self.seconds.lock().unwrap_or_else(|e| e.into_inner());
+        match seconds.back_mut() {
+            Some((s, n)) if *s == second => *n += count,
+            _ => seconds.push_back((second, count)),
+        }
+        while seconds
+            .front()
+            .is_some_and(|(s, _)| *s <= second - RATE_WINDOW_SECONDS)
+        {
+            seconds.pop_front();
+        }
+    }
+
+    fn per_second(&self, now_ms: i64) -> f64 {
+        let second = now_ms.div_euclid(1000);
+        let seconds = self.seconds.lock().unwrap_or_else(|e| e.into_inner());
+        let total: u64 = seconds
+            .iter()
+            .filter(|(s, _)| *s > second - RATE_WINDOW_SECONDS)
+            .map(|(_, n)| n)
+            .sum();
+        let window_ms = (now_ms - self.started_ms).clamp(1000, RATE_WINDOW_SECONDS * 1000);
+        total as f64 * 1000.0 / window_ms as f64
+    }
+}
+
+/// What both services share.
+#[derive(Debug)]
+pub struct Shared {
+    pub store: Store,
+    pub clock: Arc<dyn Clock>,
+    pub lease_seconds: u32,
+    pub progress_interval: Duration,
+    rate: RateMeter,
+    events: broadcast::Sender<pb::Run>,
+    stopping: watch::Receiver<bool>,
+}
+
+impl Shared {
+    /// State shared by the services; `stopping` turns true when the server shuts down (it ends the
+    /// progress streams).
+    pub fn new(
+        store: Store,
+        clock: Arc<dyn Clock>,
+        lease_seconds: u32,
+        progress_interval: Duration,
+        stopping: watch::Receiver<bool>,
+    ) -> Shared {
+        let (events, _) = broadcast::channel(1024);
+        Shared {
+            rate: RateMeter::new(clock.now_ms()),
+            store,
+            clock,
+            lease_seconds,
+            progress_interval,
+            events,
+            stopping,
+        }
+    }
+
+    fn now(&self) -> i64 {
+        self.clock.now_ms()
+    }
+
+    /// Sends a progress event for every run a write changed.
+    pub async fn publish(&self, changes: &Changes) {
+        for &run_id in &changes.runs {
+            match self.store.run(run_id).await {
+                Ok(run) => {
+                    // No subscriber is not an error.
+                    let _ = self.events.send(run);
+                }
+                Err(error) => {
+                    tracing::warn!("cannot read run {run_id} for the progress feed: {error}")
+                }
+            }
+        }
+    }
+
+    /// Creates the default experiment (module [`crate::experiment`]).
+    pub async fn create_default_experiment(&self, experiment: &ExperimentConfig) -> Result<()> {
+        let [wall, corner, cylinder, salience] = experiment.runs();
+        let now = self.now();
+        let (wall_id, changes) = self.store.create_run("wall-seek", &wall, &[], now).await?;
+        self.publish(&changes).await;
+        let (corner_id, changes) = self
+            .store
+            .create_run("corner-seek", &corner, &[], now)
+            .await?;
+        self.publish(&changes).await;
+        tracing::info!(
+            "created the default experiment: wall-seek run {wall_id}, corner-seek run {corner_id}"
+        );
+        let trained = tokio::task::spawn_blocking(train_cylinder_seek)
+            .await
+            .map_err(|e| Error::Corrupt(format!("cylinder-seek training panicked: {e}")))?;
+        match trained {
+            Ok(weights) => {
+                let (cylinder_id, changes) = self
+                    .store
+                    .create_trained_run("cylinder-seek", &cylinder, &weights, self.now())
+                    .await?;
+                self.publish(&changes).await;
+                let (salience_id, changes) = self
+                    .store
+                    .create_run(
+                        "salience",
+                        &salience,
+                        &[wall_id, corner_id, cylinder_id],
+                        self.now(),
+                    )
+                    .await?;
+                self.publish(&changes).await;
+                tracing::info!(
+                    "cylinder-seek trained (run {cylinder_id}); salience run {salience_id} waits for \
+                     runs {wall_id}, {corner_id} and {cylinder_id}"
+                );
+            }
+            Err(reason) => {
+                tracing::warn!(
+                    "no cylinder-seek or salience stage in the default experiment: {reason}"
+                )
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `evolve.v1.WorkerService`.
+#[derive(Clone, Debug)]
+pub struct WorkerApi(pub Arc<Shared>);
+
+/// `evolve.v1.UserService`.
+#[derive(Clone, Debug)]
+pub struct UserApi(pub Arc<Shared>);
+
+#[tonic::async_trait]
+impl pb::worker_service_server::WorkerService for WorkerApi {
+    async fn register(
+        &self,
+        request: Request<pb::RegisterRequest>,
+    ) -> Result<Response<pb::RegisterResponse>, Status> {
+        let request = request.into_inner();
+        let worker_id = self
+            .0
+            .store
+            .register_worker(
+                &request.hostname,
+                request.threads,
+                &request.version,
+                self.0.now(),
+            )
+            .await?;
+        tracing::info!(
+            "worker {worker_id} registered from {} with {} threads",
+            request.hostname,
+            request.threads
+        );
+        Ok(Response::new(pb::RegisterResponse {
+            worker_id,
+            lease_seconds: self.0.lease_seconds,
+            heartbeat_interval_ms: (self.0.lease_seconds * 1000 / 3).max(100),
+        }))
+    }
+
+    async fn lease_jobs(
+        &self,
+        request: Request<pb::LeaseJobsRequest>,
+    ) -> Result<Response<pb::LeaseJobsResponse>, Status> {
+        let request = request.into_inner();
+        let jobs = self
+            .0
+            .store
+            .lease_jobs(&request.worker_id, request.max_jobs, self.0.now())
+            .await?;
+        let retry_after_ms = if jobs.is_empty() { 500 } else { 0 };
+        Ok(Response::new(pb::LeaseJobsResponse {
+            jobs,
+            retry_after_ms,
+        }))
+    }
+
+    async fn heartbeat(
+        &self,
+        request: Request<pb::HeartbeatRequest>,
+    ) -> Result<Response<pb::HeartbeatResponse>, Status> {
+        let request = request.into_inner();
+        let held_job_ids = self
+            .0
+            .store
+            .heartbeat(&request.worker_id, self.0.now())
+            .await?;
+        Ok(Response::new(pb::HeartbeatResponse { held_job_ids }))
+    }
+
+    async fn submit_results(
+        &self,
+        request: Request<pb::SubmitResultsRequest>,
+    ) -> Result<Response<pb::SubmitResultsResponse>, Status> {
+        let request = request.into_inner();
+        let now = self.0.now();
+        let outcome = self
+            .0
+            .store
+            .submit_results(&request.worker_id, &request.results, now)
+            .await?;
+        self.0.rate.record(now, u64::from(outcome.accepted));
+        self.0.publish(&outcome.changes).await;
+        Ok(Response::new(pb::SubmitResultsResponse {
+            accepted: outcome.accepted,
+        }))
+    }
+
+    async fn release_jobs(
+        &self,
+        request: Request<pb::ReleaseJobsRequest>,
+    ) -> Result<Response<pb::ReleaseJobsResponse>, Status> {
+        let request = request.into_inner();
+        let released = self
+            .0
+            .store
+            .release_jobs(&request.worker_id, &request.job_ids, self.0.now())
+            .await?;
+        Ok(Response::new(pb::ReleaseJobsResponse { released }))
+    }
+}
+
+/// A behaviour from its wire value; `None` for UNSPECIFIED.
+fn behaviour_from_wire(value: i32) -> Result<Option<Behaviour>> {
+    match pb::Behaviour::try_from(value) {
+        Ok(pb::Behaviour::Unspecified) => Ok(None),
+        Ok(pb::Behaviour::WallSeek) => Ok(Some(Behaviour::WallSeek)),
+        Ok(pb::Behaviour::CornerSeek) => Ok(Some(Behaviour::CornerSeek)),
+        Ok(pb::Behaviour::CylinderSeek) => Ok(Some(Behaviour::CylinderSeek)),
+        Ok(pb::Behaviour::Salience) => Ok(Some(Behaviour::Salience)),
+        Err(_) => Err(Error::InvalidArgument(format!("unknown behaviour {value}"))),
+    }
+}
+
+/// A request's parameters: zero fields take the behaviour's defaults; negative or NaN rates are
+/// errors.
+fn params_from_wire(wire: &pb::RunParameters) -> Result<RunParams> {
+    let behaviour = behaviour_from_wire(wire.behaviour)?
+        .ok_or_else(|| Error::InvalidArgument("parameters.behaviour is unspecified".into()))?;
+    for (name, value) in [
+        ("mutation_probability", wire.mutation_probability),
+        ("per_gene_mutation_rate", wire.per_gene_mutation_rate),
+        ("crossover_probability", wire.crossover_probability),
+        ("foraging_duration_seconds", wire.foraging_duration_seconds),
+        ("initial_range", wire.initial_range),
+    ] {
+        if value.is_nan() || value < 0.0 {
+            return Err(Error::InvalidArgument(format!(
+                "invalid run parameters: {name} must be a non-negative number, got {value}"
+            )));
+        }
+    }
+    let nonzero_u32 = |v: u32| (v != 0).then_some(v);
+    let nonzero_f64 = |v: f64| (v != 0.0).then_some(v);
+    let overrides = RunOverrides {
+        population: nonzero_u32(wire.population),
+        generations: nonzero_u32(wire.generations),
+        trials_per_genome: nonzero_u32(wire.trials_per_genome),
+        seed: (wire.seed != 0).then_some(wire.seed),
+        mutation_probability: nonzero_f64(wire.mutation_probability),
+        per_gene_mutation_rate: nonzero_f64(wire.per_gene_mutation_rate),
+        crossover_probability: nonzero_f64(wire.crossover_probability),
+        elites: nonzero_u32(wire.elites),
+        tournament_size: nonzero_u32(wire.tournament_size),
+        target_fitness: wire.target_fitness,
+        no_target: false,
+        control_steps: nonzero_u32(wire.control_steps),
+        foraging_duration_seconds: nonzero_f64(wire.foraging_duration_seconds),
+        initial_range: nonzero_f64(wire.initial_range),
+    };
+    let params = overrides.apply(behaviour);
+    params.validate()?;
+    Ok(params)
+}
+
+type ProgressStream = ReceiverStream<Result<pb::ProgressEvent, Status>>;
+
+#[tonic::async_trait]
+impl pb::user_service_server::UserService for UserApi {
+    async fn create_run(
+        &self,
+        request: Request<pb::CreateRunRequest>,
+    ) -> Result<Response<pb::Run>, Status> {
+        let request = request.into_inner();
+        let wire = request.parameters.unwrap_or_default();
+        let params = params_from_wire(&wire)?;
+        let name = if request.name.is_empty() {
+            params.behaviour.name().to_owned()
+        } else {
+            request.name
+        };
+        if name.len() > 200 {
+            return Err(Status::invalid_argument(
+                "a run name is limited to 200 bytes",
+            ));
+        }
+        let store = &self.0.store;
+        let (run_id, changes) = match params.behaviour {
+            Behaviour::CylinderSeek => {
+                let weights = tokio::task::spawn_blocking(train_cylinder_seek)
+                    .await
+                    .map_err(|e| Status::internal(format!("cylinder-seek training panicked: {e}")))?
+                    .map_err(Status::failed_precondition)?;
+                store
+                    .create_trained_run(&name, &params, &weights, self.0.now())
+                    .await?
+            }
+            Behaviour::Salience => {
+                let mut depends_on = Vec::new();
+                for behaviour in [
+                    Behaviour::WallSeek,
+                    Behaviour::CornerSeek,
+                    Behaviour::CylinderSeek,
+                ] {
+                    let run = store.newest_run_of(behaviour).await?.ok_or_else(|| {
+                        Status::failed_precondition(format!(
+                            "a salience run needs a {behaviour} run to take its genome from; \
+                             there is none"
+                        ))
+                    })?;
+                    depends_on.push(run);
+                }
+                store
+                    .create_run(&name, &params, &depends_on, self.0.now())
+                    .await?
+            }
+            _ => store.create_run(&name, &params, &[], self.0.now()).await?,
+        };
+        self.0.publish(&changes).await;
+        tracing::info!("created run {run_id} ({name}, {})", params.behaviour);
+        Ok(Response::new(store.run(run_id).await?))
+    }
+
+    async fn list_runs(
+        &self,
+        _request: Request<pb::ListRunsRequest>,
+    ) -> Result<Response<pb::ListRunsResponse>, Status> {
+        Ok(Response::new(pb::ListRunsResponse {
+            runs: self.0.store.list_runs().await?,
+        }))
+    }
+
+    async fn get_status(
+        &self,
+        _request: Request<pb::GetStatusRequest>,
+    ) -> Result<Response<pb::GetStatusResponse>, Status> {
+        let now = self.0.now();
+        let since = now - i64::from(self.0.lease_seconds) * 1000;
+        Ok(Response::new(pb::GetStatusResponse {
+            runs: self.0.store.list_runs().await?,
+            workers: self.0.store.workers_seen_since(since, now).await?,
+            evaluations_per_second: self.0.rate.per_second(now),
+        }))
+    }
+
+    type WatchProgressStream = ProgressStream;
+
+    async fn watch_progress(
+        &self,
+        _request: Request<pb::WatchProgressRequest>,
+    ) -> Result<Response<ProgressStream>, Status> {
+        let shared = self.0.clone();
+        let mut events = shared.events.subscribe();
+        let snapshot = shared.store.list_runs().await?;
+        let (sender, receiver) = mpsc::channel(256);
+        tokio::spawn(async move {
+            if let Err(error) = feed_progress(&shared, &mut events, snapshot, &sender).await {
+                tracing::debug!("progress stream ended: {error}");
+            }
+        });
+        Ok(Response::new(ReceiverStream::new(receiver)))
+    }
+
+    async fn get_best_genome(
+        &self,
+        request: Request<pb::GetBestGenomeRequest>,
+    ) -> Result<Response<pb::Genome>, Status> {
+        let request = request.into_inner();
+        let behaviour = behaviour_from_wire(request.behaviour)?;
+        if behaviour.is_none() && request.run_id <= 0 {
+            return Err(Status::invalid_argument("give a behaviour or a run id"));
+        }
+        Ok(Response::new(
+            self.0.store.best_genome(behaviour, request.run_id).await?,
+        ))
+    }
+
+    async fn get_run_history(
+        &self,
+        request: Request<pb::GetRunHistoryRequest>,
+    ) -> Result<Response<pb::RunHistory>, Status> {
+        let request = request.into_inner();
+        Ok(Response::new(
+            self.0
+                .store
+                .history(request.run_id, request.include_genomes)
+                .await?,
+        ))
+    }
+}
+
+/// Why a progress stream stopped.
+#[derive(Debug)]
+enum FeedEnd {
+    ClientGone,
+    Stopping,
+    Store(Error),
+}
+
+impl std::fmt::Display for FeedEnd {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FeedEnd::ClientGone => f.write_str("the client went away"),
+            FeedEnd::Stopping => f.write_str("the server is stopping"),
+            FeedEnd::Store(error) => write!(f, "{error}"),
+        }
+    }
+}
+
+/// The snapshot, then every run change from the writer, then each `progress_interval` the runs
+/// whose job counts moved.
+async fn feed_progress(
+    shared: &Shared,
+    events: &mut broadcast::Receiver<pb::Run>,
+    snapshot: Vec<pb::Run>,
+    sender: &mpsc::Sender<Result<pb::ProgressEvent, Status>>,
+) -> std::result::Result<(), FeedEnd> {
+    let mut stopping = shared.stopping.clone();
+    let mut sent: BTreeMap<i64, pb::Run> = BTreeMap::new();
+    let send = |run: pb::Run| {
+        let event = pb::ProgressEvent {
+            run: Some(run),
+            evaluations_per_second: shared.rate.per_second(shared.now()),
+        };
+        async move {
+            sender
+                .send(Ok(event))
+                .await
+                .map_err(|_| FeedEnd::ClientGone)
+        }
+    };
+    for run in snapshot {
+        sent.insert(run.run_id, run.clone());
+        send(run).await?;
+    }
+    let mut ticker = tokio::time::interval(shared.progress_interval);
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        if *stopping.borrow() {
+            return Err(FeedEnd::Stopping);
+        }
+        tokio::select! {
+            event = events.recv() => match event {
+                Ok(run) => {
+                    sent.insert(run.run_id, run.clone());
+                    send(run).await?;
+                }
+                Err(broadcast::error::RecvError::Lagged(_)) => {
+                    // Too slow to follow: resend every run that differs.
+                    for run in shared.store.list_runs().await.map_err(FeedEnd::Store)? {
+                        if sent.get(&run.run_id) != Some(&run) {
+                            sent.insert(run.run_id, run.clone());
+                            send(run).await?;
+                        }
+                    }
+                }
+                Err(broadcast::error::RecvError::Closed) => return Ok(()),
+            },
+            _ = ticker.tick() => {
+                for run in shared.store.list_runs().await.map_err(FeedEnd::Store)? {
+                    let moved = sent.get(&run.run_id).is_none_or(|last| {
+                        last.jobs_done != run.jobs_done || last.state != run.state
+                            || last.generation != run.generation
+                    });
+                    if moved {
+                        sent.insert(run.run_id, run.clone());
+                        send(run).await?;
+                    }
+                }
+            }
+            _ = stopping.changed() => return Err(FeedEnd::Stopping),
+            _ = sender.closed() => return Err(FeedEnd::ClientGone),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_rate_meter_counts_the_last_minute() {
+        let meter = RateMeter::new(0);
+        meter.record(500, 100);
+        meter.record(1_500, 100);
+        // Two seconds in: 200 evaluations over 2 s.
+        assert_eq!(meter.per_second(2_000), 100.0);
+        // At 60.5 s the first second has left the window, the second not yet.
+        assert_eq!(meter.per_second(60_500), 100.0 / 60.0);
+        meter.record(61_000, 600);
+        // At 61.5 s both early seconds have left it.
+        assert_eq!(meter.per_second(61_500), 600.0 / 60.0);
+        assert_eq!(meter.per_second(200_000), 0.0);
+    }
+
+    #[test]
+    fn zero_parameters_take_the_defaults_and_negative_rates_are_refused() {
+        let wire = pb::RunParameters {
+            behaviour: pb::Behaviour::CornerSeek as i32,
+            population: 10,
+            ..Default::default()
+        };
+        let params = params_from_wire(&wire).unwrap();
+        assert_eq!(params.population, 10);
+        assert_eq!(
+            params.generations,
+            RunParams::defaults(Behaviour::CornerSeek).generations
+        );
+        let negative = pb::RunParameters {
+            mutation_probability: -0.1,
+            ..wire
+        };
+        assert!(
+            params_from_wire(&negative)
+                .unwrap_err()
+                .to_string()
+                .contains("mutation_probability")
+        );
+        let unknown = pb::RunParameters {
+            behaviour: 77,
+            ..wire
+        };
+        assert!(
+            params_from_wire(&unknown)
+                .unwrap_err()
+                .to_string()
+                .contains("unknown behaviour")
+        );
+    }
+}

@@ -1,0 +1,159 @@
+//! The SQLite store: schema in `migrations/`, every state change of the coordinator as one
+//! transaction on a single writer connection, reads on a small pool of their own.
+//!
+//! **Durability** [choice]: WAL journal, `synchronous = NORMAL`, foreign keys on, a 5 s busy
+//! timeout. A crash of the process (`kill -9`) loses nothing that was committed. A power loss or
+//! an OS crash can roll back the last few committed transactions (those not yet synced with the WAL
+//! at a checkpoint), never corrupt the file and never half-write a generation: a generation's last
+//! result, its statistics and its successor commit together. What rolls back is results, whose
+//! jobs are then evaluated again with the same seed and so give the same fitness.
+//!
+//! **One writer**: the write pool holds exactly one connection, so transactions never contend
+//! for SQLite's write lock and a lease is never handed out twice.
+
+mod runs;
+mod work;
+
+use std::{path::Path, str::FromStr, time::Duration};
+
+use evo::Behaviour;
+use sqlx::{
+    Row, SqliteConnection, SqlitePool,
+    sqlite::{
+        SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteRow, SqliteSynchronous,
+    },
+};
+
+use crate::{
+    error::{Error, Result},
+    params::RunParams,
+};
+
+pub use work::SubmitOutcome;
+
+/// The coordinator's database.
+#[derive(Clone, Debug)]
+pub struct Store {
+    writer: SqlitePool,
+    reader: SqlitePool,
+    lease_ms: i64,
+}
+
+/// What a state change did to runs, for the progress feed.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Changes {
+    /// Runs whose state or generation changed.
+    pub runs: Vec<i64>,
+}
+
+impl Store {
+    /// Opens (creating it if needed) the database at `path` and applies the migrations.
+    pub async fn open(path: &Path, lease_seconds: u32) -> Result<Store> {
+        let options = SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Normal)
+            .busy_timeout(Duration::from_secs(5))
+            .foreign_keys(true);
+        let writer = SqlitePoolOptions::new()
+            .max_connections(1)
+            .min_connections(1)
+            .acquire_timeout(Duration::from_secs(60))
+            .connect_with(options.clone())
+            .await?;
+        sqlx::migrate!("../migrations").run(&writer).await?;
+        let reader = SqlitePoolOptions::new()
+            .max_connections(4)
+            .acquire_timeout(Duration::from_secs(60))
+            .connect_with(options.read_only(true))
+            .await?;
+        Ok(Store {
+            writer,
+            reader,
+            lease_ms: i64::from(lease_seconds) * 1000,
+        })
+    }
+
+    /// How long a lease lasts, in milliseconds.
+    pub fn lease_ms(&self) -> i64 {
+        self.lease_ms
+    }
+
+    /// Closes both pools, waiting for running transactions.
+    pub async fn close(&self) {
+        self.writer.close().await;
+        self.reader.close().await;
+    }
+
+    /// True when the database holds no run at all.
+    pub async fn is_empty(&self) -> Result<bool> {
+        let count: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM runs")
+            .fetch_one(&self.writer)
+            .await?;
+        Ok(count == 0)
+    }
+
+    /// `PRAGMA integrity_check`'s answer ("ok" when the file is sound).
+    pub async fn integrity_check(&self) -> Result<String> {
+        Ok(sqlx::query_scalar("PRAGMA integrity_check")
+            .fetch_one(&self.reader)
+            .await?)
+    }
+}
+
+/// Weights as stored: little-endian f64s.
+pub(crate) fn weights_to_blob(weights: &[f64]) -> Vec<u8> {
+    weights.iter().flat_map(|w| w.to_le_bytes()).collect()
+}
+
+pub(crate) fn weights_from_blob(blob: &[u8]) -> Result<Vec<f64>> {
+    if !blob.len().is_multiple_of(8) {
+        return Err(Error::Corrupt(format!(
+            "a weights blob of {} bytes",
+            blob.len()
+        )));
+    }
+    Ok(blob
+        .chunks_exact(8)
+        .map(|b| f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]))
+        .collect())
+}
+
+pub(crate) fn behaviour_from_text(text: &str) -> Result<Behaviour> {
+    Behaviour::from_str(text).map_err(|e| Error::Corrupt(e.to_string()))
+}
+
+/// A run's parameters from its row.
+pub(crate) fn params_from_row(row: &SqliteRow) -> Result<RunParams> {
+    let behaviour: String = row.try_get("behaviour")?;
+    Ok(RunParams {
+        behaviour: behaviour_from_text(&behaviour)?,
+        population: row.try_get::<i64, _>("population")? as u32,
+        generations: row.try_get::<i64, _>("generations")? as u32,
+        trials_per_genome: row.try_get::<i64, _>("trials_per_genome")? as u32,
+        seed: row.try_get::<i64, _>("seed")? as u64,
+        mutation_probability: row.try_get("mutation_probability")?,
+        per_gene_mutation_rate: row.try_get("per_gene_mutation_rate")?,
+        crossover_probability: row.try_get("crossover_probability")?,
+        elites: row.try_get::<i64, _>("elites")? as u32,
+        tournament_size: row.try_get::<i64, _>("tournament_size")? as u32,
+        target_fitness: row.try_get("target_fitness")?,
+        control_steps: row.try_get::<i64, _>("control_steps")? as u32,
+        foraging_duration_seconds: row.try_get("foraging_duration_seconds")?,
+        initial_range: row.try_get("initial_range")?,
+    })
+}
+
+/// Loads one run's parameters.
+pub(crate) async fn load_params(conn: &mut SqliteConnection, run_id: i64) -> Result<RunParams> {
+    let row = sqlx::query("SELECT * FROM runs WHERE run_id = ?")
+        .bind(run_id)
+        .fetch_optional(&mut *conn)
+        .await?
+        .ok_or_else(|| Error::NotFound(format!("no run {run_id}")))?;
+    params_from_row(&row)
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,718 @@
+//! Runs and generations: creating a run, starting a waiting one, writing a generation with its
+//! jobs, completing a generation (statistics, the GA's next generation, or the end of the run),
+//! and the read side (runs, best genomes, histories).
+
+use evo::{Behaviour, Parentage, derive_seed};
+use proto::v1 as pb;
+use sqlx::{Row, SqliteConnection, sqlite::SqliteRow};
+
+use super::{Changes, Store, load_params, params_from_row, weights_from_blob, weights_to_blob};
+use crate::{
+    error::{Error, Result},
+    experiment::salience_initial_population,
+    params::RunParams,
+};
+
+/// The seed of the GA's operators for the first generation of a run.
+pub fn initial_population_seed(run_seed: u64) -> u64 {
+    derive_seed(run_seed, &[u64::MAX])
+}
+
+/// The seed of the GA's operators that breed generation `generation + 1` from `generation`.
+pub fn breeding_seed(run_seed: u64, generation: u32) -> u64 {
+    derive_seed(run_seed, &[u64::from(generation), u64::MAX])
+}
+
+/// The seed of one trial of one genome.
+pub fn job_seed(run_seed: u64, generation: u32, genome_index: u32, trial: u32) -> u64 {
+    derive_seed(
+        run_seed,
+        &[
+            u64::from(generation),
+            u64::from(genome_index),
+            u64::from(trial),
+        ],
+    )
+}
+
+pub(crate) fn proto_behaviour(behaviour: Behaviour) -> pb::Behaviour {
+    match behaviour {
+        Behaviour::WallSeek => pb::Behaviour::WallSeek,
+        Behaviour::CornerSeek => pb::Behaviour::CornerSeek,
+        Behaviour::CylinderSeek => pb::Behaviour::CylinderSeek,
+        Behaviour::Salience => pb::Behaviour::Salience,
+    }
+}
+
+fn state_text(state: pb::RunState) -> &'static str {
+    match state {
+        pb::RunState::Waiting => "waiting",
+        pb::RunState::Finished => "finished",
+        _ => "running",
+    }
+}
+
+fn state_from_text(text: &str) -> pb::RunState {
+    match text {
+        "waiting" => pb::RunState::Waiting,
+        "finished" => pb::RunState::Finished,
+        _ => pb::RunState::Running,
+    }
+}
+
+/// The wire form of run parameters.
+pub(crate) fn proto_params(params: &RunParams) -> pb::RunParameters {
+    pb::RunParameters {
+        behaviour: proto_behaviour(params.behaviour) as i32,
+        population: params.population,
+        generations: params.generations,
+        trials_per_genome: params.trials_per_genome,
+        seed: params.seed,
+        mutation_probability: params.mutation_probability,
+        per_gene_mutation_rate: params.per_gene_mutation_rate,
+        crossover_probability: params.crossover_probability,
+        elites: params.elites,
+        tournament_size: params.tournament_size,
+        target_fitness: params.target_fitness,
+        control_steps: params.control_steps,
+        foraging_duration_seconds: params.foraging_duration_seconds,
+        initial_range: params.initial_range,
+    }
+}
+
+const RUN_QUERY: &str = "SELECT r.*, \
+    (SELECT best_fitness FROM generations g WHERE g.run_id = r.run_id \
+        AND g.completed_unix_ms IS NOT NULL ORDER BY g.generation DESC LIMIT 1) AS best, \
+    (SELECT mean_fitness FROM generations g WHERE g.run_id = r.run_id \
+        AND g.completed_unix_ms IS NOT NULL ORDER BY g.generation DESC LIMIT 1) AS mean, \
+    (SELECT jobs_done FROM generations g WHERE g.run_id = r.run_id \
+        AND g.generation = r.generation) AS generation_done, \
+    (SELECT jobs_total FROM generations g WHERE g.run_id = r.run_id \
+        AND g.generation = r.generation) AS generation_total \
+    FROM runs r";
+
+fn run_from_row(row: &SqliteRow) -> Result<pb::Run> {
+    let params = params_from_row(row)?;
+    let state: String = row.try_get("state")?;
+    Ok(pb::Run {
+        run_id: row.try_get("run_id")?,
+        name: row.try_get("name")?,
+        parameters: Some(proto_params(&params)),
+        state: state_from_text(&state) as i32,
+        generation: row.try_get::<i64, _>("generation")? as u32,
+        best_fitness: row.try_get("best")?,
+        mean_fitness: row.try_get("mean")?,
+        jobs_done: row.try_get::<i64, _>("jobs_done")? as u64,
+        jobs_total: row.try_get::<i64, _>("jobs_total")? as u64,
+        generation_jobs_done: row
+            .try_get::<Option<i64>, _>("generation_done")?
+            .unwrap_or(0) as u64,
+        generation_jobs_total: row
+            .try_get::<Option<i64>, _>("generation_total")?
+            .unwrap_or(0) as u64,
+    })
+}
+
+/// The genome ids a salience run's jobs carry.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct SalienceInputs {
+    pub wall_seek: i64,
+    pub corner_seek: i64,
+    pub cylinder_seek: i64,
+}
+
+impl Store {
+    /// Creates a run. With `depends_on` runs that have not all finished it waits; otherwise it
+    /// starts at once (a salience run needs finished wall-seek, corner-seek and cylinder-seek runs
+    /// among its dependencies). Returns the run id and the changes.
+    pub async fn create_run(
+        &self,
+        name: &str,
+        params: &RunParams,
+        depends_on: &[i64],
+        now: i64,
+    ) -> Result<(i64, Changes)> {
+        params.validate()?;
+        if params.behaviour == Behaviour::CylinderSeek {
+            return Err(Error::InvalidArgument(
+                "cylinder-seek is trained, not evolved: create it with create_trained_run".into(),
+            ));
+        }
+        let mut tx = self.writer.begin().await?;
+        for &dependency in depends_on {
+            let exists: Option<i64> =
+                sqlx::query_scalar("SELECT run_id FROM runs WHERE run_id = ?")
+                    .bind(dependency)
+                    .fetch_optional(&mut *tx)
+                    .await?;
+            if exists.is_none() {
+                return Err(Error::NotFound(format!(
+                    "run depends on run {dependency}, which does not exist"
+                )));
+            }
+        }
+        let run_id = insert_run(&mut tx, name, params, depends_on, "waiting", now).await?;
+        let mut changes = Changes { runs: vec![run_id] };
+        if dependencies_finished(&mut tx, depends_on).await? {
+            start_run(&mut tx, run_id, now).await?;
+        }
+        changes.runs.sort_unstable();
+        tx.commit().await?;
+        Ok((run_id, changes))
+    }
+
+    /// Stores a network trained on the server (cylinder-seek) as a finished run of one genome, and
+    /// starts the runs that were waiting for it.
+    pub async fn create_trained_run(
+        &self,
+        name: &str,
+        params: &RunParams,
+        weights: &[f64],
+        now: i64,
+    ) -> Result<(i64, Changes)> {
+        if weights.len() != params.behaviour.genome_length()
+            || weights.iter().any(|w| !w.is_finite())
+        {
+            return Err(Error::InvalidArgument(format!(
+                "a trained {} network needs {} finite weights, got {}",
+                params.behaviour,
+                params.behaviour.genome_length(),
+                weights.len()
+            )));
+        }
+        let mut tx = self.writer.begin().await?;
+        let run_id = insert_run(&mut tx, name, params, &[], "finished", now).await?;
+        sqlx::query(
+            "INSERT INTO generations (run_id, generation, jobs_total, created_unix_ms, \
+             completed_unix_ms) VALUES (?, 0, 0, ?, ?)",
+        )
+        .bind(run_id)
+        .bind(now)
+        .bind(now)
+        .execute(&mut *tx)
+        .await?;
+        sqlx::query("INSERT INTO genomes (run_id, generation, idx, weights) VALUES (?, 0, 0, ?)")
+            .bind(run_id)
+            .bind(weights_to_blob(weights))
+            .execute(&mut *tx)
+            .await?;
+        sqlx::query("UPDATE runs SET finished_unix_ms = ? WHERE run_id = ?")
+            .bind(now)
+            .bind(run_id)
+            .execute(&mut *tx)
+            .await?;
+        let mut changes = Changes { runs: vec![run_id] };
+        changes.runs.extend(start_waiting_runs(&mut tx, now).await?);
+        tx.commit().await?;
+        Ok((run_id, changes))
+    }
+
+    /// The newest run of a behaviour, if any.
+    pub async fn newest_run_of(&self, behaviour: Behaviour) -> Result<Option<i64>> {
+        Ok(
+            sqlx::query_scalar("SELECT MAX(run_id) FROM runs WHERE behaviour = ?")
+                .bind(behaviour.name())
+                .fetch_one(&self.reader)
+                .await?,
+        )
+    }
+
+    /// Every run, oldest first.
+    pub async fn list_runs(&self) -> Result<Vec<pb::Run>> {
+        let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+            "{RUN_QUERY} ORDER BY r.run_id"
+        )))
+        .fetch_all(&self.reader)
+        .await?;
+        rows.iter().map(run_from_row).collect()
+    }
+
+    /// One run.
+    pub async fn run(&self, run_id: i64) -> Result<pb::Run> {
+        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+            "{RUN_QUERY} WHERE r.run_id = ?"
+        )))
+        .bind(run_id)
+        .fetch_optional(&self.reader)
+        .await?
+        .ok_or_else(|| Error::NotFound(format!("no run {run_id}")))?;
+        run_from_row(&row)
+    }
+
+    /// The best evaluated genome of a run (`run_id` > 0) or of the newest run of `behaviour`
+    /// that has one. Trained runs' single genome counts as evaluated.
+    pub async fn best_genome(
+        &self,
+        behaviour: Option<Behaviour>,
+        run_id: i64,
+    ) -> Result<pb::Genome> {
+        let mut conn = self.reader.acquire().await?;
+        let run_id = if run_id > 0 {
+            let params = load_params(&mut conn, run_id).await?;
+            if let Some(behaviour) = behaviour
+                && behaviour != params.behaviour
+            {
+                return Err(Error::InvalidArgument(format!(
+                    "run {run_id} evolves {}, not {behaviour}",
+                    params.behaviour
+                )));
+            }
+            run_id
+        } else {
+            let behaviour = behaviour
+                .ok_or_else(|| Error::InvalidArgument("give a behaviour or a run id".to_owned()))?;
+            let found: Option<i64> = sqlx::query_scalar(
+                "SELECT r.run_id FROM runs r WHERE r.behaviour = ? AND EXISTS (SELECT 1 FROM \
+                 genomes g WHERE g.run_id = r.run_id AND (g.fitness IS NOT NULL OR \
+                 r.behaviour = 'cylinder-seek')) ORDER BY r.run_id DESC LIMIT 1",
+            )
+            .bind(behaviour.name())
+            .fetch_optional(&mut *conn)
+            .await?;
+            found.ok_or_else(|| {
+                Error::NotFound(format!(
+                    "no {behaviour} genome has been evaluated yet (no finished generation)"
+                ))
+            })?
+        };
+        let genome_id = best_genome_id(&mut conn, run_id).await?.ok_or_else(|| {
+            Error::NotFound(format!(
+                "run {run_id} has no evaluated genome yet (no finished generation)"
+            ))
+        })?;
+        let mut genomes = load_genomes(&mut conn, "g.genome_id = ?", genome_id).await?;
+        genomes
+            .pop()
+            .ok_or_else(|| Error::Corrupt(format!("genome {genome_id} vanished")))
+    }
+
+    /// Per-generation statistics of a run and, on request, every genome.
+    pub async fn history(&self, run_id: i64, include_genomes: bool) -> Result<pb::RunHistory> {
+        let run = self.run(run_id).await?;
+        let mut conn = self.reader.acquire().await?;
+        let generations = sqlx::query(
+            "SELECT generation, best_fitness, mean_fitness, worst_fitness FROM generations \
+             WHERE run_id = ? AND completed_unix_ms IS NOT NULL AND best_fitness IS NOT NULL \
+             ORDER BY generation",
+        )
+        .bind(run_id)
+        .fetch_all(&mut *conn)
+        .await?
+        .iter()
+        .map(|row| {
+            Ok(pb::GenerationSummary {
+                generation: row.try_get::<i64, _>("generation")? as u32,
+                best_fitness: row.try_get("best_fitness")?,
+                mean_fitness: row.try_get("mean_fitness")?,
+                worst_fitness: row.try_get("worst_fitness")?,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+        let genomes = if include_genomes {
+            load_genomes(&mut conn, "g.run_id = ?", run_id).await?
+        } else {
+            Vec::new()
+        };
+        Ok(pb::RunHistory {
+            run: Some(run),
+            generations,
+            genomes,
+        })
+    }
+}
+
+async fn best_genome_id(conn: &mut SqliteConnection, run_id: i64) -> Result<Option<i64>> {
+    Ok(sqlx::query_scalar(
+        "SELECT g.genome_id FROM genomes g JOIN runs r ON r.run_id = g.run_id WHERE g.run_id = ? \
+         AND (g.fitness IS NOT NULL OR r.behaviour = 'cylinder-seek') \
+         ORDER BY g.fitness DESC, g.genome_id LIMIT 1",
+    )
+    .bind(run_id)
+    .fetch_optional(&mut *conn)
+    .await?)
+}
+
+async fn load_genomes(
+    conn: &mut SqliteConnection,
+    filter: &str,
+    key: i64,
+) -> Result<Vec<pb::Genome>> {
+    let sql = format!(
+        "SELECT g.genome_id, g.run_id, g.generation, g.idx, g.weights, g.fitness, g.parent_a, \
+         g.parent_b, r.behaviour FROM genomes g JOIN runs r ON r.run_id = g.run_id WHERE {filter} \
+         ORDER BY g.generation, g.idx"
+    );
+    let rows = sqlx::query(sqlx::AssertSqlSafe(sql))
+        .bind(key)
+        .fetch_all(&mut *conn)
+        .await?;
+    rows.iter()
+        .map(|row| {
+            let behaviour: String = row.try_get("behaviour")?;
+            let blob: Vec<u8> = row.try_get("weights")?;
+            let parents = [
+                row.try_get::<Option<i64>, _>("parent_a")?,
+                row.try_get("parent_b")?,
+            ];
+            Ok(pb::Genome {
+                genome_id: row.try_get("genome_id")?,
+                run_id: row.try_get("run_id")?,
+                generation: row.try_get::<i64, _>("generation")? as u32,
+                behaviour: proto_behaviour(super::behaviour_from_text(&behaviour)?) as i32,
+                weights: weights_from_blob(&blob)?,
+                fitness: row.try_get("fitness")?,
+                index: row.try_get::<i64, _>("idx")? as u32,
+                parent_ids: parents.into_iter().flatten().collect(),
+            })
+        })
+        .collect()
+}
+
+async fn insert_run(
+    conn: &mut SqliteConnection,
+    name: &str,
+    params: &RunParams,
+    depends_on: &[i64],
+    state: &str,
+    now: i64,
+) -> Result<i64> {
+    let depends = format!(
+        "[{}]",
+        depends_on
+            .iter()
+            .map(i64::to_string)
+            .collect::<Vec<_>>()
+            .join(",")
+    );
+    let result = sqlx::query(
+        "INSERT INTO runs (name, behaviour, state, population, generations, trials_per_genome, \
+         seed, mutation_probability, per_gene_mutation_rate, crossover_probability, elites, \
+         tournament_size, target_fitness, control_steps, foraging_duration_seconds, initial_range, \
+         depends_on, created_unix_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+    )
+    .bind(name)
+    .bind(params.behaviour.name())
+    .bind(state)
+    .bind(i64::from(params.population))
+    .bind(i64::from(params.generations))
+    .bind(i64::from(params.trials_per_genome))
+    .bind(params.seed as i64)
+    .bind(params.mutation_probability)
+    .bind(params.per_gene_mutation_rate)
+    .bind(params.crossover_probability)
+    .bind(i64::from(params.elites))
+    .bind(i64::from(params.tournament_size))
+    .bind(params.target_fitness)
+    .bind(i64::from(params.control_steps))
+    .bind(params.foraging_duration_seconds)
+    .bind(params.initial_range)
+    .bind(depends)
+    .bind(now)
+    .execute(&mut *conn)
+    .await?;
+    Ok(result.last_insert_rowid())
+}
+
+async fn dependencies_finished(conn: &mut SqliteConnection, depends_on: &[i64]) -> Result<bool> {
+    for &run_id in depends_on {
+        let state: Option<String> = sqlx::query_scalar("SELECT state FROM runs WHERE run_id = ?")
+            .bind(run_id)
+            .fetch_optional(&mut *conn)
+            .await?;
+        if state.as_deref() != Some("finished") {
+            return Ok(false);
+        }
+    }
+    Ok(true)
+}
+
+/// Starts every waiting run whose dependencies have all finished; returns their ids.
+pub(crate) async fn start_waiting_runs(conn: &mut SqliteConnection, now: i64) -> Result<Vec<i64>> {
+    let waiting =
+        sqlx::query("SELECT run_id, depends_on FROM runs WHERE state = 'waiting' ORDER BY run_id")
+            .fetch_all(&mut *conn)
+            .await?;
+    let mut started = Vec::new();
+    for row in waiting {
+        let run_id: i64 = row.try_get("run_id")?;
+        let depends: String = row.try_get("depends_on")?;
+        let depends_on = parse_depends(&depends)?;
+        if dependencies_finished(conn, &depends_on).await? {
+            start_run(conn, run_id, now).await?;
+            started.push(run_id);
+        }
+    }
+    Ok(started)
+}
+
+fn parse_depends(text: &str) -> Result<Vec<i64>> {
+    let inner = text.trim().trim_start_matches('[').trim_end_matches(']');
+    inner
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| {
+            s.parse::<i64>()
+                .map_err(|_| Error::Corrupt(format!("depends_on {text:?}")))
+        })
+        .collect()
+}
+
+/// Moves a run to RUNNING and writes its first generation (a salience run first fixes the
+/// behaviour genomes its jobs carry: the best of its dependencies of each behaviour).
+async fn start_run(conn: &mut SqliteConnection, run_id: i64, now: i64) -> Result<()> {
+    let params = load_params(conn, run_id).await?;
+    if params.behaviour == Behaviour::Salience {
+        let depends: String = sqlx::query_scalar("SELECT depends_on FROM runs WHERE run_id = ?")
+            .bind(run_id)
+            .fetch_one(&mut *conn)
+            .await?;
+        let inputs = salience_inputs(conn, &parse_depends(&depends)?).await?;
+        sqlx::query(
+            "UPDATE runs SET wall_seek_genome_id = ?, corner_seek_genome_id = ?, \
+             cylinder_seek_genome_id = ? WHERE run_id = ?",
+        )
+        .bind(inputs.wall_seek)
+        .bind(inputs.corner_seek)
+        .bind(inputs.cylinder_seek)
+        .bind(run_id)
+        .execute(&mut *conn)
+        .await?;
+    }
+    sqlx::query("UPDATE runs SET state = ? WHERE run_id = ?")
+        .bind(state_text(pb::RunState::Running))
+        .bind(run_id)
+        .execute(&mut *conn)
+        .await?;
+    let seed = initial_population_seed(params.seed);
+    let genomes = if params.behaviour == Behaviour::Salience {
+        salience_initial_population(params.population as usize, params.initial_range, seed)
+    } else {
+        evo::initial_population(&params.ga(), params.behaviour.genome_length(), seed)
+            .map_err(|e| Error::InvalidArgument(e.to_string()))?
+    };
+    let genomes = genomes
+        .into_iter()
+        .map(|genes| (genes, None, None))
+        .collect::<Vec<_>>();
+    insert_generation(conn, run_id, &params, 0, &genomes, now).await
+}
+
+async fn salience_inputs(
+    conn: &mut SqliteConnection,
+    depends_on: &[i64],
+) -> Result<SalienceInputs> {
+    let mut found = [None, None, None];
+    for &dependency in depends_on {
+        let params = load_params(conn, dependency).await?;
+        let slot = match params.behaviour {
+            Behaviour::WallSeek => 0,
+            Behaviour::CornerSeek => 1,
+            Behaviour::CylinderSeek => 2,
+            Behaviour::Salience => continue,
+        };
+        found[slot] = best_genome_id(conn, dependency).await?;
+    }
+    match found {
+        [Some(wall_seek), Some(corner_seek), Some(cylinder_seek)] => Ok(SalienceInputs {
+            wall_seek,
+            corner_seek,
+            cylinder_seek,
+        }),
+        _ => Err(Error::FailedPrecondition(
+            "a salience run needs a finished wall-seek, corner-seek and cylinder-seek run to \
+             depend on"
+                .to_owned(),
+        )),
+    }
+}
+
+/// Writes generation `generation` of a run: its genomes (with parents), one job per trial, and
+/// the run's counters.
+async fn insert_generation(
+    conn: &mut SqliteConnection,
+    run_id: i64,
+    params: &RunParams,
+    generation: u32,
+    genomes: &[(Vec<f64>, Option<i64>, Option<i64>)],
+    now: i64,
+) -> Result<()> {
+    let trials = params.trials_per_genome;
+    let jobs = genomes.len() as i64 * i64::from(trials);
+    sqlx::query(
+        "INSERT INTO generations (run_id, generation, jobs_total, created_unix_ms) VALUES (?, ?, ?, ?)",
+    )
+    .bind(run_id)
+    .bind(i64::from(generation))
+    .bind(jobs)
+    .bind(now)
+    .execute(&mut *conn)
+    .await?;
+    for (index, (genes, parent_a, parent_b)) in genomes.iter().enumerate() {
+        let genome_id = sqlx::query(
+            "INSERT INTO genomes (run_id, generation, idx, weights, parent_a, parent_b) \
+             VALUES (?, ?, ?, ?, ?, ?)",
+        )
+        .bind(run_id)
+        .bind(i64::from(generation))
+        .bind(index as i64)
+        .bind(weights_to_blob(genes))
+        .bind(parent_a)
+        .bind(parent_b)
+        .execute(&mut *conn)
+        .await?
+        .last_insert_rowid();
+        for trial in 0..trials {
+            let seed = job_seed(params.seed, generation, index as u32, trial);
+            sqlx::query(
+                "INSERT INTO jobs (genome_id, run_id, generation, trial, seed, state) \
+                 VALUES (?, ?, ?, ?, ?, 'pending')",
+            )
+            .bind(genome_id)
+            .bind(run_id)
+            .bind(i64::from(generation))
+            .bind(i64::from(trial))
+            .bind(seed as i64)
+            .execute(&mut *conn)
+            .await?;
+        }
+    }
+    sqlx::query("UPDATE runs SET generation = ?, jobs_total = jobs_total + ? WHERE run_id = ?")
+        .bind(i64::from(generation))
+        .bind(jobs)
+        .bind(run_id)
+        .execute(&mut *conn)
+        .await?;
+    Ok(())
+}
+
+/// Completes a generation whose jobs are all done: each genome's fitness (the mean of its trials,
+/// summed in trial order), the generation's statistics, then either the end of the run (budget or
+/// target reached; waiting runs that depended on it start) or the next generation. Returns the
+/// ids of the runs whose state or generation changed.
+pub(crate) async fn complete_generation(
+    conn: &mut SqliteConnection,
+    run_id: i64,
+    generation: u32,
+    now: i64,
+) -> Result<Vec<i64>> {
+    let params = load_params(conn, run_id).await?;
+    let rows = sqlx::query(
+        "SELECT g.genome_id, g.idx, g.weights, j.trial, j.fitness FROM genomes g \
+         JOIN jobs j ON j.genome_id = g.genome_id WHERE g.run_id = ? AND g.generation = ? \
+         ORDER BY g.idx, j.trial",
+    )
+    .bind(run_id)
+    .bind(i64::from(generation))
+    .fetch_all(&mut *conn)
+    .await?;
+    // (genome id, genes, fitness sum, trials) per genome, in index order.
+    let mut genomes: Vec<(i64, Vec<f64>, f64, u32)> = Vec::new();
+    for row in &rows {
+        let genome_id: i64 = row.try_get("genome_id")?;
+        let fitness: Option<f64> = row.try_get("fitness")?;
+        let fitness = fitness.ok_or_else(|| {
+            Error::Corrupt(format!("a done job of genome {genome_id} has no fitness"))
+        })?;
+        match genomes.last_mut() {
+            Some(last) if last.0 == genome_id => {
+                last.2 += fitness;
+                last.3 += 1;
+            }
+            _ => {
+                let blob: Vec<u8> = row.try_get("weights")?;
+                genomes.push((genome_id, weights_from_blob(&blob)?, fitness, 1));
+            }
+        }
+    }
+    let mut scored = Vec::with_capacity(genomes.len());
+    let mut ids = Vec::with_capacity(genomes.len());
+    for (genome_id, genes, sum, trials) in genomes {
+        let fitness = sum / f64::from(trials);
+        sqlx::query("UPDATE genomes SET fitness = ? WHERE genome_id = ?")
+            .bind(fitness)
+            .bind(genome_id)
+            .execute(&mut *conn)
+            .await?;
+        ids.push(genome_id);
+        scored.push((genes, fitness));
+    }
+    let best = scored.iter().map(|s| s.1).fold(f64::NEG_INFINITY, f64::max);
+    let worst = scored.iter().map(|s| s.1).fold(f64::INFINITY, f64::min);
+    let mean = scored.iter().map(|s| s.1).sum::<f64>() / scored.len().max(1) as f64;
+    sqlx::query(
+        "UPDATE generations SET best_fitness = ?, mean_fitness = ?, worst_fitness = ?, \
+         completed_unix_ms = ? WHERE run_id = ? AND generation = ?",
+    )
+    .bind(best)
+    .bind(mean)
+    .bind(worst)
+    .bind(now)
+    .bind(run_id)
+    .bind(i64::from(generation))
+    .execute(&mut *conn)
+    .await?;
+
+    let target_reached = params.target_fitness.is_some_and(|target| best >= target);
+    let mut changed = vec![run_id];
+    if target_reached || generation + 1 >= params.generations {
+        sqlx::query("UPDATE runs SET state = 'finished', finished_unix_ms = ? WHERE run_id = ?")
+            .bind(now)
+            .bind(run_id)
+            .execute(&mut *conn)
+            .await?;
+        changed.extend(start_waiting_runs(conn, now).await?);
+        return Ok(changed);
+    }
+    let offspring = evo::next_generation(
+        &params.ga(),
+        &scored,
+        breeding_seed(params.seed, generation),
+    )
+    .map_err(|e| Error::Corrupt(format!("run {run_id} generation {generation}: {e}")))?;
+    let next: Vec<(Vec<f64>, Option<i64>, Option<i64>)> = offspring
+        .into_iter()
+        .map(|child| match child.parents {
+            Parentage::Elite(i) => (child.genes, Some(ids[i]), None),
+            Parentage::Bred(a, b) => (child.genes, Some(ids[a]), Some(ids[b])),
+        })
+        .collect();
+    insert_generation(conn, run_id, &params, generation + 1, &next, now).await?;
+    Ok(changed)
+}
+
+/// The weights of one genome.
+pub(crate) async fn genome_weights(
+    conn: &mut SqliteConnection,
+    genome_id: i64,
+) -> Result<Vec<f64>> {
+    let blob: Vec<u8> = sqlx::query_scalar("SELECT weights FROM genomes WHERE genome_id = ?")
+        .bind(genome_id)
+        .fetch_optional(&mut *conn)
+        .await?
+        .ok_or_else(|| Error::Corrupt(format!("genome {genome_id} is missing")))?;
+    weights_from_blob(&blob)
+}
+
+/// The behaviour genomes a salience run's jobs carry, once it started.
+pub(crate) async fn salience_inputs_of(
+    conn: &mut SqliteConnection,
+    run_id: i64,
+) -> Result<SalienceInputs> {
+    let row = sqlx::query(
+        "SELECT wall_seek_genome_id, corner_seek_genome_id, cylinder_seek_genome_id FROM runs \
+         WHERE run_id = ?",
+    )
+    .bind(run_id)
+    .fetch_one(&mut *conn)
+    .await?;
+    let get = |column: &str| -> Result<i64> {
+        row.try_get::<Option<i64>, _>(column)?
+            .ok_or_else(|| Error::Corrupt(format!("salience run {run_id} has no {column}")))
+    };
+    Ok(SalienceInputs {
+        wall_seek: get("wall_seek_genome_id")?,
+        corner_seek: get("corner_seek_genome_id")?,
+        cylinder_seek: get("cylinder_seek_genome_id")?,
+    })
+}

@@ -1,0 +1,517 @@
+//! The job queue: workers, leases (a random token and a deadline per leased job), heartbeats,
+//! atomic result batches, hand-backs and the reaper's re-queueing of expired leases.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use evo::Behaviour;
+use proto::v1 as pb;
+use sqlx::Row;
+
+use super::{
+    Changes, Store, load_params,
+    runs::{complete_generation, genome_weights, proto_behaviour, salience_inputs_of},
+    weights_from_blob,
+};
+use crate::error::{Error, Result};
+
+/// Most jobs a single lease call hands out.
+pub const MAX_JOBS_PER_LEASE: u32 = 1000;
+
+/// Most results a single submission may carry.
+pub const MAX_RESULTS_PER_SUBMISSION: usize = 5000;
+
+/// What an accepted batch did.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct SubmitOutcome {
+    pub accepted: u32,
+    pub changes: Changes,
+}
+
+fn random_token() -> String {
+    format!("{:032x}", rand::random::<u128>())
+}
+
+fn check_worker_id(worker_id: &str) -> Result<()> {
+    if worker_id.is_empty() {
+        return Err(Error::InvalidArgument(
+            "worker_id is empty; call Register first".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks the fields of one result on their own (before any lookup).
+fn check_result_fields(result: &pb::JobResult) -> Option<String> {
+    if result.job_id <= 0 {
+        return Some(format!("job {}: job ids are positive", result.job_id));
+    }
+    if !result.fitness.is_finite() {
+        return Some(format!(
+            "job {}: fitness {} is not finite",
+            result.job_id, result.fitness
+        ));
+    }
+    if result.lease_token.is_empty() {
+        return Some(format!("job {}: lease_token is empty", result.job_id));
+    }
+    if result.termination.len() > 200 {
+        return Some(format!(
+            "job {}: termination is longer than 200 bytes",
+            result.job_id
+        ));
+    }
+    if let Some(summary) = &result.foraging {
+        if !(summary.last_deposit_seconds.is_finite() && summary.last_deposit_seconds >= 0.0) {
+            return Some(format!(
+                "job {}: foraging last_deposit_seconds {} is not a finite non-negative number",
+                result.job_id, summary.last_deposit_seconds
+            ));
+        }
+        if !(0.0..=1.0).contains(&summary.none_fraction) {
+            return Some(format!(
+                "job {}: foraging none_fraction {} is not in [0, 1]",
+                result.job_id, summary.none_fraction
+            ));
+        }
+    }
+    None
+}
+
+/// One problem found in a batch, with the status it maps to.
+enum Problem {
+    NotFound(String),
+    Invalid(String),
+    Expired(String),
+    Duplicate(String),
+}
+
+impl Problem {
+    fn rank(&self) -> u8 {
+        match self {
+            Problem::NotFound(_) => 0,
+            Problem::Invalid(_) => 1,
+            Problem::Expired(_) => 2,
+            Problem::Duplicate(_) => 3,
+        }
+    }
+
+    fn text(&self) -> &str {
+        match self {
+            Problem::NotFound(t)
+            | Problem::Invalid(t)
+            | Problem::Expired(t)
+            | Problem::Duplicate(t) => t,
+        }
+    }
+}
+
+/// The error of a rejected batch: the most severe problem's status, every problem in the text.
+fn batch_error(mut problems: Vec<Problem>) -> Error {
+    problems.sort_by_key(Problem::rank);
+    let text = format!(
+        "batch rejected, nothing stored: {}",
+        problems
+            .iter()
+            .map(Problem::text)
+            .collect::<Vec<_>>()
+            .join("; ")
+    );
+    match problems[0] {
+        Problem::NotFound(_) => Error::NotFound(text),
+        Problem::Invalid(_) => Error::InvalidArgument(text),
+        Problem::Expired(_) => Error::FailedPrecondition(text),
+        Problem::Duplicate(_) => Error::AlreadyExists(text),
+    }
+}
+
+impl Store {
+    /// Records a new worker and returns its id.
+    pub async fn register_worker(
+        &self,
+        hostname: &str,
+        threads: u32,
+        version: &str,
+        now: i64,
+    ) -> Result<String> {
+        if hostname.len() > 255 || version.len() > 255 {
+            return Err(Error::InvalidArgument(
+                "hostname and version are limited to 255 bytes".into(),
+            ));
+        }
+        let worker_id = format!("w-{:016x}", rand::random::<u64>());
+        sqlx::query(
+            "INSERT INTO workers (worker_id, hostname, threads, version, registered_unix_ms, \
+             last_seen_unix_ms) VALUES (?, ?, ?, ?, ?, ?)",
+        )
+        .bind(&worker_id)
+        .bind(hostname)
+        .bind(i64::from(threads))
+        .bind(version)
+        .bind(now)
+        .bind(now)
+        .execute(&self.writer)
+        .await?;
+        Ok(worker_id)
+    }
+
+    /// Marks a worker as seen; NOT_FOUND for an unknown one.
+    async fn touch_worker(
+        conn: &mut sqlx::SqliteConnection,
+        worker_id: &str,
+        now: i64,
+    ) -> Result<()> {
+        check_worker_id(worker_id)?;
+        let updated = sqlx::query("UPDATE workers SET last_seen_unix_ms = ? WHERE worker_id = ?")
+            .bind(now)
+            .bind(worker_id)
+            .execute(&mut *conn)
+            .await?
+            .rows_affected();
+        if updated == 0 {
+            return Err(Error::NotFound(format!(
+                "unknown worker {worker_id:?}; register first"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Leases up to `max_jobs` pending jobs, oldest first, to a worker.
+    pub async fn lease_jobs(
+        &self,
+        worker_id: &str,
+        max_jobs: u32,
+        now: i64,
+    ) -> Result<Vec<pb::Job>> {
+        if max_jobs == 0 {
+            return Err(Error::InvalidArgument("max_jobs must be at least 1".into()));
+        }
+        let limit = max_jobs.min(MAX_JOBS_PER_LEASE);
+        let mut tx = self.writer.begin().await?;
+        Self::touch_worker(&mut tx, worker_id, now).await?;
+        let rows = sqlx::query(
+            "SELECT j.job_id, j.seed, j.run_id, g.weights FROM jobs j \
+             JOIN genomes g ON g.genome_id = j.genome_id \
+             WHERE j.state = 'pending' ORDER BY j.job_id LIMIT ?",
+        )
+        .bind(i64::from(limit))
+        .fetch_all(&mut *tx)
+        .await?;
+        if rows.is_empty() {
+            tx.commit().await?;
+            return Ok(Vec::new());
+        }
+        // What each run's jobs carry besides their own genome.
+        let mut tasks: BTreeMap<i64, pb::job::Task> = BTreeMap::new();
+        let deadline = now + self.lease_ms;
+        let mut jobs = Vec::with_capacity(rows.len());
+        for row in rows {
+            let job_id: i64 = row.try_get("job_id")?;
+            let run_id: i64 = row.try_get("run_id")?;
+            let blob: Vec<u8> = row.try_get("weights")?;
+            let weights = weights_from_blob(&blob)?;
+            let mut task = match tasks.get(&run_id) {
+                Some(task) => task.clone(),
+                None => {
+                    let template = task_template(&mut tx, run_id).await?;
+                    tasks.insert(run_id, template.clone());
+                    template
+                }
+            };
+            match &mut task {
+                pb::job::Task::FitnessTrial(trial) => trial.weights = weights,
+                pb::job::Task::ForagingTrial(trial) => trial.salience_weights = weights,
+            }
+            let token = random_token();
+            sqlx::query(
+                "UPDATE jobs SET state = 'leased', lease_token = ?, worker_id = ?, \
+                 deadline_unix_ms = ? WHERE job_id = ?",
+            )
+            .bind(&token)
+            .bind(worker_id)
+            .bind(deadline)
+            .bind(job_id)
+            .execute(&mut *tx)
+            .await?;
+            jobs.push(pb::Job {
+                job_id,
+                lease_token: token,
+                seed: row.try_get::<i64, _>("seed")? as u64,
+                task: Some(task),
+            });
+        }
+        tx.commit().await?;
+        Ok(jobs)
+    }
+
+    /// Extends every valid lease of a worker; returns the ids of the jobs it still holds.
+    pub async fn heartbeat(&self, worker_id: &str, now: i64) -> Result<Vec<i64>> {
+        let mut tx = self.writer.begin().await?;
+        Self::touch_worker(&mut tx, worker_id, now).await?;
+        sqlx::query(
+            "UPDATE jobs SET deadline_unix_ms = ? WHERE worker_id = ? AND state = 'leased' \
+             AND deadline_unix_ms >= ?",
+        )
+        .bind(now + self.lease_ms)
+        .bind(worker_id)
+        .bind(now)
+        .execute(&mut *tx)
+        .await?;
+        let held: Vec<i64> = sqlx::query_scalar(
+            "SELECT job_id FROM jobs WHERE worker_id = ? AND state = 'leased' \
+             AND deadline_unix_ms >= ? ORDER BY job_id",
+        )
+        .bind(worker_id)
+        .bind(now)
+        .fetch_all(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(held)
+    }
+
+    /// Hands jobs back to the queue; returns how many this worker held.
+    pub async fn release_jobs(&self, worker_id: &str, job_ids: &[i64], now: i64) -> Result<u32> {
+        let mut tx = self.writer.begin().await?;
+        Self::touch_worker(&mut tx, worker_id, now).await?;
+        let mut released = 0;
+        for &job_id in job_ids {
+            released += sqlx::query(
+                "UPDATE jobs SET state = 'pending', lease_token = NULL, worker_id = NULL, \
+                 deadline_unix_ms = NULL WHERE job_id = ? AND worker_id = ? AND state = 'leased'",
+            )
+            .bind(job_id)
+            .bind(worker_id)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected() as u32;
+        }
+        tx.commit().await?;
+        Ok(released)
+    }
+
+    /// Re-queues every lease whose deadline has passed; returns how many.
+    pub async fn requeue_expired(&self, now: i64) -> Result<u64> {
+        Ok(sqlx::query(
+            "UPDATE jobs SET state = 'pending', lease_token = NULL, worker_id = NULL, \
+             deadline_unix_ms = NULL WHERE state = 'leased' AND deadline_unix_ms < ?",
+        )
+        .bind(now)
+        .execute(&self.writer)
+        .await?
+        .rows_affected())
+    }
+
+    /// Re-queues every lease (at start: the previous server's leases are void).
+    pub async fn requeue_all_leases(&self) -> Result<u64> {
+        self.requeue_expired(i64::MAX).await
+    }
+
+    /// Stores a batch of results atomically, after validating all of them: nothing is stored
+    /// when any result is at fault. Completes generations whose last job this was, in the same
+    /// transaction.
+    pub async fn submit_results(
+        &self,
+        worker_id: &str,
+        results: &[pb::JobResult],
+        now: i64,
+    ) -> Result<SubmitOutcome> {
+        if results.len() > MAX_RESULTS_PER_SUBMISSION {
+            return Err(Error::InvalidArgument(format!(
+                "a submission carries at most {MAX_RESULTS_PER_SUBMISSION} results, got {}",
+                results.len()
+            )));
+        }
+        let mut problems = Vec::new();
+        let mut seen = BTreeSet::new();
+        for result in results {
+            if let Some(text) = check_result_fields(result) {
+                problems.push(Problem::Invalid(text));
+            }
+            if !seen.insert(result.job_id) {
+                problems.push(Problem::Duplicate(format!(
+                    "job {}: duplicate submission (twice in this batch)",
+                    result.job_id
+                )));
+            }
+        }
+        let mut tx = self.writer.begin().await?;
+        Self::touch_worker(&mut tx, worker_id, now).await?;
+        if !problems.is_empty() {
+            return Err(batch_error(problems));
+        }
+        // (run, generation) → results of the batch in it.
+        let mut touched: BTreeMap<(i64, u32), i64> = BTreeMap::new();
+        for result in results {
+            let row = sqlx::query(
+                "SELECT j.state, j.lease_token, j.worker_id, j.deadline_unix_ms, j.run_id, \
+                 j.generation, r.behaviour FROM jobs j JOIN runs r ON r.run_id = j.run_id \
+                 WHERE j.job_id = ?",
+            )
+            .bind(result.job_id)
+            .fetch_optional(&mut *tx)
+            .await?;
+            let Some(row) = row else {
+                problems.push(Problem::NotFound(format!(
+                    "job {}: no such job",
+                    result.job_id
+                )));
+                continue;
+            };
+            let state: String = row.try_get("state")?;
+            let token: Option<String> = row.try_get("lease_token")?;
+            let holder: Option<String> = row.try_get("worker_id")?;
+            let deadline: Option<i64> = row.try_get("deadline_unix_ms")?;
+            let behaviour: String = row.try_get("behaviour")?;
+            let same_lease = token.as_deref() == Some(result.lease_token.as_str())
+                && holder.as_deref() == Some(worker_id);
+            let id = result.job_id;
+            match state.as_str() {
+                "done" if same_lease => {
+                    problems.push(Problem::Duplicate(format!(
+                        "job {id}: duplicate submission"
+                    )));
+                    continue;
+                }
+                "leased" if same_lease && deadline.is_some_and(|d| d >= now) => {}
+                _ => {
+                    problems.push(Problem::Expired(format!(
+                        "job {id}: lease expired (the job was re-queued or handed to another \
+                         worker)"
+                    )));
+                    continue;
+                }
+            }
+            if behaviour == Behaviour::Salience.name() && result.foraging.is_none() {
+                problems.push(Problem::Invalid(format!(
+                    "job {id}: a foraging trial's result needs a foraging summary"
+                )));
+                continue;
+            }
+            let run_id: i64 = row.try_get("run_id")?;
+            let generation = row.try_get::<i64, _>("generation")? as u32;
+            *touched.entry((run_id, generation)).or_default() += 1;
+        }
+        if !problems.is_empty() {
+            return Err(batch_error(problems));
+        }
+        for result in results {
+            let summary = result.foraging.as_ref();
+            sqlx::query(
+                "UPDATE jobs SET state = 'done', fitness = ?, steps = ?, termination = ?, \
+                 cylinders_deposited = ?, last_deposit_seconds = ?, behaviour_switches = ?, \
+                 none_fraction = ?, done_unix_ms = ?, deadline_unix_ms = NULL WHERE job_id = ?",
+            )
+            .bind(result.fitness)
+            .bind(i64::from(result.steps))
+            .bind(&result.termination)
+            .bind(summary.map(|s| i64::from(s.cylinders_deposited)))
+            .bind(summary.map(|s| s.last_deposit_seconds))
+            .bind(summary.map(|s| i64::from(s.behaviour_switches)))
+            .bind(summary.map(|s| s.none_fraction))
+            .bind(now)
+            .bind(result.job_id)
+            .execute(&mut *tx)
+            .await?;
+        }
+        sqlx::query("UPDATE workers SET jobs_done = jobs_done + ? WHERE worker_id = ?")
+            .bind(results.len() as i64)
+            .bind(worker_id)
+            .execute(&mut *tx)
+            .await?;
+        let mut changes = Changes::default();
+        for (&(run_id, generation), &count) in &touched {
+            sqlx::query("UPDATE runs SET jobs_done = jobs_done + ? WHERE run_id = ?")
+                .bind(count)
+                .bind(run_id)
+                .execute(&mut *tx)
+                .await?;
+            let row = sqlx::query(
+                "UPDATE generations SET jobs_done = jobs_done + ? WHERE run_id = ? AND \
+                 generation = ? RETURNING jobs_done, jobs_total",
+            )
+            .bind(count)
+            .bind(run_id)
+            .bind(i64::from(generation))
+            .fetch_one(&mut *tx)
+            .await?;
+            let (done, total): (i64, i64) = (row.try_get(0)?, row.try_get(1)?);
+            if done == total {
+                changes
+                    .runs
+                    .extend(complete_generation(&mut tx, run_id, generation, now).await?);
+            }
+        }
+        tx.commit().await?;
+        changes.runs.sort_unstable();
+        changes.runs.dedup();
+        Ok(SubmitOutcome {
+            accepted: results.len() as u32,
+            changes,
+        })
+    }
+
+    /// Workers seen since `since` (Unix ms), with the jobs they hold now.
+    pub async fn workers_seen_since(&self, since: i64, now: i64) -> Result<Vec<pb::WorkerInfo>> {
+        let rows = sqlx::query(
+            "SELECT w.worker_id, w.hostname, w.threads, w.last_seen_unix_ms, w.jobs_done, \
+             (SELECT COUNT(*) FROM jobs j WHERE j.worker_id = w.worker_id AND j.state = 'leased' \
+              AND j.deadline_unix_ms >= ?) AS held \
+             FROM workers w WHERE w.last_seen_unix_ms >= ? ORDER BY w.worker_id",
+        )
+        .bind(now)
+        .bind(since)
+        .fetch_all(&self.reader)
+        .await?;
+        rows.iter()
+            .map(|row| {
+                Ok(pb::WorkerInfo {
+                    worker_id: row.try_get("worker_id")?,
+                    hostname: row.try_get("hostname")?,
+                    threads: row.try_get::<i64, _>("threads")? as u32,
+                    last_seen_unix_ms: row.try_get("last_seen_unix_ms")?,
+                    jobs_held: row.try_get::<i64, _>("held")? as u32,
+                    jobs_done: row.try_get::<i64, _>("jobs_done")? as u64,
+                })
+            })
+            .collect()
+    }
+
+    /// Counts of jobs by state: (pending, leased, done).
+    pub async fn job_counts(&self) -> Result<(u64, u64, u64)> {
+        let rows = sqlx::query("SELECT state, COUNT(*) AS n FROM jobs GROUP BY state")
+            .fetch_all(&self.reader)
+            .await?;
+        let mut counts = (0, 0, 0);
+        for row in rows {
+            let state: String = row.try_get("state")?;
+            let n = row.try_get::<i64, _>("n")? as u64;
+            match state.as_str() {
+                "pending" => counts.0 = n,
+                "leased" => counts.1 = n,
+                _ => counts.2 = n,
+            }
+        }
+        Ok(counts)
+    }
+}
+
+/// The task of a run's jobs with everything but the job's own genome filled in.
+async fn task_template(conn: &mut sqlx::SqliteConnection, run_id: i64) -> Result<pb::job::Task> {
+    let params = load_params(conn, run_id).await?;
+    Ok(match params.behaviour {
+        Behaviour::Salience => {
+            let inputs = salience_inputs_of(conn, run_id).await?;
+            pb::job::Task::ForagingTrial(pb::ForagingTrial {
+                wall_seek_weights: genome_weights(conn, inputs.wall_seek).await?,
+                corner_seek_weights: genome_weights(conn, inputs.corner_seek).await?,
+                cylinder_seek_weights: genome_weights(conn, inputs.cylinder_seek).await?,
+                salience_weights: Vec::new(),
+                duration_seconds: params.foraging_duration_seconds,
+            })
+        }
+        behaviour => pb::job::Task::FitnessTrial(pb::FitnessTrial {
+            behaviour: proto_behaviour(behaviour) as i32,
+            weights: Vec::new(),
+            control_steps: params.control_steps,
+        }),
+    })
+}

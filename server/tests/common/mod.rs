@@ -1,0 +1,184 @@
+//! Starts the real coordinator (`evolve_server::run`) on `127.0.0.1:0` with a database in a
+//! temporary folder, and connects real tonic clients to it.
+#![allow(dead_code)]
+
+use std::{net::SocketAddr, path::PathBuf, sync::Arc, time::Duration};
+
+use evolve_server::{ServerConfig, ServerError, clock::ManualClock};
+use proto::v1::{
+    self as pb, user_service_client::UserServiceClient, worker_service_client::WorkerServiceClient,
+};
+use tokio::{sync::oneshot, task::JoinHandle};
+use tonic::transport::Channel;
+
+pub struct TestServer {
+    pub addr: SocketAddr,
+    stop: Option<oneshot::Sender<()>>,
+    handle: Option<JoinHandle<Result<(), ServerError>>>,
+}
+
+/// A configuration for tests: no default experiment, a fast reaper and progress feed.
+pub fn test_config(db: PathBuf) -> ServerConfig {
+    let mut config = ServerConfig::new(db);
+    config.create_default_experiment = false;
+    config.reaper_interval = Duration::from_millis(20);
+    config.progress_interval = Duration::from_millis(50);
+    config
+}
+
+/// A manual clock at a fixed, plausible instant, and the config using it.
+pub fn manual_clock(config: &mut ServerConfig) -> Arc<ManualClock> {
+    let clock = Arc::new(ManualClock::new(1_800_000_000_000));
+    config.clock = clock.clone();
+    clock
+}
+
+impl TestServer {
+    pub async fn start(config: ServerConfig) -> TestServer {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (stop, stopped) = oneshot::channel::<()>();
+        let handle = tokio::spawn(evolve_server::run(config, listener, async move {
+            let _ = stopped.await;
+        }));
+        TestServer {
+            addr,
+            stop: Some(stop),
+            handle: Some(handle),
+        }
+    }
+
+    pub fn url(&self) -> String {
+        format!("http://{}", self.addr)
+    }
+
+    pub async fn channel(&self) -> Channel {
+        for _ in 0..200 {
+            if let Ok(channel) = Channel::from_shared(self.url()).unwrap().connect().await {
+                return channel;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        panic!("the server at {} never answered", self.addr);
+    }
+
+    pub async fn workers(&self) -> WorkerServiceClient<Channel> {
+        WorkerServiceClient::new(self.channel().await)
+    }
+
+    pub async fn users(&self) -> UserServiceClient<Channel> {
+        UserServiceClient::new(self.channel().await)
+    }
+
+    /// Graceful shutdown; returns the server's result.
+    pub async fn stop(mut self) -> Result<(), ServerError> {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        self.handle.take().unwrap().await.unwrap()
+    }
+
+    /// Kills the server task abruptly (as close to `kill -9` as one process allows: no graceful
+    /// shutdown, in-flight work dropped).
+    pub async fn kill(mut self) {
+        let handle = self.handle.take().unwrap();
+        handle.abort();
+        let _ = handle.await;
+    }
+}
+
+impl Drop for TestServer {
+    fn drop(&mut self) {
+        if let Some(handle) = self.handle.take() {
+            handle.abort();
+        }
+    }
+}
+
+/// Run parameters for a tiny fitness run.
+pub fn tiny_run(population: u32, generations: u32, trials: u32, seed: u64) -> pb::CreateRunRequest {
+    pb::CreateRunRequest {
+        name: "tiny".into(),
+        parameters: Some(pb::RunParameters {
+            behaviour: pb::Behaviour::WallSeek as i32,
+            population,
+            generations,
+            trials_per_genome: trials,
+            seed,
+            target_fitness: Some(1e12),
+            ..Default::default()
+        }),
+    }
+}
+
+/// The trivial evaluation of these tests: the sum of the weights, plus a little of the seed so
+/// trials differ.
+pub fn trivial_fitness(job: &pb::Job) -> f64 {
+    let weights = match job.task.as_ref().unwrap() {
+        pb::job::Task::FitnessTrial(trial) => &trial.weights,
+        pb::job::Task::ForagingTrial(trial) => &trial.salience_weights,
+    };
+    weights.iter().sum::<f64>() + (job.seed % 1000) as f64 * 1e-6
+}
+
+pub fn result_for(job: &pb::Job) -> pb::JobResult {
+    let foraging =
+        matches!(job.task, Some(pb::job::Task::ForagingTrial(_))).then_some(pb::ForagingSummary {
+            cylinders_deposited: 1,
+            last_deposit_seconds: 10.0,
+            behaviour_switches: 3,
+            none_fraction: 0.1,
+        });
+    pb::JobResult {
+        job_id: job.job_id,
+        lease_token: job.lease_token.clone(),
+        fitness: trivial_fitness(job),
+        steps: 3000,
+        termination: "completed".into(),
+        foraging,
+    }
+}
+
+pub async fn register(workers: &mut WorkerServiceClient<Channel>) -> String {
+    workers
+        .register(pb::RegisterRequest {
+            hostname: "test".into(),
+            threads: 1,
+            version: "test".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id
+}
+
+/// Leases and submits until no job is left; returns how many were evaluated.
+pub async fn work_until_idle(
+    workers: &mut WorkerServiceClient<Channel>,
+    worker_id: &str,
+    batch: u32,
+) -> usize {
+    let mut evaluated = 0;
+    loop {
+        let jobs = workers
+            .lease_jobs(pb::LeaseJobsRequest {
+                worker_id: worker_id.into(),
+                max_jobs: batch,
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .jobs;
+        if jobs.is_empty() {
+            return evaluated;
+        }
+        evaluated += jobs.len();
+        workers
+            .submit_results(pb::SubmitResultsRequest {
+                worker_id: worker_id.into(),
+                results: jobs.iter().map(result_for).collect(),
+            })
+            .await
+            .unwrap();
+    }
+}
