@@ -41,7 +41,7 @@ pub fn scenario_shapes(scenario: &Scenario) -> ArenaShapes {
                 radius: c.radius,
             })
             .collect(),
-        final_cylinders: Vec::new(),
+        placed_cylinders: Vec::new(),
     }
 }
 

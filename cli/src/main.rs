@@ -5,6 +5,8 @@
 mod arena;
 mod bench;
 mod bg;
+mod compare;
+mod foraging;
 #[allow(dead_code, unused_imports)] // figures also used by the pipeline command
 mod plot;
 mod remote;
@@ -31,6 +33,9 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Run the basal ganglia model alone on fixed saliences (or `bg sweep` for the selection map).
     Bg(bg::BgArgs),
+    /// Run a foraging trial through the basal ganglia loop and write its figures and tables
+    /// (or `forage compare` two salience weight sets on held-out seeds).
+    Forage(foraging::ForageArgs),
     /// Fetch the best genome of a behaviour from the server, as a genome file.
     FetchBest(remote::FetchBestArgs),
     /// Show the server's runs, live workers and evaluation rate.
@@ -50,6 +55,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Replay(args) => replay::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Bg(args) => bg::run(args),
+        Command::Forage(args) => foraging::run(args),
         Command::FetchBest(args) => remote::fetch_best_command(args),
         Command::Status(args) => remote::status_command(args),
         Command::Watch(args) => remote::watch_command(args),

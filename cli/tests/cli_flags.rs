@@ -173,3 +173,97 @@ fn an_unreachable_server_is_named_in_the_message() {
     assert_eq!(output.status.code(), Some(1));
     assert!(stderr(&output).contains(&url), "{}", stderr(&output));
 }
+
+#[test]
+fn forage_writes_every_file() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("run");
+    let output = cli(&[
+        "forage",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--duration",
+        "30",
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    for name in [
+        "ethogram.png",
+        "salience.png",
+        "trajectory.png",
+        "table1.md",
+        "table1.csv",
+        "trace.csv",
+    ] {
+        let size = std::fs::metadata(out.join(name))
+            .map(|m| m.len())
+            .unwrap_or(0);
+        assert!(size > 100, "{name} missing or empty");
+    }
+    let trace = std::fs::read_to_string(out.join("trace.csv")).expect("trace");
+    assert_eq!(
+        trace.lines().count(),
+        1 + 30 * 150,
+        "one header and one line per step"
+    );
+    let text = stdout(&output);
+    assert!(
+        text.contains("Cylinder-seek") && text.contains("Total"),
+        "{text}"
+    );
+}
+
+#[test]
+fn forage_rejects_a_genome_of_the_wrong_behaviour() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let genome = dir.path().join("salience.json");
+    GenomeFile::new(Behaviour::Salience, vec![0.0; 25])
+        .write(&genome)
+        .expect("write");
+    let output = cli(&[
+        "forage",
+        "--wall-seek",
+        genome.to_str().expect("utf-8"),
+        "--out",
+        dir.path().to_str().expect("utf-8"),
+    ]);
+    assert_eq!(output.status.code(), Some(1));
+    assert!(
+        stderr(&output).contains("expected wall-seek"),
+        "{}",
+        stderr(&output)
+    );
+}
+
+#[test]
+fn forage_compare_writes_the_figure_and_the_table() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let tuned = dir.path().join("tuned.json");
+    std::fs::write(&tuned, brain::SalienceWeights::hand_picked().to_json()).expect("write");
+    let out = dir.path().join("compare");
+    let output = cli(&[
+        "forage",
+        "compare",
+        "--tuned",
+        tuned.to_str().expect("utf-8"),
+        "--seeds",
+        "2",
+        "--duration",
+        "10",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(
+        std::fs::metadata(out.join("comparison.png"))
+            .expect("figure")
+            .len()
+            > 1000
+    );
+    let text = stdout(&output);
+    assert!(
+        text.contains("cylinders deposited") && text.contains("fitness"),
+        "{text}"
+    );
+    // The same weights on the same seeds: identical results, so not "better".
+    assert!(text.contains("NOT better"), "{text}");
+}

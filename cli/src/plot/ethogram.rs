@@ -99,6 +99,7 @@ fn ethogram(path: &Path, data: &EthogramData) -> DrawResult {
         .x_desc("time (s)")
         .y_desc("motivation")
         .axis_desc_style((FONT, 16))
+        .light_line_style(WHITE)
         .draw()?;
     let fear = RGBColor(214, 39, 40);
     let hunger = RGBColor(31, 119, 180);
@@ -158,13 +159,13 @@ fn salience_gpi(path: &Path, data: &SalienceGpiData) -> DrawResult {
             let area = &panels[channel * 2 + column];
             let last_row = channel + 1 == channels;
             let mut chart = ChartBuilder::on(area)
-                .caption(format!("{} {what}", channel + 1), (FONT, 16))
+                .caption(format!("{} {name}: {what}", channel + 1), (FONT, 16))
                 .margin(6)
                 .x_label_area_size(if last_row { 35 } else { 20 })
                 .y_label_area_size(55)
                 .build_cartesian_2d(0.0..end, range.0..range.1)?;
             let mut mesh = chart.configure_mesh();
-            mesh.y_labels(5).axis_desc_style((FONT, 14)).y_desc(name);
+            mesh.y_labels(5).light_line_style(WHITE);
             if last_row {
                 mesh.x_desc("time (s)");
             }

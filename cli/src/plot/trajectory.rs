@@ -26,8 +26,9 @@ pub struct ArenaShapes {
     pub walls: Vec<Vec<(f64, f64)>>,
     /// Cylinders at the start.
     pub cylinders: Vec<CircleShape>,
-    /// Cylinders at the end, when they can move (drawn filled; the start ones as outlines).
-    pub final_cylinders: Vec<CircleShape>,
+    /// Where cylinders were put down by the gripper (drawn filled; the start ones then as
+    /// outlines).
+    pub placed_cylinders: Vec<CircleShape>,
 }
 
 /// A trajectory figure's data.
@@ -120,7 +121,7 @@ fn trajectory(path: &Path, data: &TrajectoryData) -> DrawResult {
         ring.push(ring[0]);
         ring
     };
-    if !arena.final_cylinders.is_empty() {
+    if !arena.placed_cylinders.is_empty() {
         chart
             .draw_series(
                 arena
@@ -133,11 +134,11 @@ fn trajectory(path: &Path, data: &TrajectoryData) -> DrawResult {
         chart
             .draw_series(
                 arena
-                    .final_cylinders
+                    .placed_cylinders
                     .iter()
                     .map(|c| Polygon::new(circle_points(c), cylinder.filled())),
             )?
-            .label("cylinders at end")
+            .label("cylinders put down")
             .legend(move |(x, y)| Circle::new((x + 10, y), 5, cylinder.filled()));
     } else if !arena.cylinders.is_empty() {
         chart

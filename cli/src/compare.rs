@@ -1,0 +1,248 @@
+//! `evolve-cli forage compare`: the hand-picked salience weights against tuned ones on held-out
+//! seeds — cylinders deposited, time to the last deposit, behaviour switches, share of time with
+//! no action, fitness — printed as a table and drawn as `comparison.png`.
+//!
+//! [`compare_weights`] does the computation (forage's `summary_over_seeds` for both sets on the
+//! same seeds) and is public for the pipeline; [`Comparison`] renders it.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use brain::SalienceWeights;
+use clap::Args;
+use forage::{ForagingConfig, SeedSummary};
+use serde::Serialize;
+
+use crate::{
+    foraging::{self, ControllerArgs},
+    plot::{self, ComparisonMetric},
+};
+
+/// Default first held-out seed: far from the seeds a tuning run derives (which are hashes of
+/// its run seed), and from the small seeds used by hand.
+pub const DEFAULT_FIRST_SEED: u64 = 10_000;
+
+/// Flags of `forage compare`.
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// The tuned salience weights (a salience genome file or brain's salience weights JSON).
+    #[arg(long, value_name = "FILE")]
+    pub tuned: PathBuf,
+    /// The weights to compare against (default: the hand-picked ones).
+    #[arg(long, value_name = "FILE")]
+    pub baseline: Option<PathBuf>,
+    /// Number of held-out seeds.
+    #[arg(long, default_value_t = 20)]
+    pub seeds: u32,
+    /// The first held-out seed; the seeds are consecutive from it.
+    #[arg(long, default_value_t = DEFAULT_FIRST_SEED)]
+    pub first_seed: u64,
+    /// Threads to run the trials on (default: the number of cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub controllers: ControllerArgs,
+    /// The folder to write comparison.png, comparison.md and comparison.json into.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Both weight sets' results on the same seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct Comparison {
+    pub baseline_name: String,
+    pub tuned_name: String,
+    pub baseline: SeedSummary,
+    pub tuned: SeedSummary,
+}
+
+/// Runs `base` (its salience weights replaced) with `baseline` and with `tuned` on every seed,
+/// on up to `threads` threads. Deterministic: the result does not depend on `threads`.
+pub fn compare_weights(
+    base: &ForagingConfig,
+    baseline: SalienceWeights,
+    tuned: SalienceWeights,
+    seeds: &[u64],
+    threads: usize,
+) -> Comparison {
+    let with = |weights: SalienceWeights| {
+        let mut config = base.clone();
+        config.salience = weights;
+        config.record_trace = false;
+        forage::summary_over_seeds(&config, seeds, threads)
+    };
+    Comparison {
+        baseline_name: "hand-picked".to_owned(),
+        tuned_name: "tuned".to_owned(),
+        baseline: with(baseline),
+        tuned: with(tuned),
+    }
+}
+
+fn mean(values: impl Iterator<Item = f64>) -> f64 {
+    let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+    if n == 0 { 0.0 } else { sum / n as f64 }
+}
+
+impl Comparison {
+    /// The compared metrics, per seed, for the figure and the table.
+    pub fn metrics(&self) -> Vec<ComparisonMetric> {
+        let metric =
+            |name: &str, value: &dyn Fn(&forage::summary::SeedResult) -> f64| ComparisonMetric {
+                name: name.to_owned(),
+                first: self.baseline.per_seed.iter().map(value).collect(),
+                second: self.tuned.per_seed.iter().map(value).collect(),
+            };
+        vec![
+            metric("cylinders deposited (of 4)", &|r| {
+                f64::from(r.cylinders_deposited)
+            }),
+            metric("time of the last deposit (s)", &|r| r.last_deposit_seconds),
+            metric("behaviour switches", &|r| f64::from(r.behaviour_switches)),
+            metric("time with no action (%)", &|r| r.none_fraction * 100.0),
+            metric("clean selection (%)", &|r| {
+                r.clean_selection_fraction * 100.0
+            }),
+            metric("fitness", &|r| r.fitness),
+        ]
+    }
+
+    /// True when the tuned weights have the higher mean fitness and deposit no fewer cylinders
+    /// on average (the issue's acceptance rule).
+    pub fn tuned_is_better(&self) -> bool {
+        self.tuned.mean_fitness > self.baseline.mean_fitness
+            && self.tuned.mean_deposited >= self.baseline.mean_deposited
+    }
+
+    /// The comparison as a Markdown table (means over the seeds) with the verdict.
+    pub fn to_markdown(&self) -> String {
+        let seeds = &self.baseline.seeds;
+        let range = match (seeds.first(), seeds.last()) {
+            (Some(first), Some(last)) => format!("seeds {first}..={last}"),
+            _ => "no seeds".to_owned(),
+        };
+        let mut out = format!(
+            "{} held-out {range}, {:.0} s each; mean over seeds (min–max)\n\n\
+             | measure | {} | {} |\n|---|---:|---:|\n",
+            seeds.len(),
+            self.baseline.duration_seconds,
+            self.baseline_name,
+            self.tuned_name
+        );
+        for metric in self.metrics() {
+            let cell = |values: &[f64]| {
+                let low = values.iter().copied().fold(f64::INFINITY, f64::min);
+                let high = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                if values.is_empty() {
+                    "-".to_owned()
+                } else {
+                    format!(
+                        "{:.2} ({:.2}–{:.2})",
+                        mean(values.iter().copied()),
+                        low,
+                        high
+                    )
+                }
+            };
+            out += &format!(
+                "| {} | {} | {} |\n",
+                metric.name,
+                cell(&metric.first),
+                cell(&metric.second)
+            );
+        }
+        out += &format!(
+            "| runs with ≥ 3 deposited | {} / {} | {} / {} |\n\n",
+            self.baseline.runs_with_three_or_more,
+            seeds.len(),
+            self.tuned.runs_with_three_or_more,
+            seeds.len()
+        );
+        out += &format!(
+            "{} weights: fitness {:.4} vs {:.4}, deposited {:.2} vs {:.2} -> {}\n",
+            self.tuned_name,
+            self.tuned.mean_fitness,
+            self.baseline.mean_fitness,
+            self.tuned.mean_deposited,
+            self.baseline.mean_deposited,
+            if self.tuned_is_better() {
+                "better (higher fitness, no fewer cylinders)"
+            } else {
+                "NOT better (needs a higher fitness and no fewer cylinders)"
+            }
+        );
+        out
+    }
+
+    /// Draws the comparison figure.
+    pub fn draw(&self, path: &Path) -> anyhow::Result<()> {
+        plot::draw_comparison(
+            path,
+            &format!(
+                "{} vs {} salience weights on {} held-out seeds",
+                self.baseline_name,
+                self.tuned_name,
+                self.baseline.seeds.len()
+            ),
+            [&self.baseline_name, &self.tuned_name],
+            &self.metrics(),
+        )
+    }
+
+    /// Writes `comparison.png`, `comparison.md` and `comparison.json` into `dir`.
+    pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        self.draw(&dir.join("comparison.png"))?;
+        let write = |name: &str, text: String| {
+            let path = dir.join(name);
+            std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
+        };
+        write("comparison.md", self.to_markdown())?;
+        write(
+            "comparison.json",
+            serde_json::to_string_pretty(self)? + "\n",
+        )?;
+        Ok(())
+    }
+}
+
+/// Entry point of `forage compare`.
+pub fn run(args: CompareArgs) -> anyhow::Result<()> {
+    if args.seeds == 0 {
+        bail!("--seeds must be at least 1");
+    }
+    foraging::check_duration(args.controllers.duration)?;
+    let tuned = foraging::read_salience_weights(&args.tuned)?;
+    let baseline = match &args.baseline {
+        Some(path) => foraging::read_salience_weights(path)?,
+        None => SalienceWeights::hand_picked(),
+    };
+    let controllers = foraging::load_controllers(&args.controllers)?;
+    let base = foraging::config_for(&controllers, baseline, 0, args.controllers.duration);
+    let seeds: Vec<u64> = (0..u64::from(args.seeds))
+        .map(|k| args.first_seed + k)
+        .collect();
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let mut comparison = compare_weights(&base, baseline, tuned, &seeds, threads);
+    if let Some(path) = &args.baseline {
+        comparison.baseline_name = path.file_stem().map_or_else(
+            || "baseline".to_owned(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+    }
+    comparison.write(&args.out)?;
+    println!("controllers:");
+    for source in &controllers.sources {
+        println!("  {source}");
+    }
+    println!();
+    print!("{}", comparison.to_markdown());
+    println!();
+    println!(
+        "wrote comparison.png, comparison.md and comparison.json into {}",
+        args.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,434 @@
+//! `evolve-cli pipeline`: the whole job with one command. It starts an embedded coordinator
+//! (SQLite in the output folder) and local worker processes, follows every stage with a progress
+//! bar until the coordinator has finished them all (wall-seek, corner-seek, cylinder-seek
+//! training, salience tuning), then runs the final foraging trials with the hand-picked and the
+//! tuned weights and writes every figure and table.
+//!
+//! Resuming is the coordinator's: everything it has done is in `OUT/evolve.db`, so a pipeline
+//! that is interrupted (Ctrl-C, a crash, `kill -9`) and started again on the same folder goes on
+//! where it stopped. The figures and tables are written again from the stored results at the end.
+//! This module does no evaluation of its own until the coordinator has finished.
+
+use std::{
+    fmt::Write as _,
+    io::Read,
+    path::{Path, PathBuf},
+    process::{Child, Command, Stdio},
+    time::{Duration, Instant},
+};
+
+use anyhow::{Context, bail};
+use clap::Args;
+use evo::{Behaviour, GenomeFile};
+use evolve_server::{FileConfig, ServerConfig};
+use evolve_worker::{ClientConfig, WorkerConfig};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use proto::v1 as pb;
+use tokio::net::TcpListener;
+
+use crate::{
+    plot::{self, GenerationPoint},
+    remote,
+};
+
+/// Runs every stage of the experiment on this machine and writes the results.
+#[derive(Debug, Args)]
+pub struct PipelineArgs {
+    /// Local worker processes to start (one trial thread each).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub workers: u32,
+    /// The output folder: the database, genomes, figures and tables go here.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// A server config file (TOML) whose `[experiment]` table overrides the default
+    /// experiment's parameters; read only when the database is new.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Held-out seeds for the comparison of the hand-picked and the tuned salience weights.
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub comparison_seeds: u32,
+    /// The first held-out seed (seeds are consecutive from here; the salience stage's trial
+    /// seeds are derived from its run seed, so they do not coincide).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub first_held_out_seed: u64,
+}
+
+/// A worker process of the pipeline (started by the pipeline itself, not by people).
+#[derive(Debug, Args)]
+pub struct LocalWorkerArgs {
+    #[arg(long)]
+    pub server: String,
+    #[arg(long, env = "EVOLVE_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    #[arg(long, default_value_t = 1)]
+    pub threads: u32,
+}
+
+/// Runs a local worker until its standard input closes (the pipeline stopped or died).
+pub fn run_local_worker(args: LocalWorkerArgs) -> anyhow::Result<()> {
+    let mut client = ClientConfig::new(args.server);
+    if let Some(token) = args.token {
+        client = client.with_token(token);
+    }
+    let mut config = WorkerConfig::new(client);
+    config.threads = args.threads as usize;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?;
+    let stdin_closed = async {
+        // A blocking read of stdin returns when the parent closes the pipe or dies.
+        let _ = tokio::task::spawn_blocking(|| {
+            let mut sink = [0u8; 64];
+            let mut stdin = std::io::stdin();
+            while matches!(stdin.read(&mut sink), Ok(n) if n > 0) {}
+        })
+        .await;
+    };
+    runtime.block_on(evolve_worker::run(config, stdin_closed))?;
+    Ok(())
+}
+
+/// The local worker processes; each stops when its stdin closes, which dropping does.
+struct LocalWorkers {
+    children: Vec<Child>,
+}
+
+impl LocalWorkers {
+    fn start(count: u32, server: &str, token: &str, logs: &Path) -> anyhow::Result<LocalWorkers> {
+        let exe = std::env::current_exe().context("cannot find the evolve-cli executable")?;
+        let mut children = Vec::new();
+        for index in 0..count {
+            let log_path = logs.join(format!("worker-{index}.log"));
+            let log = std::fs::File::create(&log_path)
+                .with_context(|| format!("cannot create {}", log_path.display()))?;
+            let child = Command::new(&exe)
+                .args(["local-worker", "--server", server, "--threads", "1"])
+                .env("EVOLVE_TOKEN", token)
+                .env("RUST_LOG", "info")
+                .stdin(Stdio::piped())
+                .stdout(Stdio::null())
+                .stderr(log)
+                .spawn()
+                .with_context(|| format!("cannot start worker process {index}"))?;
+            children.push(child);
+        }
+        Ok(LocalWorkers { children })
+    }
+
+    /// Closes every worker's stdin and waits (bounded) for it to hand its jobs back and exit.
+    fn stop(&mut self) {
+        for child in &mut self.children {
+            drop(child.stdin.take());
+        }
+        let deadline = Instant::now() + Duration::from_secs(30);
+        for child in &mut self.children {
+            loop {
+                match child.try_wait() {
+                    Ok(Some(_)) | Err(_) => break,
+                    Ok(None) if Instant::now() > deadline => {
+                        let _ = child.kill();
+                        let _ = child.wait();
+                        break;
+                    }
+                    Ok(None) => std::thread::sleep(Duration::from_millis(50)),
+                }
+            }
+        }
+        self.children.clear();
+    }
+}
+
+impl Drop for LocalWorkers {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// A fresh random token for this pipeline's coordinator (the workers get it in their
+/// environment), so that nothing else on the machine can talk to it.
+fn random_token() -> anyhow::Result<String> {
+    let mut bytes = [0u8; 16];
+    std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut bytes))
+        .context("cannot read /dev/urandom for the pipeline's token")?;
+    Ok(bytes.iter().fold(String::new(), |mut text, b| {
+        let _ = write!(text, "{b:02x}");
+        text
+    }))
+}
+
+fn stage_name(run: &pb::Run) -> String {
+    let behaviour = run.parameters.as_ref().map_or(0, |p| p.behaviour);
+    remote::from_proto(behaviour).map_or_else(|| format!("run {}", run.run_id), |b| b.to_string())
+}
+
+fn finished(run: &pb::Run) -> bool {
+    run.state == pb::RunState::Finished as i32
+}
+
+/// One progress bar per run, advanced from the coordinator's state.
+struct StageBars {
+    multi: MultiProgress,
+    bars: Vec<(i64, ProgressBar)>,
+}
+
+impl StageBars {
+    fn new() -> StageBars {
+        StageBars {
+            multi: MultiProgress::new(),
+            bars: Vec::new(),
+        }
+    }
+
+    fn update(&mut self, run: &pb::Run) {
+        let index = match self.bars.iter().position(|(id, _)| *id == run.run_id) {
+            Some(index) => index,
+            None => {
+                let bar = self.multi.add(ProgressBar::new(1));
+                bar.set_style(
+                    ProgressStyle::with_template(
+                        "{prefix:>14} [{bar:30}] {pos:>3}/{len:3} gen  {msg}",
+                    )
+                    .unwrap_or_else(|_| ProgressStyle::default_bar())
+                    .progress_chars("=> "),
+                );
+                bar.set_prefix(stage_name(run));
+                self.bars.push((run.run_id, bar));
+                self.bars.len() - 1
+            }
+        };
+        let bar = &self.bars[index].1;
+        let budget = run.parameters.as_ref().map_or(1, |p| p.generations.max(1));
+        bar.set_length(u64::from(budget));
+        let state = match pb::RunState::try_from(run.state) {
+            Ok(pb::RunState::Waiting) => "waiting for the behaviours".to_owned(),
+            Ok(pb::RunState::Finished) => "finished".to_owned(),
+            _ => format!(
+                "generation {}: {}/{} trials",
+                run.generation, run.generation_jobs_done, run.generation_jobs_total
+            ),
+        };
+        let best = run
+            .best_fitness
+            .map_or_else(String::new, |b| format!("  best {b:.3}"));
+        bar.set_message(format!("{state}{best}"));
+        if finished(run) {
+            bar.set_position(u64::from(budget));
+            bar.finish();
+        } else {
+            bar.set_position(u64::from(run.generation.min(budget)));
+        }
+    }
+}
+
+/// Follows the coordinator until every run has finished.
+async fn follow_until_finished(config: &ClientConfig) -> anyhow::Result<Vec<pb::Run>> {
+    let mut bars = StageBars::new();
+    loop {
+        let runs = remote::list_runs(config).await?;
+        for run in &runs {
+            bars.update(run);
+        }
+        if !runs.is_empty() && runs.iter().all(finished) {
+            return Ok(runs);
+        }
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+}
+
+/// What the coordinator produced, fetched once every stage has finished.
+struct StageResults {
+    runs: Vec<pb::Run>,
+    genomes: Vec<GenomeFile>,
+}
+
+impl StageResults {
+    fn genome(&self, behaviour: Behaviour) -> anyhow::Result<&GenomeFile> {
+        self.genomes
+            .iter()
+            .find(|g| g.behaviour == behaviour)
+            .with_context(|| format!("the coordinator has no {behaviour} genome"))
+    }
+}
+
+/// Runs the coordinator and the workers until every stage is done; writes the genomes and the
+/// fitness curves.
+async fn evolve_everything(args: &PipelineArgs, out: &Path) -> anyhow::Result<StageResults> {
+    let database = out.join("evolve.db");
+    let token = random_token()?;
+    let mut server_config = ServerConfig::new(&database);
+    server_config.token = Some(token.clone());
+    if let Some(path) = &args.config {
+        server_config.experiment = FileConfig::load(path)?.experiment;
+    }
+    let listener = TcpListener::bind("127.0.0.1:0")
+        .await
+        .context("cannot bind the embedded coordinator to 127.0.0.1")?;
+    let address = listener.local_addr()?;
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(evolve_server::run(server_config, listener, async move {
+        let _ = stopped.await;
+    }));
+    let url = format!("http://{address}");
+    let client = ClientConfig::new(url.clone()).with_token(token.clone());
+
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&logs)
+        .with_context(|| format!("cannot create {}", logs.display()))?;
+    let mut workers = LocalWorkers::start(args.workers, &url, &token, &logs)?;
+    eprintln!(
+        "evolve: coordinator on {url} (database {}), {} local workers",
+        database.display(),
+        args.workers
+    );
+
+    let followed = tokio::select! {
+        followed = follow_until_finished(&client) => followed,
+        result = tokio::signal::ctrl_c() => {
+            result.context("cannot listen for Ctrl-C")?;
+            workers.stop();
+            let _ = stop.send(());
+            let _ = server.await;
+            bail!("interrupted; run the same command again to continue where it stopped");
+        }
+    };
+    let runs = match followed {
+        Ok(runs) => runs,
+        Err(error) => {
+            // If the coordinator died, say why rather than what the client saw.
+            if server.is_finished() {
+                if let Ok(Err(server_error)) = server.await {
+                    return Err(anyhow::Error::new(server_error).context("the coordinator stopped"));
+                }
+            }
+            return Err(error);
+        }
+    };
+    workers.stop();
+
+    let genome_dir = out.join("genomes");
+    let figure_dir = out.join("figures");
+    for dir in [&genome_dir, &figure_dir] {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let mut genomes = Vec::new();
+    for run in &runs {
+        let Some(behaviour) = run.parameters.as_ref().and_then(|p| remote::from_proto(p.behaviour))
+        else {
+            continue;
+        };
+        if let Some(genome) = remote::fetch_best(&client, behaviour, Some(run.run_id)).await? {
+            genome.write(&genome_dir.join(format!("{behaviour}.json")))?;
+            genomes.push(genome);
+        }
+        if behaviour != Behaviour::CylinderSeek {
+            let (_, points) = remote::fitness_history(&client, run.run_id).await?;
+            plot::draw_fitness_curve(
+                &figure_dir.join(format!("fitness-{behaviour}.png")),
+                &format!("{behaviour}: best and mean fitness per generation"),
+                &points,
+            )?;
+            write_fitness_table(&out.join(format!("fitness-{behaviour}.csv")), &points)?;
+        }
+    }
+    let _ = stop.send(());
+    server
+        .await
+        .context("the coordinator task failed")?
+        .context("the coordinator stopped with an error")?;
+    Ok(StageResults { runs, genomes })
+}
+
+fn write_fitness_table(path: &Path, points: &[GenerationPoint]) -> anyhow::Result<()> {
+    let mut text = String::from("generation,best,mean\n");
+    for point in points {
+        let _ = writeln!(text, "{},{},{}", point.generation, point.best, point.mean);
+    }
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// `evolve-cli pipeline`.
+pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let out = args.out.clone();
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?;
+    let results = runtime.block_on(evolve_everything(&args, &out))?;
+    drop(runtime);
+    let evolved_after = started.elapsed();
+    eprintln!("evolve: every stage finished after {:.0} s", evolved_after.as_secs_f64());
+
+    let figure_dir = out.join("figures");
+    let training = brain::cylinder_seek::train_default();
+    plot::draw_error_curve(
+        &figure_dir.join("cylinder-seek-training.png"),
+        &format!(
+            "cylinder-seek: total error per iteration ({} iterations)",
+            training.iterations
+        ),
+        &training.errors,
+        Some(brain::cylinder_seek::TARGET_ERROR),
+    )?;
+
+    let wall_seek = results.genome(Behaviour::WallSeek)?;
+    let corner_seek = results.genome(Behaviour::CornerSeek)?;
+    let cylinder_seek = results.genome(Behaviour::CylinderSeek)?;
+    let tuned = results.genome(Behaviour::Salience)?;
+    let final_stage = crate::forage_cmd::final_stage(
+        &crate::forage_cmd::FinalStageInputs {
+            wall_seek,
+            corner_seek,
+            cylinder_seek,
+            tuned_salience: tuned,
+            comparison_seeds: args.comparison_seeds,
+            first_held_out_seed: args.first_held_out_seed,
+        },
+        &out,
+    )?;
+
+    let total = started.elapsed();
+    let summary = summary_markdown(&results, &final_stage, evolved_after, total);
+    std::fs::write(out.join("SUMMARY.md"), &summary)
+        .with_context(|| format!("cannot write {}", out.join("SUMMARY.md").display()))?;
+    println!("{summary}");
+    eprintln!("evolve: done in {:.0} s; results in {}", total.as_secs_f64(), out.display());
+    Ok(())
+}
+
+fn summary_markdown(
+    results: &StageResults,
+    final_stage: &str,
+    evolved_after: Duration,
+    total: Duration,
+) -> String {
+    let mut text = String::from("# evolve pipeline results\n\n## Stages\n\n");
+    text.push_str("| run | stage | generations | best fitness | mean fitness |\n");
+    text.push_str("|---|---|---|---|---|\n");
+    for run in &results.runs {
+        let show = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{v:.3}"));
+        let _ = writeln!(
+            text,
+            "| {} | {} | {} | {} | {} |",
+            run.run_id,
+            stage_name(run),
+            run.generation + 1,
+            show(run.best_fitness),
+            show(run.mean_fitness)
+        );
+    }
+    text.push('\n');
+    text.push_str(final_stage);
+    let _ = writeln!(
+        text,
+        "\nEvolution finished after {:.0} s; the whole pipeline took {:.0} s.",
+        evolved_after.as_secs_f64(),
+        total.as_secs_f64()
+    );
+    text
+}
