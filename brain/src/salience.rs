@@ -37,8 +37,10 @@
 //!   persistence, 3.6 → 1.44) just inside the band where the persistence loop limits itself: a
 //!   slightly saturated winner's y_GPi rises a little, its persistence falls a little, and it
 //!   settles with y_GPi of a few hundredths (tested: below 0.05), still below the selection's 0.1 "off" threshold (tested);
-//! - and a lone bid of about 0.8 raw (0.32 scaled), with no persistence yet, still wins from
-//!   rest through that same loop within half a second (tested), so a fresh behaviour can start.
+//! - and a bid without persistence, such as wall-seek's 0.9 raw (0.36 scaled) at the start of a
+//!   run against cylinder-seek's 0.69, still wins from rest within half a second (tested): the
+//!   persistence loop amplifies the partial disinhibition it causes, so a fresh behaviour can
+//!   start.
 //!
 //! [`SalienceInput::Raw`], [`SalienceInput::Scale`], [`SalienceInput::Clip`] and
 //! [`SalienceInput::Tanh`] are available for experiments.
