@@ -35,7 +35,7 @@ enum Command {
     Bg(bg::BgArgs),
     /// Run a foraging trial through the basal ganglia loop and write its figures and tables
     /// (or `forage compare` two salience weight sets on held-out seeds).
-    Forage(foraging::ForageArgs),
+    Forage(Box<foraging::ForageArgs>),
     /// Fetch the best genome of a behaviour from the server, as a genome file.
     FetchBest(remote::FetchBestArgs),
     /// Show the server's runs, live workers and evaluation rate.
@@ -55,7 +55,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Replay(args) => replay::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Bg(args) => bg::run(args),
-        Command::Forage(args) => foraging::run(args),
+        Command::Forage(args) => foraging::run(*args),
         Command::FetchBest(args) => remote::fetch_best_command(args),
         Command::Status(args) => remote::status_command(args),
         Command::Watch(args) => remote::watch_command(args),
