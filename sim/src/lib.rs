@@ -1,5 +1,6 @@
 //! The simulated Khepera robot in a rapier2d arena: robot, sensors, arenas and fitness trials.
 //! Pure, synchronous and seeded: no I/O, no clock.
+#![warn(missing_docs)]
 //!
 //! # Map
 //! - [`robot`]: the body, wheels, IR sensor layout and response curve, gripper rates, [`Pose`] and

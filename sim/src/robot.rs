@@ -111,12 +111,16 @@ pub fn body_velocity(motors: MotorCommand) -> (f64, f64) {
 /// Where the robot is: metres and radians (heading counter-clockwise from +x).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
+    /// Metres.
     pub x: f64,
+    /// Metres.
     pub y: f64,
+    /// Radians, counter-clockwise from +x.
     pub heading: f64,
 }
 
 impl Pose {
+    /// A pose from its parts.
     pub fn new(x: f64, y: f64, heading: f64) -> Pose {
         Pose { x, y, heading }
     }

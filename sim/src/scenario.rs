@@ -36,9 +36,14 @@ pub const START_ATTEMPTS: usize = 10_000;
 #[derive(Debug, Error, PartialEq)]
 pub enum ScenarioError {
     #[error("invalid scenario: {0}")]
+    /// The scenario makes no sense (the message says which part).
     Invalid(String),
     #[error("no free start pose found in {attempts} draws")]
-    NoFreeStartPose { attempts: usize },
+    /// Every start pose drawn overlapped a wall or a cylinder.
+    NoFreeStartPose {
+        /// How many poses were drawn.
+        attempts: usize,
+    },
 }
 
 /// A static wall: a rectangle with its centre, half extents and rotation.
@@ -96,8 +101,11 @@ impl Wall {
 /// A cylinder standing on the floor (a dynamic body the robot can push and pick up).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Cylinder {
+    /// Centre, metres.
     pub x: f64,
+    /// Centre, metres.
     pub y: f64,
+    /// Metres.
     pub radius: f64,
 }
 
@@ -107,11 +115,17 @@ pub struct Cylinder {
 pub enum StartRegion {
     /// Uniform over a rectangle and a heading interval `[heading_min, heading_max)`.
     Rect {
+        /// Metres.
         x_min: f64,
+        /// Metres.
         x_max: f64,
+        /// Metres.
         y_min: f64,
+        /// Metres.
         y_max: f64,
+        /// Radians.
         heading_min: f64,
+        /// Radians (exclusive).
         heading_max: f64,
     },
     /// One of these poses, chosen uniformly.
@@ -121,13 +135,17 @@ pub enum StartRegion {
 /// An arena: size, walls, cylinders and the start-pose distribution.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Scenario {
+    /// A short name for reports and plots.
     pub name: String,
     /// Inner width (x), metres.
     pub width: f64,
     /// Inner height (y), metres.
     pub height: f64,
+    /// Static walls, outer ones included.
     pub walls: Vec<Wall>,
+    /// Dynamic cylinders, in index order (the index names a cylinder in events).
     pub cylinders: Vec<Cylinder>,
+    /// Where the robot starts.
     pub start: StartRegion,
 }
 

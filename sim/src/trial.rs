@@ -39,7 +39,9 @@ pub const MAX_CONTROL_STEPS: u32 = 5_400_000;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TrialBehaviour {
+    /// Paper eq. 1, in the wall-seek arena.
     WallSeek,
+    /// Paper eq. 2, in the corner-seek arena.
     CornerSeek,
 }
 
@@ -79,7 +81,10 @@ pub enum Termination {
     /// Every control step ran.
     Completed,
     /// The physics diverged during this control step (0-based); the trial stopped there.
-    Diverged { step: u32 },
+    Diverged {
+        /// The control step, 0-based.
+        step: u32,
+    },
 }
 
 /// One control step of a trace: what the controller saw and did at `time`.
@@ -87,8 +92,11 @@ pub enum Termination {
 pub struct TraceStep {
     /// Simulated time at the start of the step, seconds.
     pub time: f64,
+    /// The robot's pose at the start of the step.
     pub pose: Pose,
+    /// The readings the controller saw.
     pub ir: IrReadings,
+    /// The command it gave.
     pub motors: MotorCommand,
     /// The robot touched a wall or cylinder at the start of the step.
     pub in_collision: bool,
@@ -97,6 +105,7 @@ pub struct TraceStep {
 /// The outcome of a trial.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrialReport {
+    /// The behaviour whose fitness this is.
     pub behaviour: TrialBehaviour,
     /// f1 (wall-seek) or f2 = f1 · tgh² (corner-seek).
     pub fitness: f64,
@@ -106,13 +115,17 @@ pub struct TrialReport {
     pub collisions: u32,
     /// Steps spent touching a wall or cylinder.
     pub collision_steps: u32,
+    /// Why the trial stopped.
     pub termination: Termination,
     /// tgh: the fraction of steps spent close to a wall (computed for both behaviours).
     pub wall_time_fraction: f64,
     /// f1 (computed for both behaviours).
     pub wall_seek_fitness: f64,
+    /// The robot's pose before the first step.
     pub start_pose: Pose,
+    /// The robot's pose after the last step.
     pub final_pose: Pose,
+    /// Every step, when `record_trace` was set.
     pub trace: Option<Vec<TraceStep>>,
 }
 
@@ -120,8 +133,10 @@ pub struct TrialReport {
 #[derive(Debug, Error, PartialEq)]
 pub enum TrialError {
     #[error(transparent)]
+    /// The scenario is invalid or has no free start pose.
     Scenario(#[from] ScenarioError),
     #[error("a trial runs at most {MAX_CONTROL_STEPS} control steps, {0} were asked for")]
+    /// More than [`MAX_CONTROL_STEPS`] control steps were asked for.
     TooManySteps(u32),
 }
 

@@ -35,6 +35,7 @@ use rapier2d::prelude::{
     Aabb, Collider, ColliderBuilder, ColliderHandle, IntegrationParameters, PhysicsWorld,
     QueryFilter, Ray, RigidBodyBuilder, RigidBodyHandle, Vector,
 };
+use serde::{Deserialize, Serialize};
 
 use crate::robot::{
     FINGER_GRIP_THRESHOLD, GRIPPER_REACH, GRIPPER_TOLERANCE, GripperState, IR_RANGE, Pose,
@@ -60,7 +61,7 @@ const RAY_COUNT: usize = IR_SENSOR_COUNT * RAYS_PER_SENSOR;
 const MAX_NEARBY: usize = 8;
 
 /// What happened during one control step.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StepEvents {
     /// The index of the cylinder the gripper took hold of.
     pub picked_up: Option<usize>,
@@ -71,11 +72,13 @@ pub struct StepEvents {
 }
 
 /// A cylinder's current state.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CylinderState {
     /// Centre, metres (the gripper point while held).
     pub position: [f64; 2],
+    /// Metres.
     pub radius: f64,
+    /// True while the gripper holds it.
     pub held: bool,
 }
 
