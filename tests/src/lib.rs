@@ -123,7 +123,8 @@ fn log_file(path: &Path) -> Result<(File, File)> {
 pub struct ServerOptions {
     /// Seconds a lease lasts without a heartbeat.
     pub lease_seconds: u32,
-    /// Start with an empty database (no default experiment).
+    /// Start with an empty database (no default experiment): writes a config file with
+    /// `[experiment] skip = true` and passes it with `--config`.
     pub empty: bool,
     /// More flags for `evolve-server start`.
     pub extra_args: Vec<String>,
@@ -176,13 +177,21 @@ impl ServerProcess {
             self.options.lease_seconds.to_string(),
         ];
         if self.options.empty {
-            args.push("--empty".to_owned());
+            args.push("--config".to_owned());
+            args.push(self.config_path().display().to_string());
         }
         args.extend(self.options.extra_args.iter().cloned());
         args
     }
 
+    fn config_path(&self) -> PathBuf {
+        self.db_path.with_file_name("server.toml")
+    }
+
     async fn spawn(&mut self) -> Result<()> {
+        if self.options.empty {
+            std::fs::write(self.config_path(), "[experiment]\nskip = true\n")?;
+        }
         let (out, err) = log_file(&self.log_path)?;
         let child = Command::new(binary("evolve-server"))
             .args(self.args())
@@ -368,6 +377,28 @@ impl Drop for WorkerProcess {
         }
         kill_and_reap(&mut self.child);
     }
+}
+
+/// Runs `evolve-cli` with `args` (plus `--server` and `--token` of `server` when given) and
+/// returns its output, killing it after 60 s.
+pub async fn cli(server: Option<&ServerProcess>, args: &[&str]) -> Result<std::process::Output> {
+    let mut command = tokio::process::Command::new(binary("evolve-cli"));
+    command
+        .args(args)
+        .env_remove("EVOLVE_SERVER")
+        .env_remove("EVOLVE_TOKEN")
+        .kill_on_drop(true);
+    if let Some(server) = server {
+        command
+            .arg("--server")
+            .arg(server.url())
+            .arg("--token")
+            .arg(TEST_TOKEN);
+    }
+    let output = tokio::time::timeout(Duration::from_secs(60), command.output())
+        .await
+        .context("evolve-cli did not finish within 60 s")??;
+    Ok(output)
 }
 
 /// Small but real run parameters: `population` genomes, `generations` generations, one

@@ -1,0 +1,236 @@
+//! End to end with the real binaries: a small wall-seek evolution on two worker processes; the
+//! best genome (from the server and from `evolve-cli fetch-best`) replays locally to its stored
+//! fitness bit for bit; a worker killed with SIGKILL mid-generation and a server killed and
+//! restarted do not stop the run, and no job is counted twice.
+
+use std::time::Duration;
+
+use brain::mlp::Mlp;
+use evolve_tests::{
+    ServerOptions, ServerProcess, Store, WorkerProcess, check_jobs_and_fitness, cli, create_run,
+    run_status, small_run, wait_finished, wait_jobs_done,
+};
+use proto::v1::{Behaviour, Genome, GetBestGenomeRequest, RunParameters};
+use sim::{TrialBehaviour, TrialOptions};
+
+/// The fitness a genome gets when replayed locally: the mean of its trials, each seeded with
+/// `derive_seed(run_seed, [generation, index, trial])`, summed in trial order.
+fn replayed_fitness(genome: &Genome, parameters: &RunParameters) -> f64 {
+    let controller = Mlp::from_weights(&genome.weights).expect("40 weights");
+    let options = TrialOptions {
+        control_steps: parameters.control_steps,
+        ..TrialOptions::default()
+    };
+    let mut sum = 0.0;
+    for trial in 0..parameters.trials_per_genome {
+        let seed = evo::derive_seed(
+            parameters.seed,
+            &[
+                u64::from(genome.generation),
+                u64::from(genome.index),
+                u64::from(trial),
+            ],
+        );
+        let report = sim::run_trial(TrialBehaviour::WallSeek, &controller, seed, &options)
+            .expect("trial runs");
+        sum += report.fitness;
+    }
+    sum / f64::from(parameters.trials_per_genome)
+}
+
+async fn check_store(server: &ServerProcess, run_id: i64, trials: i64, expected_jobs: usize) {
+    let store = Store::open(&server.db_path).await.expect("open store");
+    let jobs = store.jobs(run_id).await.expect("jobs");
+    let genomes = store.genomes(run_id).await.expect("genomes");
+    let count = check_jobs_and_fitness(&jobs, &genomes, trials).expect("bookkeeping");
+    assert_eq!(count, expected_jobs);
+    assert_eq!(
+        store.integrity_check().await.expect("integrity check"),
+        "ok"
+    );
+    store.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_workers_evolve_wall_seek_and_the_best_genome_replays_bit_for_bit() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let server = ServerProcess::start(dir.path(), ServerOptions::default())
+        .await
+        .expect("server");
+    let mut client = server.user_client().await.expect("client");
+    let parameters = small_run(Behaviour::WallSeek, 12, 3, 2, 400, 2024);
+    let run = create_run(&mut client, "wall-seek e2e", parameters)
+        .await
+        .expect("run created");
+    let mut workers: Vec<WorkerProcess> = (0..2)
+        .map(|i| {
+            WorkerProcess::start(&server, 1, dir.path().join(format!("worker{i}.log")))
+                .expect("worker")
+        })
+        .collect();
+    let finished = wait_finished(&server.client_config(), run.run_id, Duration::from_secs(90))
+        .await
+        .unwrap_or_else(|e| panic!("{e}\nserver log:\n{}", server.log()));
+    assert_eq!(finished.jobs_done, 12 * 3 * 2);
+    let parameters = finished.parameters.expect("parameters");
+
+    let best = client
+        .get_best_genome(GetBestGenomeRequest {
+            behaviour: Behaviour::WallSeek as i32,
+            run_id: run.run_id,
+        })
+        .await
+        .expect("best genome")
+        .into_inner();
+    let stored = best.fitness.expect("the best genome has a fitness");
+    let replayed = replayed_fitness(&best, &parameters);
+    assert_eq!(
+        replayed.to_bits(),
+        stored.to_bits(),
+        "replayed {replayed}, stored {stored}"
+    );
+
+    // The same genome through the command line's genome file.
+    let out = dir.path().join("best.json");
+    let run_flag = run.run_id.to_string();
+    let output = cli(
+        Some(&server),
+        &[
+            "fetch-best",
+            "--behaviour",
+            "wall-seek",
+            "--run",
+            &run_flag,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    )
+    .await
+    .expect("evolve-cli runs");
+    assert!(
+        output.status.success(),
+        "fetch-best failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let file = evo::GenomeFile::read(&out).expect("a genome file");
+    let file_bits: Vec<u64> = file.weights.iter().map(|w| w.to_bits()).collect();
+    let best_bits: Vec<u64> = best.weights.iter().map(|w| w.to_bits()).collect();
+    assert_eq!(
+        file_bits, best_bits,
+        "the genome file holds the exact weights"
+    );
+    let from_file = Genome {
+        weights: file.weights.clone(),
+        ..best.clone()
+    };
+    assert_eq!(
+        replayed_fitness(&from_file, &parameters).to_bits(),
+        stored.to_bits()
+    );
+
+    check_store(&server, run.run_id, 2, 12 * 3 * 2).await;
+    for worker in &mut workers {
+        let status = worker
+            .terminate(Duration::from_secs(20))
+            .await
+            .expect("worker exits");
+        assert!(
+            status.success(),
+            "worker exit {status}; log:\n{}",
+            worker.log()
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_worker_killed_mid_generation_does_not_stop_the_run_nor_count_a_job_twice() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let options = ServerOptions {
+        lease_seconds: 2,
+        ..ServerOptions::default()
+    };
+    let server = ServerProcess::start(dir.path(), options)
+        .await
+        .expect("server");
+    let mut client = server.user_client().await.expect("client");
+    let parameters = small_run(Behaviour::WallSeek, 20, 3, 1, 1500, 7);
+    let run = create_run(&mut client, "kill a worker", parameters)
+        .await
+        .expect("run created");
+    let mut victim =
+        WorkerProcess::start(&server, 1, dir.path().join("victim.log")).expect("worker");
+    let mut survivor =
+        WorkerProcess::start(&server, 1, dir.path().join("survivor.log")).expect("worker");
+    let config = server.client_config();
+    wait_jobs_done(&config, run.run_id, 6, Duration::from_secs(60))
+        .await
+        .expect("progress");
+    let before = run_status(&config, run.run_id).await.expect("status");
+    assert_eq!(before.generation, 0, "killed in the first generation");
+    victim.kill9();
+    let finished = wait_finished(&config, run.run_id, Duration::from_secs(90))
+        .await
+        .unwrap_or_else(|e| panic!("{e}\nserver log:\n{}", server.log()));
+    assert_eq!(finished.jobs_done, 20 * 3);
+    check_store(&server, run.run_id, 1, 20 * 3).await;
+    let status = survivor
+        .terminate(Duration::from_secs(20))
+        .await
+        .expect("worker exits");
+    assert!(status.success());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_server_killed_and_restarted_resumes_the_run() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let options = ServerOptions {
+        lease_seconds: 2,
+        ..ServerOptions::default()
+    };
+    let mut server = ServerProcess::start(dir.path(), options)
+        .await
+        .expect("server");
+    let mut client = server.user_client().await.expect("client");
+    let parameters = small_run(Behaviour::WallSeek, 16, 4, 1, 1500, 99);
+    let run = create_run(&mut client, "kill the server", parameters)
+        .await
+        .expect("run created");
+    drop(client);
+    let mut workers: Vec<WorkerProcess> = (0..2)
+        .map(|i| {
+            WorkerProcess::start(&server, 1, dir.path().join(format!("worker{i}.log")))
+                .expect("worker")
+        })
+        .collect();
+    let config = server.client_config();
+    // Kill it in the middle of the second generation.
+    wait_jobs_done(&config, run.run_id, 16 + 5, Duration::from_secs(60))
+        .await
+        .expect("progress");
+    server.kill9();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    for worker in &mut workers {
+        assert!(
+            !worker.has_exited(),
+            "workers wait for the server; log:\n{}",
+            worker.log()
+        );
+    }
+    server.restart().await.expect("server restarts");
+    let finished = wait_finished(&config, run.run_id, Duration::from_secs(90))
+        .await
+        .unwrap_or_else(|e| panic!("{e}\nserver log:\n{}", server.log()));
+    assert_eq!(finished.jobs_done, 16 * 4);
+    check_store(&server, run.run_id, 1, 16 * 4).await;
+    for worker in &mut workers {
+        let status = worker
+            .terminate(Duration::from_secs(20))
+            .await
+            .expect("worker exits");
+        assert!(
+            status.success(),
+            "worker exit {status}; log:\n{}",
+            worker.log()
+        );
+    }
+}
