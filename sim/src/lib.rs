@@ -1,6 +1,5 @@
 //! The simulated Khepera robot in a rapier2d arena: robot, sensors, arenas and fitness trials.
 //! Pure, synchronous and seeded: no I/O, no clock.
-#![warn(missing_docs)]
 //!
 //! # Map
 //! - [`robot`]: the body, wheels, IR sensor layout and response curve, gripper rates, [`Pose`] and
@@ -25,6 +24,8 @@
 //! rapier2d is built with `enhanced-determinism`; every random draw (start pose, sensor noise)
 //! comes from one `ChaCha8Rng` seeded with the trial's seed; nothing iterates a hash map. The same
 //! genome, seed and build therefore give a bit-identical fitness; `tests/determinism.rs` pins it.
+
+#![warn(missing_docs)]
 
 pub mod bench;
 pub mod robot;
