@@ -1,1 +1,165 @@
+//! Store-level tests with explicit times: leases, the reaper, duplicates, atomic batches.
 
+use evo::Behaviour;
+use proto::v1 as pb;
+
+use super::Store;
+use crate::{error::Error, params::RunParams};
+
+const T0: i64 = 1_800_000_000_000;
+
+async fn store_with_run(
+    population: u32,
+    generations: u32,
+    lease_seconds: u32,
+) -> (tempfile::TempDir, Store, i64) {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&dir.path().join("s.db"), lease_seconds)
+        .await
+        .unwrap();
+    let params = RunParams {
+        population,
+        generations,
+        trials_per_genome: 1,
+        target_fitness: None,
+        ..RunParams::defaults(Behaviour::CornerSeek)
+    };
+    let (run_id, _) = store.create_run("t", &params, &[], T0).await.unwrap();
+    (dir, store, run_id)
+}
+
+fn result(job: &pb::Job, fitness: f64) -> pb::JobResult {
+    pb::JobResult {
+        job_id: job.job_id,
+        lease_token: job.lease_token.clone(),
+        fitness,
+        steps: 1,
+        termination: "completed".into(),
+        foraging: None,
+    }
+}
+
+#[tokio::test]
+async fn the_reaper_requeues_only_expired_leases() {
+    let (_dir, store, _) = store_with_run(4, 2, 10).await;
+    let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
+    let first = store.lease_jobs(&worker, 2, T0).await.unwrap();
+    let second = store.lease_jobs(&worker, 2, T0 + 5_000).await.unwrap();
+    assert_eq!((first.len(), second.len()), (2, 2));
+    // At T0 + 10 s the first lease is at its deadline, not past it.
+    assert_eq!(store.requeue_expired(T0 + 10_000).await.unwrap(), 0);
+    assert_eq!(store.requeue_expired(T0 + 10_001).await.unwrap(), 2);
+    assert_eq!(store.job_counts().await.unwrap(), (2, 2, 0));
+    // The re-queued jobs are leased again, with new tokens; the old tokens are refused.
+    let again = store.lease_jobs(&worker, 10, T0 + 10_001).await.unwrap();
+    assert_eq!(
+        again.iter().map(|j| j.job_id).collect::<Vec<_>>(),
+        first.iter().map(|j| j.job_id).collect::<Vec<_>>()
+    );
+    assert_ne!(again[0].lease_token, first[0].lease_token);
+    let late = store
+        .submit_results(&worker, &[result(&first[0], 1.0)], T0 + 10_002)
+        .await;
+    assert!(
+        matches!(late, Err(Error::FailedPrecondition(ref m)) if m.contains("lease expired")),
+        "{late:?}"
+    );
+    assert_eq!(store.job_counts().await.unwrap(), (0, 4, 0));
+}
+
+#[tokio::test]
+async fn heartbeats_extend_leases_and_an_expired_lease_is_refused_before_the_reaper_runs() {
+    let (_dir, store, _) = store_with_run(4, 2, 10).await;
+    let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
+    let jobs = store.lease_jobs(&worker, 4, T0).await.unwrap();
+    let held = store.heartbeat(&worker, T0 + 9_000).await.unwrap();
+    assert_eq!(held.len(), 4);
+    // The deadline moved to T0 + 19 s.
+    assert_eq!(store.requeue_expired(T0 + 15_000).await.unwrap(), 0);
+    store
+        .submit_results(&worker, &[result(&jobs[0], 1.0)], T0 + 18_000)
+        .await
+        .unwrap();
+    // Past the deadline, with no reaper pass yet: refused all the same, and nothing stored.
+    let late = store
+        .submit_results(&worker, &[result(&jobs[1], 1.0)], T0 + 19_001)
+        .await;
+    assert!(
+        matches!(late, Err(Error::FailedPrecondition(_))),
+        "{late:?}"
+    );
+    assert!(
+        store
+            .heartbeat(&worker, T0 + 19_001)
+            .await
+            .unwrap()
+            .is_empty()
+    );
+    assert_eq!(store.job_counts().await.unwrap(), (0, 3, 1));
+}
+
+#[tokio::test]
+async fn a_batch_with_one_bad_result_stores_nothing() {
+    let (_dir, store, run_id) = store_with_run(4, 2, 10).await;
+    let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
+    let jobs = store.lease_jobs(&worker, 4, T0).await.unwrap();
+    let mut batch: Vec<pb::JobResult> = jobs.iter().map(|j| result(j, 2.0)).collect();
+    batch[3].fitness = f64::NAN;
+    let error = store.submit_results(&worker, &batch, T0).await.unwrap_err();
+    assert!(
+        matches!(error, Error::InvalidArgument(ref m) if m.contains(&format!("job {}", jobs[3].job_id))),
+        "{error}"
+    );
+    assert_eq!(store.job_counts().await.unwrap(), (0, 4, 0));
+    assert_eq!(store.run(run_id).await.unwrap().jobs_done, 0);
+    batch[3].fitness = 1.0;
+    let outcome = store.submit_results(&worker, &batch, T0).await.unwrap();
+    assert_eq!(outcome.accepted, 4);
+    // The generation completed: generation 1 exists and is pending.
+    assert_eq!(outcome.changes.runs, vec![run_id]);
+    let run = store.run(run_id).await.unwrap();
+    assert_eq!((run.generation, run.jobs_done, run.jobs_total), (1, 4, 8));
+    let again = store
+        .submit_results(&worker, &batch[..1], T0)
+        .await
+        .unwrap_err();
+    assert!(
+        matches!(again, Error::AlreadyExists(ref m) if m.contains("duplicate submission")),
+        "{again}"
+    );
+    assert_eq!(store.run(run_id).await.unwrap().jobs_done, 4);
+}
+
+#[tokio::test]
+async fn leases_never_hand_a_job_out_twice() {
+    let (_dir, store, _) = store_with_run(10, 1, 10).await;
+    let a = store.register_worker("a", 1, "v", T0).await.unwrap();
+    let b = store.register_worker("b", 1, "v", T0).await.unwrap();
+    let (x, y) = tokio::join!(store.lease_jobs(&a, 7, T0), store.lease_jobs(&b, 7, T0));
+    let (x, y) = (x.unwrap(), y.unwrap());
+    assert_eq!(x.len() + y.len(), 10);
+    let mut ids: Vec<i64> = x.iter().chain(&y).map(|j| j.job_id).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    assert_eq!(ids.len(), 10);
+    // b cannot submit a's job even with a's token.
+    let stolen = store.submit_results(&b, &[result(&x[0], 1.0)], T0).await;
+    assert!(matches!(stolen, Err(Error::FailedPrecondition(_))));
+    assert_eq!(
+        store
+            .release_jobs(&a, &[x[0].job_id, y[0].job_id], T0)
+            .await
+            .unwrap(),
+        1
+    );
+    assert_eq!(store.job_counts().await.unwrap().0, 1);
+}
+
+#[tokio::test]
+async fn every_lease_of_a_previous_process_is_requeued_at_start() {
+    let (_dir, store, _) = store_with_run(4, 1, 3600).await;
+    let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
+    store.lease_jobs(&worker, 3, T0).await.unwrap();
+    assert_eq!(store.requeue_all_leases().await.unwrap(), 3);
+    assert_eq!(store.job_counts().await.unwrap(), (4, 0, 0));
+}

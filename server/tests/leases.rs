@@ -1,0 +1,230 @@
+//! Leases against the real server: the reaper re-queues what a stalled worker held, a late or
+//! repeated result never counts twice, and a run with several workers completes exactly.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use proto::v1::{self as pb, worker_service_client::WorkerServiceClient};
+use tonic::{Code, transport::Channel};
+
+async fn lease(
+    workers: &mut WorkerServiceClient<Channel>,
+    worker: &str,
+    max_jobs: u32,
+) -> Vec<pb::Job> {
+    workers
+        .lease_jobs(pb::LeaseJobsRequest {
+            worker_id: worker.into(),
+            max_jobs,
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .jobs
+}
+
+#[tokio::test]
+async fn a_stalled_workers_jobs_are_reaped_and_its_late_results_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = test_config(dir.path().join("evolve.db"));
+    config.lease_seconds = 10;
+    let clock = manual_clock(&mut config);
+    let server = TestServer::start(config).await;
+    let mut users = server.users().await;
+    let mut workers = server.workers().await;
+    let run = users
+        .create_run(tiny_run(4, 2, 1, 3))
+        .await
+        .unwrap()
+        .into_inner();
+
+    let stalled = register(&mut workers).await;
+    let healthy = register(&mut workers).await;
+    let held = lease(&mut workers, &stalled, 10).await;
+    assert_eq!(held.len(), 4);
+    assert!(lease(&mut workers, &healthy, 10).await.is_empty());
+
+    // The stalled worker stops heartbeating; the healthy one keeps going.
+    clock.advance_ms(10_001);
+    let mut reaped = Vec::new();
+    for _ in 0..500 {
+        reaped = lease(&mut workers, &healthy, 10).await;
+        if !reaped.is_empty() {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    assert_eq!(
+        reaped.iter().map(|j| j.job_id).collect::<Vec<_>>(),
+        held.iter().map(|j| j.job_id).collect::<Vec<_>>(),
+        "the reaper re-queued the stalled worker's jobs"
+    );
+    let heartbeat = workers
+        .heartbeat(pb::HeartbeatRequest {
+            worker_id: stalled.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(heartbeat.held_job_ids.is_empty());
+
+    workers
+        .submit_results(pb::SubmitResultsRequest {
+            worker_id: healthy.clone(),
+            results: reaped.iter().map(result_for).collect(),
+        })
+        .await
+        .unwrap();
+    let late = workers
+        .submit_results(pb::SubmitResultsRequest {
+            worker_id: stalled.clone(),
+            results: held.iter().map(result_for).collect(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(late.code(), Code::FailedPrecondition);
+    let again = workers
+        .submit_results(pb::SubmitResultsRequest {
+            worker_id: healthy.clone(),
+            results: reaped.iter().map(result_for).collect(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(again.code(), Code::AlreadyExists);
+
+    let now = users
+        .get_run_history(pb::GetRunHistoryRequest {
+            run_id: run.run_id,
+            include_genomes: false,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let state = now.run.unwrap();
+    assert_eq!(
+        (state.generation, state.jobs_done, state.jobs_total),
+        (1, 4, 8)
+    );
+    assert_eq!(now.generations.len(), 1);
+    let status = users
+        .get_status(pb::GetStatusRequest {})
+        .await
+        .unwrap()
+        .into_inner();
+    let done: Vec<(String, u64)> = status
+        .workers
+        .iter()
+        .map(|w| (w.worker_id.clone(), w.jobs_done))
+        .collect();
+    assert!(
+        done.contains(&(healthy.clone(), 4)) && done.contains(&(stalled.clone(), 0)),
+        "{done:?}"
+    );
+    server.stop().await.unwrap();
+}
+
+#[tokio::test]
+async fn heartbeats_keep_a_lease_alive_past_its_first_deadline() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = test_config(dir.path().join("evolve.db"));
+    config.lease_seconds = 10;
+    let clock = manual_clock(&mut config);
+    let server = TestServer::start(config).await;
+    let mut users = server.users().await;
+    let mut workers = server.workers().await;
+    users.create_run(tiny_run(4, 1, 1, 3)).await.unwrap();
+    let worker = register(&mut workers).await;
+    let held = lease(&mut workers, &worker, 2).await;
+    for _ in 0..5 {
+        clock.advance_ms(6_000);
+        let beat = workers
+            .heartbeat(pb::HeartbeatRequest {
+                worker_id: worker.clone(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(beat.held_job_ids.len(), 2);
+    }
+    // 30 s after the lease, well past its first deadline: still accepted.
+    workers
+        .submit_results(pb::SubmitResultsRequest {
+            worker_id: worker.clone(),
+            results: held.iter().map(result_for).collect(),
+        })
+        .await
+        .unwrap();
+    server.stop().await.unwrap();
+}
+
+#[tokio::test]
+async fn several_workers_finish_a_run_with_every_job_counted_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = TestServer::start(test_config(dir.path().join("evolve.db"))).await;
+    let mut users = server.users().await;
+    let run = users
+        .create_run(tiny_run(10, 5, 2, 11))
+        .await
+        .unwrap()
+        .into_inner();
+    let mut tasks = Vec::new();
+    for _ in 0..4 {
+        let mut workers = server.workers().await;
+        let mut watcher = server.users().await;
+        tasks.push(tokio::spawn(async move {
+            let worker = register(&mut workers).await;
+            let mut evaluated = 0;
+            // Idle answers are normal while another worker finishes a generation.
+            for _ in 0..2000 {
+                let jobs = lease(&mut workers, &worker, 3).await;
+                if jobs.is_empty() {
+                    let runs = watcher.list_runs(pb::ListRunsRequest {}).await.unwrap();
+                    if runs.into_inner().runs[0].state == pb::RunState::Finished as i32 {
+                        break;
+                    }
+                    tokio::time::sleep(Duration::from_millis(5)).await;
+                    continue;
+                }
+                evaluated += jobs.len();
+                workers
+                    .submit_results(pb::SubmitResultsRequest {
+                        worker_id: worker.clone(),
+                        results: jobs.iter().map(result_for).collect(),
+                    })
+                    .await
+                    .unwrap();
+                // A repeated submission of the same batch is refused, never counted.
+                let repeat = workers
+                    .submit_results(pb::SubmitResultsRequest {
+                        worker_id: worker.clone(),
+                        results: jobs.iter().map(result_for).collect(),
+                    })
+                    .await
+                    .unwrap_err();
+                assert_eq!(repeat.code(), Code::AlreadyExists);
+            }
+            evaluated
+        }));
+    }
+    let mut total = 0;
+    for task in tasks {
+        total += task.await.unwrap();
+    }
+    assert_eq!(total, 5 * 10 * 2);
+    let finished = users
+        .get_run_history(pb::GetRunHistoryRequest {
+            run_id: run.run_id,
+            include_genomes: true,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let state = finished.run.unwrap();
+    assert_eq!(state.state, pb::RunState::Finished as i32);
+    assert_eq!((state.jobs_done, state.jobs_total), (100, 100));
+    assert_eq!(finished.generations.len(), 5);
+    assert!(finished.genomes.iter().all(|g| g.fitness.is_some()));
+    server.stop().await.unwrap();
+}
