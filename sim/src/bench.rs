@@ -17,13 +17,18 @@ use crate::scenario::Scenario;
 /// ray hits and the final position (so the work cannot be optimised away). The seed only offsets
 /// the start pose within the scenario's floor.
 pub fn bare_rapier_loop(scenario: &Scenario, steps: u32, seed: u64) -> f64 {
+    let mut integration_parameters = IntegrationParameters {
+        dt: 1.0 / 150.0,
+        length_unit: 0.1,
+        ..IntegrationParameters::default()
+    };
+    integration_parameters.contact_softness.natural_frequency = 120.0;
+    integration_parameters
+        .static_contact_softness
+        .natural_frequency = 120.0;
     let mut physics = PhysicsWorld {
         gravity: Vector::ZERO,
-        integration_parameters: IntegrationParameters {
-            dt: 1.0 / 150.0,
-            length_unit: 0.1,
-            ..IntegrationParameters::default()
-        },
+        integration_parameters,
         ..PhysicsWorld::default()
     };
     for wall in &scenario.walls {

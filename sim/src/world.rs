@@ -11,7 +11,9 @@
 //!   reproduces the Khepera's wheel-speed control without a wheel–floor friction model.
 //! - **One physics step per control step** (dt = 1/150 s): at the top speed of 160 mm/s the robot
 //!   moves 1.07 mm per step, far less than any wall's thickness, so no substeps or CCD are needed.
-//!   rapier's `length_unit` is 0.1 m (the scale of the objects), which sets its contact tolerances.
+//!   rapier's `length_unit` is 0.1 m (the scale of the objects), which sets its contact tolerances,
+//!   and contacts are stiffened to 120 Hz (rapier's defaults, 30/60 Hz, let a robot pushing a
+//!   cylinder into a wall overlap it by 6 mm; at 120 Hz the overlap stays under 1 mm).
 //! - **Collision** ([`World::in_collision`]): the robot's body is within
 //!   [`CONTACT_TOLERANCE`] (0.5 mm) of a wall or a free cylinder, computed exactly from the final
 //!   positions of the step.
@@ -56,6 +58,9 @@ pub const CYLINDER_MASS: f64 = 0.015;
 pub const CYLINDER_DAMPING: f64 = 5.0;
 /// rapier's length unit: the scale of the simulated objects, in metres.
 const LENGTH_UNIT: f32 = 0.1;
+/// Contact stiffness (rapier's default is 30 Hz between dynamic bodies, 60 Hz against fixed ones):
+/// stiff enough that a robot pushing a cylinder against a wall overlaps it by < 1 mm, not 6 mm.
+const CONTACT_NATURAL_FREQUENCY: f32 = 120.0;
 const RAY_COUNT: usize = IR_SENSOR_COUNT * RAYS_PER_SENSOR;
 /// Colliders within sensing range handled by direct ray casts; beyond this the BVH is used.
 const MAX_NEARBY: usize = 8;
@@ -161,11 +166,7 @@ impl World {
     fn build(scenario: &Scenario, pose: Pose, rng: ChaCha8Rng) -> World {
         let mut physics = PhysicsWorld {
             gravity: Vector::ZERO,
-            integration_parameters: IntegrationParameters {
-                dt: CONTROL_STEP_SECONDS as f32,
-                length_unit: LENGTH_UNIT,
-                ..IntegrationParameters::default()
-            },
+            integration_parameters: integration_parameters(),
             ..PhysicsWorld::default()
         };
         for wall in &scenario.walls {
@@ -495,6 +496,18 @@ impl World {
             };
         }
     }
+}
+
+/// One step per control step, at the objects' length scale, with stiff contacts.
+fn integration_parameters() -> IntegrationParameters {
+    let mut parameters = IntegrationParameters {
+        dt: CONTROL_STEP_SECONDS as f32,
+        length_unit: LENGTH_UNIT,
+        ..IntegrationParameters::default()
+    };
+    parameters.contact_softness.natural_frequency = CONTACT_NATURAL_FREQUENCY;
+    parameters.static_contact_softness.natural_frequency = CONTACT_NATURAL_FREQUENCY;
+    parameters
 }
 
 /// A standard normal draw (Box–Muller, one value per pair of uniforms).

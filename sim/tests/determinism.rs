@@ -85,12 +85,12 @@ avoider WallSeek 1 2183.6455552752295
 avoider WallSeek 42 2212.37503054915
 avoider CornerSeek 1 186.18635462498716
 avoider CornerSeek 42 122.87260518277355
-follower WallSeek 1 781.9445153835269
+follower WallSeek 1 776.2876826569492
 follower WallSeek 42 1959.2672393621008
-follower CornerSeek 1 298.64337709333813
+follower CornerSeek 1 307.13123505407805
 follower CornerSeek 42 1.2636302833042707
-arbitrary WallSeek 1 829.2259477040299
-arbitrary WallSeek 42 95.94596828220676
+arbitrary WallSeek 1 829.2691864272623
+arbitrary WallSeek 42 97.07334205056824
 arbitrary CornerSeek 1 0.0
 arbitrary CornerSeek 42 0.0
 ";

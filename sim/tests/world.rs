@@ -266,3 +266,36 @@ fn releasing_against_a_wall_puts_the_cylinder_down_off_the_wall() {
     assert!(cylinder.position[0] <= 1.0 - 0.0125 + 0.001, "{cylinder:?}");
     assert!(!world.diverged());
 }
+
+#[test]
+fn a_cylinder_pushed_into_a_wall_stops_the_robot_without_overlaps() {
+    let mut scenario = plain();
+    scenario.cylinders.push(Cylinder {
+        x: 0.9,
+        y: 0.5,
+        radius: 0.0125,
+    });
+    let mut world = World::with_start_pose(&scenario, Pose::new(0.8, 0.5, 0.0), 1);
+    let mut worst: f64 = 0.0;
+    for _ in 0..900 {
+        world.step(FORWARD, IDLE);
+        let pose = world.pose();
+        let cylinder = world.cylinders()[0];
+        let gap = (cylinder.position[0] - pose.x).hypot(cylinder.position[1] - pose.y)
+            - ROBOT_RADIUS
+            - cylinder.radius;
+        worst = worst.min(gap);
+        assert!(
+            cylinder.position[0] + cylinder.radius < 1.002,
+            "{cylinder:?}"
+        );
+    }
+    println!("worst robot-cylinder overlap {:.2} mm", -worst * 1e3);
+    assert!(worst > -0.001, "robot and cylinder overlap by {worst}");
+    assert!(world.in_collision());
+    assert!(
+        world.pose().x < 1.0 - 0.025 - ROBOT_RADIUS + 0.002,
+        "{:?}",
+        world.pose()
+    );
+}
