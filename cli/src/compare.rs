@@ -179,7 +179,7 @@ impl Comparison {
         plot::draw_comparison(
             path,
             &format!(
-                "{} vs {} salience weights on {} held-out seeds",
+                "{} vs {} salience weights on {} held-out seeds (bars: mean ± s.d.; dots: seeds)",
                 self.baseline_name,
                 self.tuned_name,
                 self.baseline.seeds.len()

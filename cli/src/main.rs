@@ -64,7 +64,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// Restores the default SIGPIPE action, so `evolve-cli ... | head` ends quietly like other
+/// command-line tools instead of failing on a closed standard output.
+fn default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called first thing in main, before any other thread exists; it only resets the
+    // disposition of one signal to its default.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
+    default_sigpipe();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()

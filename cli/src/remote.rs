@@ -5,7 +5,7 @@
 //! client. Each command opens one connection (5 s connect timeout), makes its calls and turns a
 //! gRPC status into a one-line message that names the server; nothing here computes anything.
 
-use std::{collections::BTreeMap, path::PathBuf, time::Duration};
+use std::{collections::BTreeMap, io::IsTerminal, path::PathBuf, time::Duration};
 
 use anyhow::{Context, anyhow, bail};
 use clap::{Args, Subcommand};
@@ -97,6 +97,19 @@ pub struct CreateRunArgs {
 pub enum PlotAction {
     /// Best and mean fitness per generation of a run (the paper's Figures 3 and 4).
     Fitness(PlotFitnessArgs),
+    /// Train cylinder-seek by backpropagation here and draw the error curve (Figure 5).
+    Training(PlotTrainingArgs),
+}
+
+/// Flags of `plot training`.
+#[derive(Debug, Args)]
+pub struct PlotTrainingArgs {
+    /// The PNG file to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write the trained network as a cylinder-seek genome file.
+    #[arg(long, value_name = "FILE")]
+    pub genome_out: Option<PathBuf>,
 }
 
 /// Flags of `plot fitness`.
@@ -371,6 +384,8 @@ fn run_watch(args: ConnectionArgs) -> anyhow::Result<()> {
             .await
             .map_err(|status| status_error(&config.server, "WatchProgress", status))?
             .into_inner();
+        // Progress bars on a terminal; one plain line per event otherwise (logs, pipes).
+        let plain = !std::io::stderr().is_terminal();
         let progress = MultiProgress::new();
         let style = ProgressStyle::with_template(
             "{prefix:<28} [{bar:30.cyan/blue}] gen {pos:>3}/{len:<3} {msg}",
@@ -396,6 +411,9 @@ fn run_watch(args: ConnectionArgs) -> anyhow::Result<()> {
         };
         if all_done(&bars) {
             rate.finish_with_message("every run has finished");
+            if plain {
+                println!("every run has finished");
+            }
             return Ok(());
         }
         if bars.is_empty() {
@@ -421,10 +439,24 @@ fn run_watch(args: ConnectionArgs) -> anyhow::Result<()> {
                         event.evaluations_per_second
                     ));
                     if let Some(run) = &event.run {
+                        if plain {
+                            println!(
+                                "run {} {:?}: generation {}/{} {} ({:.1} evaluations/s)",
+                                run.run_id,
+                                run.name,
+                                run.generation,
+                                run.parameters.unwrap_or_default().generations,
+                                bar_message(run),
+                                event.evaluations_per_second
+                            );
+                        }
                         add(run, &mut bars);
                     }
                     if all_done(&bars) {
                         rate.finish_with_message("every run has finished");
+                        if plain {
+                            println!("every run has finished");
+                        }
                         return Ok(());
                     }
                 }
@@ -587,6 +619,41 @@ fn run_plot_fitness(args: PlotFitnessArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn run_plot_training(args: PlotTrainingArgs) -> anyhow::Result<()> {
+    let report = brain::cylinder_seek::train_default();
+    let target = brain::cylinder_seek::TARGET_ERROR;
+    let title = format!(
+        "cylinder-seek backpropagation on {} patterns: error {:.4} after {} iterations",
+        brain::cylinder_seek::PATTERN_COUNT,
+        report.final_error(),
+        report.iterations
+    );
+    plot::draw_error_curve(&args.out, &title, &report.errors, Some(target))?;
+    println!(
+        "cylinder-seek: {} iterations, total error {:.5} ({}), wrote {}",
+        report.iterations,
+        report.final_error(),
+        if report.converged {
+            format!("below {target}")
+        } else {
+            "not converged".to_owned()
+        },
+        args.out.display()
+    );
+    if let Some(path) = &args.genome_out {
+        let mut file = GenomeFile::new(Behaviour::CylinderSeek, report.mlp.weights().to_vec());
+        file.fitness = None;
+        file.note = Some(format!(
+            "trained by backpropagation: {} iterations, total error {:.5}",
+            report.iterations,
+            report.final_error()
+        ));
+        file.write(path)?;
+        println!("wrote the trained network to {}", path.display());
+    }
+    Ok(())
+}
+
 /// Entry point of `fetch-best`.
 pub fn fetch_best_command(args: FetchBestArgs) -> anyhow::Result<()> {
     run_fetch_best(args)
@@ -614,6 +681,7 @@ pub fn runs_command(action: RunsAction) -> anyhow::Result<()> {
 pub fn plot_command(action: PlotAction) -> anyhow::Result<()> {
     match action {
         PlotAction::Fitness(args) => run_plot_fitness(args),
+        PlotAction::Training(args) => run_plot_training(args),
     }
 }
 

@@ -72,6 +72,7 @@ fn comparison(
         chart
             .configure_mesh()
             .disable_x_mesh()
+            .light_line_style(WHITE)
             .x_labels(5)
             .x_label_formatter(&|v: &f64| {
                 if v.abs() < 1e-6 {
@@ -85,6 +86,9 @@ fn comparison(
             .x_label_style((FONT, 15))
             .draw()?;
         for (k, values) in [&metric.first, &metric.second].into_iter().enumerate() {
+            if values.is_empty() {
+                continue;
+            }
             let x = k as f64;
             let (mean, deviation) = mean_and_deviation(values);
             chart.draw_series([Rectangle::new(

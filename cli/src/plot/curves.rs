@@ -43,7 +43,10 @@ fn fitness_curve(path: &Path, title: &str, points: &[GenerationPoint]) -> DrawRe
     chart
         .configure_mesh()
         .x_desc("generation")
+        .x_labels((last as usize + 1).min(12))
+        .x_label_formatter(&|v| format!("{v:.0}"))
         .y_desc("fitness")
+        .light_line_style(WHITE)
         .axis_desc_style((FONT, 18))
         .draw()?;
     let best = RGBColor(214, 39, 40);
@@ -80,7 +83,7 @@ fn fitness_curve(path: &Path, title: &str, points: &[GenerationPoint]) -> DrawRe
     Ok(())
 }
 
-/// Draws the total training error per iteration on a logarithmic axis, with the stopping
+/// Draws the total training error per iteration (`errors[0]` before the first step) on a logarithmic axis, with the stopping
 /// threshold `target` as a horizontal line when given.
 pub fn draw_error_curve(
     path: &Path,
@@ -106,7 +109,7 @@ fn error_curve(path: &Path, title: &str, errors: &[f64], target: Option<f64>) ->
         .max(low * 10.0);
     let low = if low.is_finite() { low * 0.7 } else { 1e-3 };
     let high = if high.is_finite() { high * 1.4 } else { 1.0 };
-    let iterations = errors.len().max(2) as f64;
+    let iterations = errors.len().saturating_sub(1).max(1) as f64;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, (FONT, 26))
         .margin(15)
@@ -118,7 +121,8 @@ fn error_curve(path: &Path, title: &str, errors: &[f64], target: Option<f64>) ->
         .x_desc("iteration")
         .y_desc("total error (log scale)")
         .axis_desc_style((FONT, 18))
-        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.3}"))
         .draw()?;
     let line = RGBColor(31, 119, 180);
     chart
@@ -127,10 +131,13 @@ fn error_curve(path: &Path, title: &str, errors: &[f64], target: Option<f64>) ->
                 .iter()
                 .enumerate()
                 .filter(|(_, e)| e.is_finite() && **e > 0.0)
-                .map(|(i, e)| (i as f64 + 1.0, *e)),
+                .map(|(i, e)| (i as f64, *e)),
             line.stroke_width(2),
         ))?
-        .label(format!("total error ({} iterations)", errors.len()))
+        .label(format!(
+            "total error ({} iterations)",
+            errors.len().saturating_sub(1)
+        ))
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 25, y)], line.stroke_width(2)));
     if let Some(target) = target {
         let red = RGBColor(214, 39, 40);
