@@ -19,16 +19,11 @@ use serde::Deserialize;
 
 use crate::params::{RunOverrides, RunParams};
 
-/// SPEC §8's hand-picked salience weights, row-major `w[channel * 5 + input]`; channels
-/// cylinder-seek, cylinder-pickup, wall-seek, corner-seek, cylinder-deposit; inputs persistence,
-/// busy, perceptual A, perceptual B, motivation.
-pub const HAND_PICKED_SALIENCE: [f64; 25] = [
-    1.0, 0.0, -0.3, -0.3, 0.9, // cylinder-seek
-    1.5, 0.1, -0.3, 0.3, 0.9, // cylinder-pickup
-    1.0, 0.0, -0.3, 0.3, 0.9, // wall-seek
-    1.9, 0.0, 0.3, 0.3, 0.8, // corner-seek
-    1.5, 0.1, 0.75, 0.75, 0.5, // cylinder-deposit
-];
+/// SPEC §8's hand-picked salience weights, row-major `w[channel * 5 + input]` (the brain
+/// crate's table).
+pub fn hand_picked_salience() -> [f64; 25] {
+    brain::salience::SalienceWeights::hand_picked().to_genome()
+}
 
 /// Half-width of the uniform noise added to the hand-picked weights in the seeded third of the
 /// salience stage's first generation.
@@ -44,18 +39,19 @@ pub fn salience_initial_population(
     seed: u64,
 ) -> Vec<Vec<f64>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let hand_picked = hand_picked_salience();
     let seeded = population / 3;
     (0..population)
         .map(|index| {
             if index == 0 {
-                HAND_PICKED_SALIENCE.to_vec()
+                hand_picked.to_vec()
             } else if index <= seeded {
-                HAND_PICKED_SALIENCE
+                hand_picked
                     .iter()
                     .map(|w| w + rng.random_range(-SALIENCE_SEED_NOISE..SALIENCE_SEED_NOISE))
                     .collect()
             } else {
-                (0..HAND_PICKED_SALIENCE.len())
+                (0..hand_picked.len())
                     .map(|_| rng.random_range(-initial_range..initial_range))
                     .collect()
             }
@@ -68,9 +64,21 @@ pub fn train_cylinder_seek() -> Result<Vec<f64>, String> {
     brain_cylinder_seek_weights()
 }
 
-/// The one place that calls the brain crate's trainer.
+/// The one place that calls the brain crate's trainer (deterministic: same weights every time).
 fn brain_cylinder_seek_weights() -> Result<Vec<f64>, String> {
-    Err("cylinder-seek training is not available in this build".to_owned())
+    let report = brain::cylinder_seek::train_default();
+    if !report.converged {
+        return Err(format!(
+            "cylinder-seek training did not converge (final error {})",
+            report.final_error()
+        ));
+    }
+    tracing::info!(
+        "cylinder-seek trained by backpropagation in {} iterations (total error {:.4})",
+        report.iterations,
+        report.final_error()
+    );
+    Ok(report.mlp.weights().to_vec())
 }
 
 /// The default experiment's settings, as a config file's `[experiment]` table gives them.
@@ -108,13 +116,15 @@ mod tests {
     fn the_salience_population_starts_from_the_hand_picked_weights() {
         let population = salience_initial_population(30, 2.0, 7);
         assert_eq!(population.len(), 30);
-        assert_eq!(population[0], HAND_PICKED_SALIENCE);
+        let hand_picked = hand_picked_salience();
+        assert_eq!(population[0], hand_picked);
+        assert_eq!(hand_picked[3 * 5], 1.9, "corner-seek's persistence weight");
         for genome in &population[1..=10] {
-            assert_ne!(genome[..], HAND_PICKED_SALIENCE[..]);
+            assert_ne!(genome[..], hand_picked[..]);
             assert!(
                 genome
                     .iter()
-                    .zip(HAND_PICKED_SALIENCE)
+                    .zip(hand_picked)
                     .all(|(w, h)| (w - h).abs() < 0.3)
             );
         }
