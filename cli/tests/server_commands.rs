@@ -1,0 +1,189 @@
+//! The server commands of `evolve-cli` against a real coordinator (the server library, run
+//! in-process on 127.0.0.1:0 with a temporary database and a token).
+
+use std::process::{Command, Output};
+
+struct Server {
+    url: String,
+    _runtime: tokio::runtime::Runtime,
+    _dir: tempfile::TempDir,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+    }
+}
+
+const TOKEN: &str = "test-token";
+
+fn start_server() -> Server {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let listener = runtime
+        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
+        .expect("bind");
+    let url = format!("http://{}", listener.local_addr().expect("address"));
+    let mut config = evolve_server::ServerConfig::new(dir.path().join("evolve.db"));
+    config.token = Some(TOKEN.to_owned());
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    runtime.spawn(async move {
+        let shutdown = async move {
+            let _ = stopped.await;
+        };
+        if let Err(error) = evolve_server::run(config, listener, shutdown).await {
+            eprintln!("server stopped: {error}");
+        }
+    });
+    Server {
+        url,
+        _runtime: runtime,
+        _dir: dir,
+        stop: Some(stop),
+    }
+}
+
+fn cli(server: &Server, token: Option<&str>, args: &[&str]) -> Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_evolve-cli"));
+    command
+        .args(args)
+        .env("EVOLVE_SERVER", &server.url)
+        .env_remove("EVOLVE_TOKEN");
+    if let Some(token) = token {
+        command.env("EVOLVE_TOKEN", token);
+    }
+    command.output().expect("the binary runs")
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+#[test]
+fn the_server_commands_work_and_fail_clearly() {
+    let server = start_server();
+
+    // Without or with a wrong token: one line naming the server, exit 1.
+    for token in [None, Some("wrong")] {
+        let output = cli(&server, token, &["status"]);
+        assert_eq!(output.status.code(), Some(1), "{}", text(&output.stderr));
+        let message = text(&output.stderr);
+        assert!(
+            message.contains("UNAUTHENTICATED") && message.contains(&server.url),
+            "{message}"
+        );
+    }
+
+    let output = cli(&server, Some(TOKEN), &["status"]);
+    assert!(output.status.success(), "{}", text(&output.stderr));
+    let status = text(&output.stdout);
+    assert!(
+        status.contains("wall-seek") && status.contains("live workers: 0"),
+        "{status}"
+    );
+
+    // Nothing evaluated yet: NOT_FOUND is a clear message and exit 1.
+    let output = cli(
+        &server,
+        Some(TOKEN),
+        &["fetch-best", "--behaviour", "corner-seek"],
+    );
+    assert_eq!(output.status.code(), Some(1));
+    assert!(
+        text(&output.stderr).contains("no corner-seek genome"),
+        "{}",
+        text(&output.stderr)
+    );
+
+    // The server trains cylinder-seek itself: its genome is there at once.
+    let dir = tempfile::tempdir().expect("temp dir");
+    let genome = dir.path().join("cylinder-seek.json");
+    let output = cli(
+        &server,
+        Some(TOKEN),
+        &[
+            "fetch-best",
+            "--behaviour",
+            "cylinder-seek",
+            "--out",
+            genome.to_str().expect("utf-8"),
+        ],
+    );
+    assert!(output.status.success(), "{}", text(&output.stderr));
+    let file = evo::GenomeFile::read(&genome).expect("a valid genome file");
+    assert_eq!(file.behaviour, evo::Behaviour::CylinderSeek);
+
+    let output = cli(
+        &server,
+        Some(TOKEN),
+        &[
+            "runs",
+            "create",
+            "--behaviour",
+            "wall-seek",
+            "--population",
+            "10",
+            "--generations",
+            "2",
+            "--trials",
+            "1",
+            "--seed",
+            "5",
+            "--name",
+            "tiny",
+        ],
+    );
+    assert!(output.status.success(), "{}", text(&output.stderr));
+    let created = text(&output.stdout);
+    assert!(
+        created.contains("\"tiny\"") && created.contains("population 10"),
+        "{created}"
+    );
+
+    let output = cli(&server, Some(TOKEN), &["runs", "list"]);
+    assert!(output.status.success());
+    assert!(text(&output.stdout).contains("tiny"));
+
+    // A run with no finished generation has nothing to plot.
+    let png = dir.path().join("fitness.png");
+    let output = cli(
+        &server,
+        Some(TOKEN),
+        &[
+            "plot",
+            "fitness",
+            "--behaviour",
+            "wall-seek",
+            "--out",
+            png.to_str().expect("utf-8"),
+        ],
+    );
+    assert_eq!(output.status.code(), Some(1));
+    assert!(
+        text(&output.stderr).contains("no completed generation"),
+        "{}",
+        text(&output.stderr)
+    );
+
+    let output = cli(
+        &server,
+        Some(TOKEN),
+        &[
+            "runs",
+            "create",
+            "--behaviour",
+            "wall-seek",
+            "--mutation-rate",
+            "2",
+        ],
+    );
+    assert_eq!(output.status.code(), Some(1));
+    assert!(text(&output.stderr).contains("--mutation-rate"));
+}
