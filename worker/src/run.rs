@@ -13,6 +13,12 @@
 //!   (the lease batch): the worker leases again as soon as they fall to half of that, and right
 //!   after each submission (which may have completed a generation), so the threads always have the
 //!   next job queued while the network is in flight.
+//! - When the server has no job (typically at the end of a generation, while other workers finish
+//!   its last trials) the worker asks again after 10 ms, then 20, 40, ... ms, never longer than the
+//!   server's `retry_after_ms` nor 1 s [choice]: the next generation usually appears within
+//!   milliseconds of the last result, and a fixed wait of the server's suggestion (500 ms) would
+//!   idle a core for a large part of a 100-genome generation (about half a second on two cores);
+//!   a worker that stays idle still settles at the server's pace.
 //! - Results are submitted as soon as they arrive, batched with whatever else finished meanwhile.
 //!   If the server rejects a batch because one of its jobs is no longer ours (lease expired,
 //!   already done, unknown), the others are resubmitted one by one and the stale ones dropped.
@@ -57,6 +63,9 @@ pub const BACKOFF_MIN: Duration = Duration::from_millis(100);
 pub const BACKOFF_MAX: Duration = Duration::from_secs(10);
 /// Longest wait for new jobs when the server has none, whatever it asks for.
 pub const MAX_IDLE_POLL: Duration = Duration::from_secs(1);
+/// First wait after an empty lease; it doubles with each further empty answer up to the
+/// server's `retry_after_ms` (and [`MAX_IDLE_POLL`]).
+pub const FIRST_IDLE_POLL: Duration = Duration::from_millis(10);
 
 /// How a worker runs.
 #[derive(Clone, Debug)]
@@ -174,6 +183,7 @@ pub async fn run_with(
         stale: BTreeSet::new(),
         to_release: Vec::new(),
         backoff: Backoff::default(),
+        idle_polls: 0,
         summary: WorkerSummary::default(),
     };
     let outcome = worker.main_loop(shutdown).await;
@@ -268,6 +278,8 @@ struct Worker {
     /// Jobs to hand back (they could not be run).
     to_release: Vec<i64>,
     backoff: Backoff,
+    /// Empty lease answers in a row.
+    idle_polls: u32,
     summary: WorkerSummary,
 }
 
@@ -459,9 +471,17 @@ impl Worker {
             .map_err(|status| classify(status, true))?;
         self.backoff.reset();
         if response.jobs.is_empty() {
-            let wait = Duration::from_millis(u64::from(response.retry_after_ms.max(20)));
-            return Ok(Some(wait.min(MAX_IDLE_POLL)));
+            let asked = Duration::from_millis(u64::from(response.retry_after_ms));
+            let doubling = FIRST_IDLE_POLL.saturating_mul(1 << self.idle_polls.min(10));
+            self.idle_polls = self.idle_polls.saturating_add(1);
+            return Ok(Some(
+                doubling
+                    .min(asked)
+                    .min(MAX_IDLE_POLL)
+                    .max(Duration::from_millis(1)),
+            ));
         }
+        self.idle_polls = 0;
         debug!(count = response.jobs.len(), "leased jobs");
         for job in &response.jobs {
             self.running.insert(job.job_id);
