@@ -7,7 +7,6 @@ mod bench;
 mod bg;
 mod compare;
 mod foraging;
-#[allow(dead_code, unused_imports)] // figures also used by the pipeline command
 mod plot;
 mod remote;
 mod replay;

@@ -207,7 +207,7 @@ fn draw(path: &std::path::Path, args: &ReplayArgs, report: &TrialReport) -> anyh
     points.push((report.final_pose.x, report.final_pose.y));
     let data = TrajectoryData {
         title: format!(
-            "{} replay of {} (seed {}): fitness {:.2}, {} collisions",
+            "{} replay of {} (seed {}): fitness {:.2}, {} collision(s)",
             args.behaviour.behaviour(),
             args.genome
                 .file_name()
