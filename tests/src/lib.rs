@@ -128,6 +128,8 @@ pub struct ServerOptions {
     pub empty: bool,
     /// More flags for `evolve-server start`.
     pub extra_args: Vec<String>,
+    /// Serve TLS with these files (clients then use `https://` and trust the CA).
+    pub tls: Option<TlsFiles>,
 }
 
 impl Default for ServerOptions {
@@ -136,7 +138,46 @@ impl Default for ServerOptions {
             lease_seconds: 3,
             empty: true,
             extra_args: Vec::new(),
+            tls: None,
         }
+    }
+}
+
+/// PEM files of a test PKI: a CA and a server certificate it signed.
+#[derive(Clone, Debug)]
+pub struct TlsFiles {
+    pub ca: PathBuf,
+    pub cert: PathBuf,
+    pub key: PathBuf,
+}
+
+impl TlsFiles {
+    /// Makes a fresh CA and a certificate for `localhost` and `127.0.0.1` signed by it, and
+    /// writes the three PEM files into `dir` (names prefixed with `prefix`).
+    pub fn generate(dir: &Path, prefix: &str) -> Result<TlsFiles> {
+        use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair, KeyUsagePurpose};
+        let mut ca_params = CertificateParams::new(Vec::<String>::new())?;
+        ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+        ca_params.key_usages = vec![
+            KeyUsagePurpose::KeyCertSign,
+            KeyUsagePurpose::DigitalSignature,
+        ];
+        let ca_key = KeyPair::generate()?;
+        let ca_cert = ca_params.self_signed(&ca_key)?;
+        let issuer = Issuer::new(ca_params, ca_key);
+        let server_params =
+            CertificateParams::new(vec!["localhost".to_owned(), "127.0.0.1".to_owned()])?;
+        let server_key = KeyPair::generate()?;
+        let server_cert = server_params.signed_by(&server_key, &issuer)?;
+        let files = TlsFiles {
+            ca: dir.join(format!("{prefix}ca.pem")),
+            cert: dir.join(format!("{prefix}server.pem")),
+            key: dir.join(format!("{prefix}server.key")),
+        };
+        std::fs::write(&files.ca, ca_cert.pem())?;
+        std::fs::write(&files.cert, server_cert.pem())?;
+        std::fs::write(&files.key, server_key.serialize_pem())?;
+        Ok(files)
     }
 }
 
@@ -179,6 +220,12 @@ impl ServerProcess {
         if self.options.empty {
             args.push("--config".to_owned());
             args.push(self.config_path().display().to_string());
+        }
+        if let Some(tls) = &self.options.tls {
+            args.push("--tls-cert".to_owned());
+            args.push(tls.cert.display().to_string());
+            args.push("--tls-key".to_owned());
+            args.push(tls.key.display().to_string());
         }
         args.extend(self.options.extra_args.iter().cloned());
         args
@@ -233,14 +280,26 @@ impl ServerProcess {
         }
     }
 
-    /// `http://127.0.0.1:<port>`.
+    /// `http://127.0.0.1:<port>` (`https://` when the server serves TLS).
     pub fn url(&self) -> String {
-        format!("http://127.0.0.1:{}", self.port)
+        let scheme = if self.options.tls.is_some() {
+            "https"
+        } else {
+            "http"
+        };
+        format!("{scheme}://127.0.0.1:{}", self.port)
     }
 
-    /// How to reach this server (with the test token).
+    /// The CA file clients must trust, when the server serves TLS.
+    pub fn tls_ca(&self) -> Option<&Path> {
+        self.options.tls.as_ref().map(|tls| tls.ca.as_path())
+    }
+
+    /// How to reach this server (with the test token, and the CA when it serves TLS).
     pub fn client_config(&self) -> ClientConfig {
-        ClientConfig::new(self.url()).with_token(TEST_TOKEN)
+        let mut config = ClientConfig::new(self.url()).with_token(TEST_TOKEN);
+        config.tls_ca = self.tls_ca().map(Path::to_path_buf);
+        config
     }
 
     /// A connected user-service client.
@@ -300,7 +359,11 @@ impl WorkerProcess {
         extra_args: &[&str],
     ) -> Result<WorkerProcess> {
         let (out, err) = log_file(&log_path)?;
-        let child = Command::new(binary("evolve-worker"))
+        let mut command = Command::new(binary("evolve-worker"));
+        if let Some(ca) = server.tls_ca() {
+            command.arg("--tls-ca").arg(ca);
+        }
+        let child = command
             .arg("--server")
             .arg(server.url())
             .arg("--token")
@@ -394,6 +457,9 @@ pub async fn cli(server: Option<&ServerProcess>, args: &[&str]) -> Result<std::p
             .arg(server.url())
             .arg("--token")
             .arg(TEST_TOKEN);
+        if let Some(ca) = server.tls_ca() {
+            command.arg("--tls-ca").arg(ca);
+        }
     }
     let output = tokio::time::timeout(Duration::from_secs(60), command.output())
         .await
