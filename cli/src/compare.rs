@@ -222,9 +222,7 @@ pub fn run(args: CompareArgs) -> anyhow::Result<()> {
     let seeds: Vec<u64> = (0..u64::from(args.seeds))
         .map(|k| args.first_seed + k)
         .collect();
-    let threads = args
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = foraging::default_threads(args.threads);
     let mut comparison = compare_weights(&base, baseline, tuned, &seeds, threads);
     if let Some(path) = &args.baseline {
         comparison.baseline_name = path.file_stem().map_or_else(

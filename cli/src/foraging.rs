@@ -38,6 +38,74 @@ pub struct ForageArgs {
 pub enum ForageAction {
     /// Hand-picked against tuned salience weights on held-out seeds.
     Compare(CompareArgs),
+    /// Statistics over many seeds: mean deposits, Table 1 averages, clean-selection share.
+    Seeds(SeedsArgs),
+}
+
+/// Flags of `forage seeds`.
+#[derive(Debug, Args)]
+pub struct SeedsArgs {
+    #[command(flatten)]
+    pub controllers: ControllerArgs,
+    /// Salience weights file (default: the hand-picked weights).
+    #[arg(long, value_name = "FILE")]
+    pub weights: Option<PathBuf>,
+    /// Number of seeds.
+    #[arg(long, default_value_t = 20)]
+    pub seeds: u32,
+    /// The first seed; the seeds are consecutive from it.
+    #[arg(long, default_value_t = 1)]
+    pub first_seed: u64,
+    /// Threads to run the trials on (default: the number of cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Also write the summary as `summary.md` and `summary.json` into this folder.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// The number of threads to use when none is given: the number of cores.
+pub fn default_threads(threads: Option<usize>) -> usize {
+    threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+fn run_seeds(args: SeedsArgs) -> anyhow::Result<()> {
+    if args.seeds == 0 {
+        bail!("--seeds must be at least 1");
+    }
+    check_duration(args.controllers.duration)?;
+    let weights = match &args.weights {
+        Some(path) => read_salience_weights(path)?,
+        None => SalienceWeights::hand_picked(),
+    };
+    let controllers = load_controllers(&args.controllers)?;
+    let config = config_for(&controllers, weights, 0, args.controllers.duration);
+    let seeds: Vec<u64> = (0..u64::from(args.seeds))
+        .map(|k| args.first_seed + k)
+        .collect();
+    let summary = forage::summary_over_seeds(&config, &seeds, default_threads(args.threads));
+    println!("controllers:");
+    for source in &controllers.sources {
+        println!("  {source}");
+    }
+    println!();
+    let markdown = summary.to_markdown();
+    print!("{markdown}");
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let write = |name: &str, text: String| {
+            let path = dir.join(name);
+            std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
+        };
+        write("summary.md", markdown)?;
+        write(
+            "summary.json",
+            serde_json::to_string_pretty(&summary)? + "\n",
+        )?;
+        println!();
+        println!("wrote summary.md and summary.json into {}", dir.display());
+    }
+    Ok(())
 }
 
 /// Where the controllers of a foraging run come from.
@@ -440,6 +508,7 @@ fn run_once(args: ForageRunArgs) -> anyhow::Result<()> {
 pub fn run(args: ForageArgs) -> anyhow::Result<()> {
     match args.action {
         Some(ForageAction::Compare(compare)) => compare::run(compare),
+        Some(ForageAction::Seeds(seeds)) => run_seeds(seeds),
         None => run_once(args.run),
     }
 }

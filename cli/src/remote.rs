@@ -10,7 +10,7 @@ use std::{collections::BTreeMap, io::IsTerminal, path::PathBuf, time::Duration};
 use anyhow::{Context, anyhow, bail};
 use clap::{Args, Subcommand};
 use evo::{Behaviour, GenomeFile};
-use evolve_worker::connect::{ClientArgs, ClientConfig, UserClient};
+use evolve_worker::connect::{ClientArgs, ClientConfig, ConnectError, UserClient};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use proto::v1 as pb;
 use tonic::Code;
@@ -192,9 +192,20 @@ pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .context("cannot start the async runtime")
 }
 
-/// Opens an authenticated user-service client.
+/// Opens an authenticated user-service client (fails after the 5 s connect timeout when the
+/// server cannot be reached, with a message that names it and the root cause only).
 pub async fn connect(config: &ClientConfig) -> anyhow::Result<UserClient> {
-    Ok(config.user_client().await?)
+    match config.user_client().await {
+        Ok(client) => Ok(client),
+        Err(ConnectError::Connect { url, source }) => {
+            let mut root: &dyn std::error::Error = &source;
+            while let Some(next) = root.source() {
+                root = next;
+            }
+            Err(anyhow!("cannot connect to the server at {url}: {root}"))
+        }
+        Err(error) => Err(error.into()),
+    }
 }
 
 fn config_of(args: &ClientArgs) -> anyhow::Result<ClientConfig> {

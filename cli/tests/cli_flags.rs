@@ -267,3 +267,29 @@ fn forage_compare_writes_the_figure_and_the_table() {
     // The same weights on the same seeds: identical results, so not "better".
     assert!(text.contains("NOT better"), "{text}");
 }
+
+#[test]
+fn forage_seeds_prints_the_averages() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let output = cli(&[
+        "forage",
+        "seeds",
+        "--seeds",
+        "2",
+        "--duration",
+        "5",
+        "--out",
+        dir.path().to_str().expect("utf-8"),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(
+        stdout(&output).contains("Over 2 seeds"),
+        "{}",
+        stdout(&output)
+    );
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("summary.json")).expect("summary.json"),
+    )
+    .expect("JSON");
+    assert_eq!(summary["seeds"], serde_json::json!([1, 2]));
+}
