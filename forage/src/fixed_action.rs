@@ -9,20 +9,26 @@
 //! | pattern | phase | duration | wheels | arm | fingers |
 //! |---|---|---|---|---|---|
 //! | pickup | open | 0.20 | stop | up | open |
-//! | pickup | reverse | 0.30 | −6 / −6 units (−48 mm/s, ≈ 14 mm back) | up | open |
-//! | pickup | lower | 0.40 | stop | down | open |
-//! | pickup | close | 0.30 | stop | down | closed |
-//! | pickup | raise | 0.40 | stop | up | closed |
-//! | deposit | lower | 0.40 | stop | down | closed |
-//! | deposit | release | 0.30 | stop | down | open |
-//! | deposit | raise | 0.40 | stop | up | open |
+//! | pickup | reverse | 0.15 | −2 / −2 units (−16 mm/s, ≈ 2.4 mm back) | up | open |
+//! | pickup | lower | 1.00 | stop | down | open |
+//! | pickup | close | 0.50 | stop | down | closed |
+//! | pickup | raise | 1.00 | stop | up | closed |
+//! | deposit | lower | 1.00 | stop | down | closed |
+//! | deposit | release | 0.50 | stop | down | open |
+//! | deposit | raise | 1.00 | stop | up | open |
 //! | deposit | back off | 0.50 | −8 / −8 units (≈ 32 mm back) | up | open |
+//! | deposit | turn away | 1.05 | −10 / +10 units (≈ 180° to the left) | up | open |
 //!
-//! Each gripper phase outlasts the gripper's own motion in the physics, so a pattern never
-//! commands the next movement before the previous one has finished. The pickup's reverse makes
-//! room for the lowered gripper in front of a cylinder at cylinder-seek's stopping distance; the
-//! deposit's back-off leaves the released cylinder in the corner, clear of the front sensors.
-//! Pickup is 1.6 s and deposit 1.6 s in all.
+//! Each gripper phase lasts as long as the gripper's own motion in the physics (`sim`: a full arm
+//! stroke takes 1 s, a full finger stroke 0.5 s), so a pattern never commands the next movement
+//! before the previous one has finished. The pickup's reverse is short because the gripper
+//! takes a cylinder whose centre lies within 12 mm of the point 42 mm ahead of the robot's
+//! centre, and cylinder-detect fires from about 52 mm: a longer reverse would back out of reach
+//! (probed: 14 mm back missed every grasp; 3.5 mm back missed from 52 mm). It still makes a little room for the lowering arm.
+//! The deposit's back-off leaves the released cylinder in the corner, clear of the front
+//! sensors, and its turn points the robot back into the arena: cylinder-seek, which turns
+//! towards whatever its side sensors see, otherwise dithers in the corner it was left in
+//! (observed). Pickup takes 2.85 s and deposit 4.05 s in all.
 //!
 //! [choice] when the winner changes mid-pattern: the pattern is **abandoned** ([`reset`]); it
 //! starts again from its first phase the next time it is selected, since a half-done grasp can
@@ -79,47 +85,47 @@ pub const PICKUP_PHASES: [Phase; 5] = [
     },
     Phase {
         name: "reverse",
-        seconds: 0.3,
-        motor: wheels(-6.0),
+        seconds: 0.15,
+        motor: wheels(-2.0),
         gripper: gripper(ArmPosition::Up, FingerPosition::Open),
     },
     Phase {
         name: "lower",
-        seconds: 0.4,
+        seconds: 1.0,
         motor: MotorCommand::STOP,
         gripper: gripper(ArmPosition::Down, FingerPosition::Open),
     },
     Phase {
         name: "close",
-        seconds: 0.3,
+        seconds: 0.5,
         motor: MotorCommand::STOP,
         gripper: gripper(ArmPosition::Down, FingerPosition::Closed),
     },
     Phase {
         name: "raise",
-        seconds: 0.4,
+        seconds: 1.0,
         motor: MotorCommand::STOP,
         gripper: gripper(ArmPosition::Up, FingerPosition::Closed),
     },
 ];
 
 /// The default deposit sequence (see the module table).
-pub const DEPOSIT_PHASES: [Phase; 4] = [
+pub const DEPOSIT_PHASES: [Phase; 5] = [
     Phase {
         name: "lower",
-        seconds: 0.4,
+        seconds: 1.0,
         motor: MotorCommand::STOP,
         gripper: gripper(ArmPosition::Down, FingerPosition::Closed),
     },
     Phase {
         name: "release",
-        seconds: 0.3,
+        seconds: 0.5,
         motor: MotorCommand::STOP,
         gripper: gripper(ArmPosition::Down, FingerPosition::Open),
     },
     Phase {
         name: "raise",
-        seconds: 0.4,
+        seconds: 1.0,
         motor: MotorCommand::STOP,
         gripper: gripper(ArmPosition::Up, FingerPosition::Open),
     },
@@ -127,6 +133,15 @@ pub const DEPOSIT_PHASES: [Phase; 4] = [
         name: "back off",
         seconds: 0.5,
         motor: wheels(-8.0),
+        gripper: gripper(ArmPosition::Up, FingerPosition::Open),
+    },
+    Phase {
+        name: "turn away",
+        seconds: 1.05,
+        motor: MotorCommand {
+            left: -10.0,
+            right: 10.0,
+        },
         gripper: gripper(ArmPosition::Up, FingerPosition::Open),
     },
 ];
@@ -261,64 +276,87 @@ mod tests {
 
     const DT: f64 = 1.0 / 150.0;
 
+    /// Runs a pattern to completion and splits its commands into runs of equal commands.
+    fn phase_runs(mut pattern: FixedActionPattern) -> Vec<(usize, MotorCommand, GripperCommand)> {
+        let mut runs: Vec<(usize, MotorCommand, GripperCommand)> = Vec::new();
+        for _ in 0..pattern.total_steps() {
+            assert!(!pattern.is_complete());
+            let (motor, gripper) = pattern.step();
+            match runs.last_mut() {
+                Some(run) if run.1 == motor && run.2 == gripper => run.0 += 1,
+                _ => runs.push((1, motor, gripper)),
+            }
+        }
+        assert!(pattern.is_complete());
+        runs
+    }
+
     #[test]
     fn pickup_runs_its_phases_in_order_and_is_busy_meanwhile() {
         let mut pickup = FixedActionPattern::pickup(DT);
-        assert_eq!(pickup.total_steps(), 30 + 45 + 60 + 45 + 60);
         assert_eq!(pickup.busy(), 0.0);
-        let mut commands = Vec::new();
-        for _ in 0..pickup.total_steps() {
-            commands.push(pickup.step());
-            if !pickup.is_complete() {
-                assert_eq!(pickup.busy(), 1.0);
-            }
-        }
-        assert!(pickup.is_complete());
-        assert_eq!(pickup.busy(), 0.0);
+        pickup.step();
+        assert_eq!(pickup.busy(), 1.0);
+        let runs = phase_runs(FixedActionPattern::pickup(DT));
         let open = gripper(ArmPosition::Up, FingerPosition::Open);
-        assert_eq!(commands[0], (MotorCommand::STOP, open));
-        assert_eq!(commands[30], (wheels(-6.0), open));
-        assert_eq!(commands[74], (wheels(-6.0), open));
-        assert_eq!(
-            commands[75],
-            (
-                MotorCommand::STOP,
-                gripper(ArmPosition::Down, FingerPosition::Open)
-            )
-        );
-        assert_eq!(
-            commands[135],
-            (
-                MotorCommand::STOP,
-                gripper(ArmPosition::Down, FingerPosition::Closed)
-            )
-        );
         let held = gripper(ArmPosition::Up, FingerPosition::Closed);
-        assert_eq!(commands[239], (MotorCommand::STOP, held));
+        assert_eq!(
+            runs,
+            vec![
+                (30, MotorCommand::STOP, open),
+                (22, wheels(-2.0), open),
+                (
+                    150,
+                    MotorCommand::STOP,
+                    gripper(ArmPosition::Down, FingerPosition::Open)
+                ),
+                (
+                    75,
+                    MotorCommand::STOP,
+                    gripper(ArmPosition::Down, FingerPosition::Closed)
+                ),
+                (150, MotorCommand::STOP, held),
+            ]
+        );
+        let mut pickup = FixedActionPattern::pickup(DT);
+        for _ in 0..pickup.total_steps() {
+            pickup.step();
+        }
+        assert_eq!(pickup.busy(), 0.0);
         // Still selected after completion: stand still, keep holding.
         assert_eq!(pickup.step(), (MotorCommand::STOP, held));
         assert!(pickup.is_complete());
     }
 
     #[test]
-    fn deposit_releases_then_backs_off() {
-        let mut deposit = FixedActionPattern::deposit(DT);
-        let commands: Vec<_> = (0..deposit.total_steps()).map(|_| deposit.step()).collect();
+    fn deposit_lowers_releases_raises_then_backs_off_and_turns_away() {
+        let runs = phase_runs(FixedActionPattern::deposit(DT));
+        let lifted = gripper(ArmPosition::Up, FingerPosition::Open);
         assert_eq!(
-            commands[0].1,
-            gripper(ArmPosition::Down, FingerPosition::Closed)
+            runs,
+            vec![
+                (
+                    150,
+                    MotorCommand::STOP,
+                    gripper(ArmPosition::Down, FingerPosition::Closed)
+                ),
+                (
+                    75,
+                    MotorCommand::STOP,
+                    gripper(ArmPosition::Down, FingerPosition::Open)
+                ),
+                (150, MotorCommand::STOP, lifted),
+                (75, wheels(-8.0), lifted),
+                (
+                    158,
+                    MotorCommand {
+                        left: -10.0,
+                        right: 10.0
+                    },
+                    lifted
+                ),
+            ]
         );
-        assert_eq!(
-            commands[60].1,
-            gripper(ArmPosition::Down, FingerPosition::Open)
-        );
-        assert_eq!(
-            commands[105].1,
-            gripper(ArmPosition::Up, FingerPosition::Open)
-        );
-        assert_eq!(commands[165].0, wheels(-8.0));
-        assert_eq!(commands.len(), 240);
-        assert!(deposit.is_complete());
     }
 
     #[test]
@@ -327,6 +365,7 @@ mod tests {
         for _ in 0..100 {
             pickup.step();
         }
+        // Step 100 is in the lowering phase (steps 52..202).
         assert_eq!(pickup.current_phase_name(), Some("lower"));
         pickup.reset();
         assert_eq!(pickup.busy(), 0.0);

@@ -18,9 +18,13 @@
 //! - **wall-detect**: something wide is near: any front sensor reads at least `wall_min` and the
 //!   pattern is not the cylinder pattern above (a cylinder is not a wall). A cylinder held in the
 //!   gripper sits between the fingers and is not seen as a wall either way.
-//! - **corner-detect**: walls on two sides at once: ahead (max(r2, r3) ≥ `corner_min`) together
-//!   with one side (max(r0, r1) or max(r4, r5) ≥ `corner_min`), or both sides together; and not
-//!   the cylinder pattern.
+//! - **corner-detect**: a wall ahead and another on a side. Ahead means both central sensors
+//!   read at least `corner_ahead_min` about equally (`min(r2, r3) ≥ corner_balance_min ·
+//!   max(r2, r3)`: a surface square to the heading); a side means a 90° sensor (r0 or r5) reads at
+//!   least `corner_side_min`; and the pattern is not the cylinder pattern. The ±45° sensors are not
+//!   used: a plain wall met head-on lights both of them (probed: r1 = r4 ≈ 530 at 40 mm), and a
+//!   plain wall met obliquely lights the front and a side sensor, but then r2 and r3 differ by a
+//!   third or more (probed at 45°: 590 / 850), so the balance test rejects it.
 //! - **gripper-status**: +1 when the gripper holds an object (the object-present sensor with the
 //!   fingers closed), −1 otherwise.
 //!
@@ -51,22 +55,37 @@ pub struct PerceptionParameters {
     pub side_max_for_cylinder: f64,
     /// Any front reading at least this (and not a cylinder) is a wall.
     pub wall_min: f64,
-    /// Reading on two sides at least this is a corner.
-    pub corner_min: f64,
+    /// Both central sensors at least this: a wall ahead (for corner-detect).
+    pub corner_ahead_min: f64,
+    /// min(r2, r3) / max(r2, r3) at least this: the wall ahead is square to the heading.
+    pub corner_balance_min: f64,
+    /// A 90° side sensor (r0 or r5) at least this: a wall alongside (for corner-detect).
+    pub corner_side_min: f64,
 }
 
 impl Default for PerceptionParameters {
-    /// Defaults: a cylinder counts from about 25 mm ahead (reading ≥ 500), within 350 units of
-    /// balance; a wall from about 30 mm (≥ 400); a corner when two sides read ≥ 300 (≈ 35 mm),
-    /// so the robot following one wall notices the next one ahead before touching it.
+    /// Defaults, from readings probed in the simulated arena (robot centre to object):
+    /// - a 25 mm cylinder centred ahead reads r2 ≈ r3 ≈ 914 at 42 mm, 755 at 50 mm, 557 at 60 mm
+    ///   and nothing on r1 or r4; the gripper takes a cylinder whose centre is within 12 mm of
+    ///   the point 42 mm ahead, so cylinder-detect starts at 730 (≈ 51 mm): a detected cylinder is
+    ///   one the pickup can grasp, even after its short reverse (probed: grasped from 50 mm,
+    ///   missed from 52 mm with a 3.5 mm reverse). Off-centre by 10 mm, only one central sensor sees it (0 / 930),
+    ///   hence the balance limit of 350;
+    /// - a wall met head-on lights r1 and r4 at about 70 % of r2 and r3 (300 / 512 at 50 mm), so
+    ///   flanks up to 50 % of the centre still count as narrow;
+    /// - a wall counts from a reading of 400 (≈ 27 mm gap between body and wall);
+    /// - a wall being followed reads ≈ 750–900 on its side sensor, and the next wall ahead reads
+    ///   r2 ≈ r3 ≈ 300 at 60 mm: corner-detect then fires before the robot touches it.
     fn default() -> Self {
         PerceptionParameters {
-            cylinder_centre_min: 500.0,
+            cylinder_centre_min: 730.0,
             cylinder_balance_max: 350.0,
             flank_ratio_max: 0.5,
             side_max_for_cylinder: 300.0,
             wall_min: 400.0,
-            corner_min: 300.0,
+            corner_ahead_min: 300.0,
+            corner_balance_min: 0.8,
+            corner_side_min: 600.0,
         }
     }
 }
@@ -110,10 +129,10 @@ impl Perception {
         let cylinder = self.cylinder_pattern(readings);
         let front_max = readings[..6].iter().copied().max().map_or(0.0, f64::from);
         let wall = !cylinder && front_max >= p.wall_min;
-        let ahead = r(2).max(r(3)) >= p.corner_min;
-        let left = r(0).max(r(1)) >= p.corner_min;
-        let right = r(4).max(r(5)) >= p.corner_min;
-        let corner = !cylinder && ((ahead && (left || right)) || (left && right));
+        let (near, far) = (r(2).max(r(3)), r(2).min(r(3)));
+        let ahead = far >= p.corner_ahead_min && far >= p.corner_balance_min * near;
+        let side = r(0).max(r(5)) >= p.corner_side_min;
+        let corner = !cylinder && ahead && side;
         Percepts {
             wall: bipolar(wall),
             cylinder: bipolar(cylinder && !object_held),
@@ -146,35 +165,63 @@ mod tests {
     }
 
     #[test]
-    fn narrow_centred_pattern_is_a_cylinder_not_a_wall() {
-        let p = perceive([0, 120, 820, 790, 90, 0, 0, 0], false);
-        assert_eq!((p.cylinder, p.wall, p.corner), (1.0, -1.0, -1.0));
-        // Off-centre: not centred between 2 and 3.
-        let p = perceive([0, 300, 900, 200, 0, 0, 0, 0], false);
-        assert_eq!(p.cylinder, -1.0);
+    fn narrow_centred_pattern_in_reach_is_a_cylinder_not_a_wall() {
+        // A cylinder centred ahead at 42 mm and 50 mm.
+        for readings in [[0, 0, 914, 907, 0, 0, 0, 0], [0, 0, 755, 749, 0, 0, 0, 0]] {
+            let p = perceive(readings, false);
+            assert_eq!((p.cylinder, p.wall, p.corner), (1.0, -1.0, -1.0));
+        }
+        // Too far for the gripper (60 mm): not yet a cylinder to pick up; a wall-like reading.
+        assert_eq!(perceive([0, 0, 557, 550, 0, 0, 0, 0], false).cylinder, -1.0);
+        // Off-centre by 10 mm: only sensor 3 sees it.
+        assert_eq!(perceive([0, 0, 0, 930, 0, 0, 0, 0], false).cylinder, -1.0);
     }
 
     #[test]
-    fn wide_pattern_ahead_is_a_wall() {
-        let p = perceive([0, 700, 850, 860, 690, 0, 0, 0], false);
-        assert_eq!((p.cylinder, p.wall, p.corner), (-1.0, 1.0, 1.0));
-        let side_wall = perceive([0, 0, 0, 0, 300, 650, 0, 0], false);
-        assert_eq!((side_wall.wall, side_wall.corner), (1.0, -1.0));
+    fn wide_pattern_ahead_is_a_wall_not_a_cylinder() {
+        // Head-on wall at 35 mm and 45 mm: the ±45° sensors see it too.
+        for readings in [
+            [0, 654, 820, 816, 652, 0, 0, 0],
+            [0, 418, 615, 610, 415, 0, 0, 0],
+        ] {
+            let p = perceive(readings, false);
+            assert_eq!((p.cylinder, p.wall), (-1.0, 1.0));
+        }
+        assert_eq!(perceive([0, 0, 0, 0, 0, 0, 0, 0], false).wall, -1.0);
+        assert_eq!(perceive([0, 0, 0, 0, 134, 391, 0, 0], false).wall, -1.0);
     }
 
     #[test]
-    fn walls_ahead_and_on_a_side_or_on_both_sides_are_a_corner() {
-        assert_eq!(
-            perceive([600, 200, 400, 350, 0, 0, 0, 0], false).corner,
-            1.0
-        );
-        assert_eq!(perceive([500, 0, 0, 0, 0, 500, 0, 0], false).corner, 1.0);
-        assert_eq!(perceive([0, 0, 0, 0, 0, 800, 0, 0], false).corner, -1.0);
+    fn a_wall_ahead_with_one_alongside_is_a_corner() {
+        // Lower-left corner, robot 40 mm from both walls, facing the wall ahead with the other on
+        // the right (heading 270°) or the left (200°), or facing into the corner (225°).
+        for readings in [
+            [0, 536, 718, 713, 533, 690, 0, 0],
+            [744, 662, 628, 733, 678, 214, 0, 0],
+            [655, 728, 627, 636, 720, 636, 0, 0],
+        ] {
+            let p = perceive(readings, true);
+            assert_eq!((p.corner, p.wall), (1.0, 1.0), "{readings:?}");
+        }
+    }
+
+    #[test]
+    fn a_plain_wall_head_on_oblique_or_alongside_is_not_a_corner() {
+        for readings in [
+            [0, 536, 718, 713, 533, 0, 0, 0],
+            [0, 772, 923, 918, 770, 0, 0, 0],
+            [0, 0, 590, 850, 928, 889, 0, 0],
+            [0, 142, 633, 724, 690, 219, 0, 0],
+            [0, 0, 0, 0, 725, 903, 0, 0],
+        ] {
+            let p = perceive(readings, true);
+            assert_eq!((p.corner, p.wall), (-1.0, 1.0), "{readings:?}");
+        }
     }
 
     #[test]
     fn gripper_status_follows_the_object_sensor_and_a_held_cylinder_is_not_sought() {
-        let p = perceive([0, 120, 820, 790, 90, 0, 0, 0], true);
+        let p = perceive([0, 0, 914, 907, 0, 0, 0, 0], true);
         assert_eq!((p.gripper, p.cylinder), (1.0, -1.0));
         assert_eq!(perceive([0; 8], true).gripper, 1.0);
     }

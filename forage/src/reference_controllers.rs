@@ -55,16 +55,37 @@ pub fn wall_avoider_weights() -> [f64; brain::mlp::WEIGHT_COUNT] {
 }
 
 /// Wall following with the wall on the right (a corner-seek stand-in): with nothing seen it
-/// drives forward veering right (≈ 19 / 10 units) to find a wall; a wall on the right (sensors
-/// 4–5) straightens it slightly leftwards (≈ 16 / 19); a wall ahead (2–3) spins it left; a wall on
+/// drives forward veering gently right (≈ 19.3 / 17.4 units, a 0.5 m radius) to find a wall; a wall on the right (sensors
+/// 4–5) veers it slightly leftwards (≈ 17 / 19.3); a wall ahead (2–3) spins it left; a wall on
 /// the left only (0–1) turns it right. Along a wall it zig-zags at the edge of the binary range
 /// and, at a corner, turns left to follow the next wall.
 pub fn wall_follower_weights() -> [f64; brain::mlp::WEIGHT_COUNT] {
     from_detectors(
         &[&[2, 3], &[4, 5], &[0, 1]],
-        [4.0, 1.1],
-        [&[-16.0, -3.6, 0.0], &[5.8, 5.8, -2.2]],
+        [4.0, 2.67],
+        [&[-16.0, -2.98, 0.0], &[2.66, 2.66, -5.34]],
     )
+}
+
+/// A hand-built cylinder-seek stand-in that cannot deadlock at walls: forward curving gently
+/// right (≈ 12 / 10 units, a 0.3 m radius, so its path crosses the middle of the arena rather
+/// than orbiting along the walls) with nothing seen; one central sensor (2 or 3) turns it gently towards that side
+/// (≈ 4.8 / 8.5 units); both central sensors alone (a centred cylinder) creep it forward at
+/// ≈ 2.3 units, until cylinder-detect hands over to the pickup — or, at a wall met head-on (the
+/// same binary pattern), until the ±45° sensors fire; anything on a side or diagonal sensor
+/// (0, 1, 4, 5: walls, mostly) spins it to the right, always the same way, so in a corner it
+/// turns until it faces open floor instead of dithering between the two walls.
+pub fn cylinder_seeker_weights() -> [f64; brain::mlp::WEIGHT_COUNT] {
+    from_detectors(
+        &[&[0, 1], &[4, 5], &[2], &[3]],
+        [1.386, 1.1],
+        [&[4.0, 4.0, -1.8, -0.5], &[-8.8, -8.8, -0.4, -1.33]],
+    )
+}
+
+/// [`cylinder_seeker_weights`] as a network.
+pub fn hand_cylinder_seeker() -> Mlp {
+    Mlp::from_weights(&cylinder_seeker_weights()).expect("40 finite weights")
 }
 
 /// [`wall_avoider_weights`] as a network.
@@ -100,6 +121,26 @@ mod tests {
         assert!(right_obstacle.left < -15.0 && right_obstacle.right > 15.0);
         let ahead = net.motor_command(&inputs(&[2, 3]));
         assert!(ahead.left > ahead.right + 15.0);
+    }
+
+    #[test]
+    fn seeker_creeps_onto_a_centred_cylinder_and_spins_right_at_walls() {
+        let net = hand_cylinder_seeker();
+        let clear = net.motor_command(&inputs(&[]));
+        assert!(clear.left > clear.right && clear.right > 8.0);
+        let centred = net.motor_command(&inputs(&[2, 3]));
+        assert!(
+            centred.left > 0.5 && centred.left < 5.0 && (centred.left - centred.right).abs() < 0.5
+        );
+        let left_of_centre = net.motor_command(&inputs(&[2]));
+        assert!(left_of_centre.right > left_of_centre.left + 3.0);
+        for wall in [&[0][..], &[5], &[1, 2, 3, 4], &[0, 1, 2], &[3, 4, 5]] {
+            let command = net.motor_command(&inputs(wall));
+            assert!(
+                command.left > 10.0 && command.right < -10.0,
+                "{wall:?}: {command:?}"
+            );
+        }
     }
 
     #[test]

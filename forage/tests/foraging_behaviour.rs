@@ -1,0 +1,105 @@
+//! The paper's foraging behaviour with the reference configuration (hand-picked salience
+//! weights, the hand-designed networks), and the run's bookkeeping: Table 1 and determinism.
+
+use forage::ethogram::bouts;
+use forage::trial::{CORNER_SEEK, CYLINDER_DEPOSIT, CYLINDER_PICKUP, CYLINDER_SEEK, WALL_SEEK};
+use forage::{
+    DEFAULT_SEED, ForagingConfig, ForagingEvent, ForagingReport, run_foraging, table1, trace_to_csv,
+};
+
+fn run(seed: u64, record_trace: bool) -> ForagingReport {
+    let mut config = ForagingConfig::reference();
+    config.seed = seed;
+    config.record_trace = record_trace;
+    run_foraging(&config)
+}
+
+/// The selected behaviours in order, "None" left out and repeats merged.
+fn behaviour_sequence(selections: &[Option<usize>]) -> Vec<usize> {
+    let mut sequence: Vec<usize> = Vec::new();
+    for bout in bouts(selections) {
+        if bout.row < 5 && sequence.last() != Some(&bout.row) {
+            sequence.push(bout.row);
+        }
+    }
+    sequence
+}
+
+#[test]
+fn the_default_run_avoids_first_then_forages_in_the_papers_order() {
+    let report = run(DEFAULT_SEED, false);
+    let first_deposit = report
+        .events
+        .iter()
+        .find(|e| matches!(e.event, ForagingEvent::Deposit { .. }))
+        .expect("the default run deposits a cylinder");
+    let until_deposit = &report.selections[..=first_deposit.step];
+    assert_eq!(
+        behaviour_sequence(until_deposit),
+        vec![
+            WALL_SEEK,
+            CORNER_SEEK,
+            CYLINDER_SEEK,
+            CYLINDER_PICKUP,
+            WALL_SEEK,
+            CORNER_SEEK,
+            CYLINDER_DEPOSIT
+        ]
+    );
+    assert_eq!(
+        report.selections[first_deposit.step],
+        Some(CYLINDER_DEPOSIT)
+    );
+}
+
+#[test]
+fn the_default_run_deposits_at_least_three_cylinders_in_corners() {
+    let report = run(DEFAULT_SEED, false);
+    assert!(
+        report.cylinders_deposited >= 3,
+        "{}",
+        report.cylinders_deposited
+    );
+    assert_eq!(report.releases_elsewhere, 0);
+    assert!(report.last_deposit_seconds < report.duration_seconds);
+}
+
+#[test]
+fn a_handful_of_seeds_deposits_well_on_average() {
+    let seeds = 0..8u64;
+    let deposited: Vec<u32> = seeds
+        .map(|seed| run(seed, false).cylinders_deposited)
+        .collect();
+    let mean = deposited.iter().sum::<u32>() as f64 / deposited.len() as f64;
+    assert!(mean >= 2.5, "{deposited:?}");
+}
+
+#[test]
+fn table1_rows_sum_to_the_duration_and_match_the_trace() {
+    let report = run(DEFAULT_SEED, true);
+    let table = &report.table1;
+    let summed: f64 = table.rows.iter().map(|row| row.total_duration).sum();
+    assert!((summed - report.duration_seconds).abs() < 1e-6);
+    assert!((table.duration - 180.0).abs() < 1e-9);
+    let bouts: usize = table.rows.iter().map(|row| row.freq).sum();
+    assert_eq!(bouts, table.total.freq);
+    assert_eq!(report.behaviour_switches as usize, bouts - 1);
+
+    let trace = report.trace.as_ref().expect("trace recorded");
+    let selections: Vec<Option<usize>> = trace.iter().map(|step| step.selected).collect();
+    assert_eq!(&table1(&selections, sim::CONTROL_STEP_SECONDS), table);
+}
+
+#[test]
+fn the_same_seed_gives_an_identical_trace() {
+    let first = run(3, true);
+    let second = run(3, true);
+    assert_eq!(first.trace, second.trace);
+    assert_eq!(
+        trace_to_csv(first.trace.as_deref().unwrap_or_default()),
+        trace_to_csv(second.trace.as_deref().unwrap_or_default())
+    );
+    assert_eq!(first.fitness.to_bits(), second.fitness.to_bits());
+    let other = run(4, true);
+    assert_ne!(first.trace, other.trace);
+}
