@@ -1,5 +1,6 @@
 //! Running one job: a pure translation from the wire's [`Job`] to the model crates' trial
-//! functions and back to a [`JobResult`]. Stateless (everything comes from the job), no I/O, no
+//! functions (`sim::run_trial` for wall-seek and corner-seek fitness trials,
+//! `forage::try_run_foraging` for salience foraging trials) and back to a [`JobResult`]. Stateless (everything comes from the job), no I/O, no
 //! clock: the same job gives the same bits on any worker of the same build.
 //!
 //! Not the place for scheduling or networking ([`crate::run`] does that). A job that cannot be
@@ -7,9 +8,13 @@
 //! a panic. A trial whose physics diverged is a result like any other: the fitness `sim` reports
 //! and the termination `"diverged at step N"`.
 
+use brain::SalienceWeights;
 use brain::mlp::Mlp;
 use evo::behaviour::{MLP_GENOME_LENGTH, SALIENCE_GENOME_LENGTH};
-use proto::v1::{Behaviour, FitnessTrial, ForagingTrial, Job, JobResult, job::Task};
+use forage::{ForagingConfig, ForagingTermination};
+use proto::v1::{
+    Behaviour, FitnessTrial, ForagingSummary, ForagingTrial, Job, JobResult, job::Task,
+};
 use sim::{Termination, TrialBehaviour, TrialOptions};
 use thiserror::Error;
 
@@ -133,25 +138,54 @@ fn fitness_trial(job_id: i64, seed: u64, trial: &FitnessTrial) -> Result<JobResu
 
 fn foraging_trial(
     job_id: i64,
-    _seed: u64,
+    seed: u64,
     trial: &ForagingTrial,
 ) -> Result<JobResult, ExecuteError> {
-    mlp(job_id, "the wall-seek genome", &trial.wall_seek_weights)?;
-    mlp(job_id, "the corner-seek genome", &trial.corner_seek_weights)?;
-    mlp(
+    let wall_seek = mlp(job_id, "the wall-seek genome", &trial.wall_seek_weights)?;
+    let corner_seek = mlp(job_id, "the corner-seek genome", &trial.corner_seek_weights)?;
+    let cylinder_seek = mlp(
         job_id,
         "the cylinder-seek network",
         &trial.cylinder_seek_weights,
     )?;
-    checked(
+    let genome = checked(
         job_id,
         "the salience genome",
         &trial.salience_weights,
         SALIENCE_GENOME_LENGTH,
     )?;
-    Err(ExecuteError::InvalidTrial {
+    let salience =
+        SalienceWeights::from_genome(genome).map_err(|error| ExecuteError::InvalidTrial {
+            job_id,
+            reason: error.to_string(),
+        })?;
+    let mut config = ForagingConfig::new(wall_seek, corner_seek, cylinder_seek);
+    config.salience = salience;
+    config.seed = seed;
+    // Unset (0) takes the foraging trial's default duration, as control_steps 0 does for
+    // fitness trials.
+    if trial.duration_seconds != 0.0 {
+        config.duration_seconds = trial.duration_seconds;
+    }
+    let report = forage::try_run_foraging(&config).map_err(|error| ExecuteError::InvalidTrial {
         job_id,
-        reason: "foraging trials are not supported by this worker build".to_owned(),
+        reason: error.to_string(),
+    })?;
+    let termination = match report.termination {
+        ForagingTermination::Completed => "completed".to_owned(),
+        ForagingTermination::Diverged => format!("diverged at step {}", report.steps),
+    };
+    Ok(JobResult {
+        fitness: report.fitness,
+        steps: u32::try_from(report.steps).unwrap_or(u32::MAX),
+        termination,
+        foraging: Some(ForagingSummary {
+            cylinders_deposited: report.cylinders_deposited,
+            last_deposit_seconds: report.last_deposit_seconds,
+            behaviour_switches: report.behaviour_switches,
+            none_fraction: report.none_fraction,
+        }),
+        ..JobResult::default()
     })
 }
 
@@ -259,5 +293,40 @@ mod tests {
             execute(&foraging),
             Err(ExecuteError::WrongLength { expected: 25, .. })
         ));
+    }
+
+    #[test]
+    fn a_foraging_job_is_the_forage_trial_and_repeats_bit_for_bit() {
+        let salience = SalienceWeights::hand_picked().to_genome().to_vec();
+        let job = Job {
+            job_id: 11,
+            lease_token: "f".to_owned(),
+            seed: 5,
+            task: Some(Task::ForagingTrial(ForagingTrial {
+                wall_seek_weights: genome(),
+                corner_seek_weights: genome(),
+                cylinder_seek_weights: genome(),
+                salience_weights: salience,
+                duration_seconds: 4.0,
+            })),
+        };
+        let first = execute(&job).expect("runs");
+        let second = execute(&job).expect("runs");
+        assert_eq!(first, second);
+        assert_eq!(first.fitness.to_bits(), second.fitness.to_bits());
+        let network = || Mlp::from_weights(&genome()).expect("mlp");
+        let mut config = ForagingConfig::new(network(), network(), network());
+        config.seed = 5;
+        config.duration_seconds = 4.0;
+        let report = forage::try_run_foraging(&config).expect("runs");
+        assert_eq!(first.fitness.to_bits(), report.fitness.to_bits());
+        assert_eq!(first.steps as usize, report.steps);
+        let summary = first.foraging.expect("a foraging summary");
+        assert_eq!(summary.behaviour_switches, report.behaviour_switches);
+        assert_eq!(
+            summary.none_fraction.to_bits(),
+            report.none_fraction.to_bits()
+        );
+        assert_eq!(summary.cylinders_deposited, report.cylinders_deposited);
     }
 }
