@@ -17,7 +17,7 @@
 //!   ```
 //! - [`trial`]: [`run_trial`] for wall-seek and corner-seek with the paper's fitness (eq. 1, 2)
 //!   as pure functions, and [`scenario_for`].
-//! - [`bench`]: a bare rapier2d loop with the same bodies and rays, to compare the cost of
+//! - [`bench`](mod@bench): a bare rapier2d loop with the same bodies and rays, to compare the cost of
 //!   [`World`] against (timing is done by the caller; this crate has no clock).
 //!
 //! # Determinism

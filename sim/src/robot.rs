@@ -3,7 +3,7 @@
 //!
 //! This module is pure geometry and arithmetic; it names no physics-engine type (see `world`).
 //!
-//! Choices (SPEC §1 [choice]):
+//! Choices (SPEC §1 \[choice\]):
 //! - **Sensors 2 and 3 point ±10°** off the forward axis, as KiKS does (Webots and Enki point them
 //!   straight ahead): the two front sensors then see a centred cylinder symmetrically.
 //! - **A sensor is a cone of [`RAYS_PER_SENSOR`] rays** spread evenly over ±[`SENSOR_HALF_ANGLE`]

@@ -5,7 +5,7 @@
 //! floor is `[0, width] × [0, height]` and the four outer walls lie outside it.
 //! This module is geometry only; the physics is in `world`.
 //!
-//! Choices (SPEC §2 [choice]):
+//! Choices (SPEC §2 \[choice\]):
 //! - every arena is a **1 m square** with 20 mm thick outer walls;
 //! - **wall-seek** (paper Figure 1, "walls in its centre"): a cross of two 400 × 20 mm walls at
 //!   the centre, so a robot that goes straight always meets a wall within about half a metre;

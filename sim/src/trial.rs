@@ -6,7 +6,7 @@
 //! binarise sensors 0–5 at 750, run the network, add the step's fitness term for that command
 //! and those readings, then step the world. A trial sums i = 0..control_steps.
 //!
-//! Choices (SPEC §5 [choice]):
+//! Choices (SPEC §5 \[choice\]):
 //! - **"Close to a wall"** for tgh (eq. 2): a side or diagonal sensor (0, 1, 4 or 5) reads above
 //!   [`CLOSE_TO_WALL_THRESHOLD`] (500, i.e. within about 25 mm of the sensor) while the robot
 //!   touches nothing. Sensors rather than geometry, so the measure is what the robot perceives;

@@ -1,7 +1,7 @@
 //! The physics world: the robot, walls and cylinders of a [`Scenario`] in rapier2d, stepped one
 //! control step at a time. This is the only module that names rapier types; none leak out of it.
 //!
-//! Choices (SPEC §1–§2 [choice]), and why:
+//! Choices (SPEC §1–§2 \[choice\]), and why:
 //! - **Top-down 2D, no gravity.** The floor's rolling friction on the cylinders is modelled by
 //!   linear and angular damping ([`CYLINDER_DAMPING`]), so a pushed cylinder comes to rest.
 //! - **Driving**: every control step the robot's dynamic body gets the linear and angular velocity
