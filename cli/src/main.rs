@@ -7,6 +7,7 @@ mod bench;
 mod bg;
 mod compare;
 mod foraging;
+mod pipeline;
 mod plot;
 mod remote;
 mod replay;
@@ -47,6 +48,12 @@ enum Command {
     /// Draw figures from the server's data.
     #[command(subcommand)]
     Plot(remote::PlotAction),
+    /// Run the whole pipeline on this machine: an embedded coordinator, local workers, every
+    /// stage, every figure and table. Started again on the same folder, it continues.
+    Pipeline(pipeline::PipelineArgs),
+    /// A worker process of the pipeline (started by `pipeline`; stops when its stdin closes).
+    #[command(hide = true)]
+    LocalWorker(pipeline::LocalWorkerArgs),
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -60,6 +67,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Watch(args) => remote::watch_command(args),
         Command::Runs(action) => remote::runs_command(action),
         Command::Plot(action) => remote::plot_command(action),
+        Command::Pipeline(args) => pipeline::run(args),
+        Command::LocalWorker(args) => pipeline::run_local_worker(args),
     }
 }
 

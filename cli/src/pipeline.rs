@@ -18,6 +18,7 @@ use std::{
 };
 
 use anyhow::{Context, bail};
+use brain::{Mlp, salience::SalienceWeights};
 use clap::Args;
 use evo::{Behaviour, GenomeFile};
 use evolve_server::{FileConfig, ServerConfig};
@@ -27,6 +28,8 @@ use proto::v1 as pb;
 use tokio::net::TcpListener;
 
 use crate::{
+    compare::compare_weights,
+    foraging::{self, Controllers},
     plot::{self, GenerationPoint},
     remote,
 };
@@ -275,8 +278,7 @@ async fn evolve_everything(args: &PipelineArgs, out: &Path) -> anyhow::Result<St
     let client = ClientConfig::new(url.clone()).with_token(token.clone());
 
     let logs = out.join("logs");
-    std::fs::create_dir_all(&logs)
-        .with_context(|| format!("cannot create {}", logs.display()))?;
+    std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
     let mut workers = LocalWorkers::start(args.workers, &url, &token, &logs)?;
     eprintln!(
         "evolve: coordinator on {url} (database {}), {} local workers",
@@ -298,10 +300,10 @@ async fn evolve_everything(args: &PipelineArgs, out: &Path) -> anyhow::Result<St
         Ok(runs) => runs,
         Err(error) => {
             // If the coordinator died, say why rather than what the client saw.
-            if server.is_finished() {
-                if let Ok(Err(server_error)) = server.await {
-                    return Err(anyhow::Error::new(server_error).context("the coordinator stopped"));
-                }
+            if server.is_finished()
+                && let Ok(Err(server_error)) = server.await
+            {
+                return Err(anyhow::Error::new(server_error).context("the coordinator stopped"));
             }
             return Err(error);
         }
@@ -315,7 +317,10 @@ async fn evolve_everything(args: &PipelineArgs, out: &Path) -> anyhow::Result<St
     }
     let mut genomes = Vec::new();
     for run in &runs {
-        let Some(behaviour) = run.parameters.as_ref().and_then(|p| remote::from_proto(p.behaviour))
+        let Some(behaviour) = run
+            .parameters
+            .as_ref()
+            .and_then(|p| remote::from_proto(p.behaviour))
         else {
             continue;
         };
@@ -362,7 +367,10 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
     let results = runtime.block_on(evolve_everything(&args, &out))?;
     drop(runtime);
     let evolved_after = started.elapsed();
-    eprintln!("evolve: every stage finished after {:.0} s", evolved_after.as_secs_f64());
+    eprintln!(
+        "evolve: every stage finished after {:.0} s",
+        evolved_after.as_secs_f64()
+    );
 
     let figure_dir = out.join("figures");
     let training = brain::cylinder_seek::train_default();
@@ -376,29 +384,149 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
         Some(brain::cylinder_seek::TARGET_ERROR),
     )?;
 
-    let wall_seek = results.genome(Behaviour::WallSeek)?;
-    let corner_seek = results.genome(Behaviour::CornerSeek)?;
-    let cylinder_seek = results.genome(Behaviour::CylinderSeek)?;
-    let tuned = results.genome(Behaviour::Salience)?;
-    let final_stage = crate::forage_cmd::final_stage(
-        &crate::forage_cmd::FinalStageInputs {
-            wall_seek,
-            corner_seek,
-            cylinder_seek,
-            tuned_salience: tuned,
-            comparison_seeds: args.comparison_seeds,
-            first_held_out_seed: args.first_held_out_seed,
-        },
-        &out,
-    )?;
+    for (behaviour, trial) in [
+        (Behaviour::WallSeek, sim::TrialBehaviour::WallSeek),
+        (Behaviour::CornerSeek, sim::TrialBehaviour::CornerSeek),
+    ] {
+        draw_replay(
+            results.genome(behaviour)?,
+            trial,
+            args.first_held_out_seed,
+            &figure_dir.join(format!("trajectory-{behaviour}.png")),
+        )?;
+    }
+    let final_stage = final_foraging(&results, &args, &out)?;
 
     let total = started.elapsed();
     let summary = summary_markdown(&results, &final_stage, evolved_after, total);
     std::fs::write(out.join("SUMMARY.md"), &summary)
         .with_context(|| format!("cannot write {}", out.join("SUMMARY.md").display()))?;
     println!("{summary}");
-    eprintln!("evolve: done in {:.0} s; results in {}", total.as_secs_f64(), out.display());
+    eprintln!(
+        "evolve: done in {:.0} s; results in {}",
+        total.as_secs_f64(),
+        out.display()
+    );
     Ok(())
+}
+
+/// Replays a best genome on a held-out seed and draws its trajectory (the paper's Figure 9 style).
+fn draw_replay(
+    genome: &GenomeFile,
+    trial: sim::TrialBehaviour,
+    seed: u64,
+    path: &Path,
+) -> anyhow::Result<()> {
+    let options = sim::TrialOptions {
+        record_trace: true,
+        ..sim::TrialOptions::default()
+    };
+    let report = sim::run_trial(trial, &network(genome)?, seed, &options)?;
+    let mut points: Vec<(f64, f64)> = report
+        .trace
+        .iter()
+        .flatten()
+        .map(|step| (step.pose.x, step.pose.y))
+        .collect();
+    points.push((report.final_pose.x, report.final_pose.y));
+    let data = plot::TrajectoryData {
+        title: format!(
+            "best {} genome (generation {}), held-out seed {seed}: fitness {:.1}, {} collision(s)",
+            genome.behaviour,
+            genome.generation.unwrap_or_default(),
+            report.fitness,
+            report.collisions
+        ),
+        arena: crate::arena::scenario_shapes(&sim::scenario_for(trial)),
+        path: points,
+        labels: Vec::new(),
+        robot_radius: sim::robot::ROBOT_RADIUS,
+    };
+    plot::draw_trajectory(path, &data)
+}
+
+fn network(genome: &GenomeFile) -> anyhow::Result<Mlp> {
+    Mlp::from_weights(&genome.weights).with_context(|| {
+        format!(
+            "the stored {} genome is not a 6-5-2 network",
+            genome.behaviour
+        )
+    })
+}
+
+/// The final foraging runs: one traced run with each weight set (ethogram, Table 1, figures), and
+/// the comparison of the hand-picked and the tuned weights on held-out seeds. Returns the
+/// Markdown that the summary shows.
+fn final_foraging(
+    results: &StageResults,
+    args: &PipelineArgs,
+    out: &Path,
+) -> anyhow::Result<String> {
+    let tuned_genome = results.genome(Behaviour::Salience)?;
+    let controllers = Controllers {
+        wall_seek: network(results.genome(Behaviour::WallSeek)?)?,
+        corner_seek: network(results.genome(Behaviour::CornerSeek)?)?,
+        cylinder_seek: network(results.genome(Behaviour::CylinderSeek)?)?,
+        sources: vec!["the pipeline's coordinator".to_owned()],
+    };
+    let tuned = SalienceWeights::from_genome(&tuned_genome.weights)
+        .context("the stored salience genome is not a 5 x 5 weight table")?;
+    let hand_picked = SalienceWeights::hand_picked();
+    // The final runs last as long as the salience stage's trials, so the fitness compared is the
+    // one the stage optimised.
+    let duration = results
+        .runs
+        .iter()
+        .filter_map(|run| run.parameters.as_ref())
+        .find(|p| remote::from_proto(p.behaviour) == Some(Behaviour::Salience))
+        .map(|p| p.foraging_duration_seconds)
+        .filter(|d| *d > 0.0)
+        .unwrap_or(forage::DEFAULT_DURATION_SECONDS);
+
+    let mut text = String::new();
+    for (name, folder, weights) in [
+        ("hand-picked weights", "forage-hand-picked", hand_picked),
+        ("tuned weights", "forage-tuned", tuned),
+    ] {
+        let mut config =
+            foraging::config_for(&controllers, weights, args.first_held_out_seed, duration);
+        config.record_trace = true;
+        let report = forage::run_foraging(&config);
+        foraging::write_outputs(&out.join(folder), name, &config, &report)?;
+        let table = std::fs::read_to_string(out.join(folder).join("table1.md")).unwrap_or_default();
+        let _ = writeln!(
+            text,
+            "## Foraging with the {name} (seed {}, {duration:.0} s)\n\n{} of 4 cylinders \
+             deposited; figures in `{folder}/`.\n\n{table}\n",
+            args.first_held_out_seed, report.cylinders_deposited
+        );
+    }
+
+    let seeds: Vec<u64> = (0..u64::from(args.comparison_seeds))
+        .map(|i| args.first_held_out_seed + i)
+        .collect();
+    let bar = ProgressBar::new_spinner();
+    bar.set_message(format!(
+        "comparing the hand-picked and the tuned weights on {} held-out seeds",
+        seeds.len()
+    ));
+    bar.enable_steady_tick(Duration::from_millis(200));
+    let base = foraging::config_for(&controllers, hand_picked, seeds[0], duration);
+    let comparison = compare_weights(
+        &base,
+        hand_picked,
+        tuned,
+        &seeds,
+        foraging::default_threads(Some(args.workers as usize)),
+    );
+    bar.finish_and_clear();
+    comparison.write(&out.join("comparison"))?;
+    let _ = writeln!(
+        text,
+        "## Hand-picked against tuned salience weights\n\n{}\nFigure: `comparison/comparison.png`.\n",
+        comparison.to_markdown()
+    );
+    Ok(text)
 }
 
 fn summary_markdown(
