@@ -9,4 +9,33 @@ fn main() {
     for r in &summary.per_seed {
         println!("{r:?}");
     }
+    let expected = vec![2, 3, 0, 1, 2, 3, 4];
+    let mut matching = 0;
+    for &seed in &seeds {
+        let mut run = config.clone();
+        run.seed = seed;
+        let report = forage::run_foraging(&run);
+        let Some(first) = report
+            .events
+            .iter()
+            .find(|e| matches!(e.event, forage::ForagingEvent::Deposit { .. }))
+        else {
+            continue;
+        };
+        let mut sequence: Vec<usize> = Vec::new();
+        for bout in forage::ethogram::bouts(&report.selections[..=first.step]) {
+            if bout.row < 5 && sequence.last() != Some(&bout.row) {
+                sequence.push(bout.row);
+            }
+        }
+        if sequence == expected {
+            matching += 1;
+        } else {
+            println!("seed {seed}: first cycle {sequence:?}");
+        }
+    }
+    println!(
+        "paper's order up to the first deposit: {matching} / {}",
+        seeds.len()
+    );
 }

@@ -16,12 +16,13 @@
 //!
 //! Why these defaults: with the hand-picked salience weights, in the open arena with nothing
 //! held, wall-seek's salience is `0.9·fear` and cylinder-seek's `0.6 + 0.9·hunger`. Starting at
-//! fear 1 and hunger 0.1, wall-seek wins first (0.9 > 0.69): the avoidance bout. Fear's time
-//! constant of 12 s hands the arena to foraging after roughly 5–10 s (when
-//! `0.9·fear < 0.6 + 0.9·hunger`), after the robot has reached a wall and followed it. Hunger's
-//! slow rise (0.004 /s, +0.48 over a 120 s run) and a drop of 0.05 per deposit keep cylinder-seek
-//! ahead of fear-driven behaviours for the rest of the run, while keeping hunger visibly varying
-//! in the ethogram.
+//! fear 1 and hunger 0.05, wall-seek wins first (0.9 > 0.645): the avoidance bout. At the wall,
+//! corner-seek bids `0.8·fear` against cylinder-seek's 0.645, so it takes over only while fear is
+//! above ≈ 0.81: fear's time constant of 30 s keeps it there for the first ≈ 6 s, the time the
+//! robot needs to reach a wall from the middle (≈ 3–5 s observed), and hands the arena to
+//! foraging at the first corner after that. Hunger's slow rise (0.004 /s, +0.72 over a 180 s
+//! run) and a drop of 0.05 per deposit keep cylinder-seek ahead of the fear-driven behaviours for
+//! the rest of the run, while keeping hunger visibly varying in the ethogram.
 
 use serde::{Deserialize, Serialize};
 
@@ -44,8 +45,8 @@ impl Default for MotivationParameters {
     fn default() -> Self {
         MotivationParameters {
             fear_initial: 1.0,
-            fear_time_constant_seconds: 12.0,
-            hunger_initial: 0.1,
+            fear_time_constant_seconds: 30.0,
+            hunger_initial: 0.05,
             hunger_rate_per_second: 0.004,
             hunger_drop_per_deposit: 0.05,
         }
@@ -109,7 +110,7 @@ mod tests {
     fn fear_starts_high_hunger_low() {
         let motivation = Motivation::new(MotivationParameters::default());
         assert_eq!(motivation.fear(), 1.0);
-        assert_eq!(motivation.hunger(), 0.1);
+        assert_eq!(motivation.hunger(), 0.05);
         assert!(motivation.fear() > motivation.hunger());
     }
 
@@ -118,15 +119,15 @@ mod tests {
         let parameters = MotivationParameters::default();
         let mut explored = Motivation::new(parameters);
         let mut idle = Motivation::new(parameters);
-        for _ in 0..150 * 12 {
+        for _ in 0..150 * 30 {
             explored.step(DT, true);
             idle.step(DT, false);
         }
         // One time constant of exploration: fear = 1/e.
         assert!((explored.fear() - (-1.0f64).exp()).abs() < 1e-9);
         assert_eq!(idle.fear(), 1.0);
-        // 12 s at 0.004 /s.
-        assert!((explored.hunger() - (0.1 + 0.048)).abs() < 1e-9);
+        // 30 s at 0.004 /s.
+        assert!((explored.hunger() - (0.05 + 0.12)).abs() < 1e-9);
         assert_eq!(explored.hunger(), idle.hunger());
     }
 

@@ -15,8 +15,10 @@
 //!   nothing near (`max(r0, r5) < side_max_for_cylinder`). A wall ahead is wide: it lights the
 //!   ±45° sensors almost as much as the central ones, so it fails the flank test. While the robot
 //!   holds a cylinder, cylinder-detect is −1 (the held object is not "a cylinder to seek").
-//! - **wall-detect**: something wide is near: any front sensor reads at least `wall_min` and the
-//!   pattern is not the cylinder pattern above (a cylinder is not a wall). A cylinder held in the
+//! - **wall-detect**: something wide is near: at least `wall_sensors_min` (2) front sensors read
+//!   at least `wall_min` and the pattern is not the cylinder pattern above (a cylinder is not a
+//!   wall). A loose cylinder seen off-centre lights one sensor; a wall followed at the binary
+//!   range lights two on its side (probed: r4 ≈ 610, r5 ≈ 800 at 35 mm), one met head-on four. A cylinder held in the
 //!   gripper sits between the fingers and is not seen as a wall either way.
 //! - **corner-detect**: a wall ahead and another on a side. Ahead means both central sensors
 //!   read at least `corner_ahead_min` about equally (`min(r2, r3) ≥ corner_balance_min ·
@@ -53,8 +55,10 @@ pub struct PerceptionParameters {
     pub flank_ratio_max: f64,
     /// The side sensors (r0, r5) must stay below this for the narrow pattern.
     pub side_max_for_cylinder: f64,
-    /// Any front reading at least this (and not a cylinder) is a wall.
+    /// A front reading at least this counts towards wall-detect.
     pub wall_min: f64,
+    /// At least this many front sensors at `wall_min` (and not the cylinder pattern) are a wall.
+    pub wall_sensors_min: usize,
     /// Both central sensors at least this: a wall ahead (for corner-detect).
     pub corner_ahead_min: f64,
     /// min(r2, r3) / max(r2, r3) at least this: the wall ahead is square to the heading.
@@ -73,7 +77,7 @@ impl Default for PerceptionParameters {
     ///   hence the balance limit of 350;
     /// - a wall met head-on lights r1 and r4 at about 70 % of r2 and r3 (300 / 512 at 50 mm), so
     ///   flanks up to 50 % of the centre still count as narrow;
-    /// - a wall counts from a reading of 400 (≈ 27 mm gap between body and wall);
+    /// - a wall counts from two readings of 400 (≈ 27 mm gap between body and wall head-on);
     /// - a wall being followed reads ≈ 750–900 on its side sensor, and the next wall ahead reads
     ///   r2 ≈ r3 ≈ 300 at 60 mm: corner-detect then fires before the robot touches it.
     fn default() -> Self {
@@ -83,6 +87,7 @@ impl Default for PerceptionParameters {
             flank_ratio_max: 0.5,
             side_max_for_cylinder: 300.0,
             wall_min: 400.0,
+            wall_sensors_min: 2,
             corner_ahead_min: 300.0,
             corner_balance_min: 0.8,
             corner_side_min: 600.0,
@@ -127,8 +132,11 @@ impl Perception {
         let p = &self.parameters;
         let r = |i: usize| f64::from(readings[i]);
         let cylinder = self.cylinder_pattern(readings);
-        let front_max = readings[..6].iter().copied().max().map_or(0.0, f64::from);
-        let wall = !cylinder && front_max >= p.wall_min;
+        let near = readings[..6]
+            .iter()
+            .filter(|&&r| f64::from(r) >= p.wall_min)
+            .count();
+        let wall = !cylinder && near >= p.wall_sensors_min;
         let (near, far) = (r(2).max(r(3)), r(2).min(r(3)));
         let ahead = far >= p.corner_ahead_min && far >= p.corner_balance_min * near;
         let side = r(0).max(r(5)) >= p.corner_side_min;
@@ -189,6 +197,9 @@ mod tests {
         }
         assert_eq!(perceive([0, 0, 0, 0, 0, 0, 0, 0], false).wall, -1.0);
         assert_eq!(perceive([0, 0, 0, 0, 134, 391, 0, 0], false).wall, -1.0);
+        // A loose cylinder off-centre (one sensor) is not a wall.
+        assert_eq!(perceive([0, 0, 0, 930, 0, 0, 0, 0], false).wall, -1.0);
+        assert_eq!(perceive([0, 0, 0, 0, 700, 0, 0, 0], false).wall, -1.0);
     }
 
     #[test]

@@ -55,15 +55,18 @@ pub fn wall_avoider_weights() -> [f64; brain::mlp::WEIGHT_COUNT] {
 }
 
 /// Wall following with the wall on the right (a corner-seek stand-in): with nothing seen it
-/// drives forward veering gently right (≈ 19.3 / 17.4 units, a 0.5 m radius) to find a wall; a wall on the right (sensors
-/// 4–5) veers it slightly leftwards (≈ 17 / 19.3); a wall ahead (2–3) spins it left; a wall on
-/// the left only (0–1) turns it right. Along a wall it zig-zags at the edge of the binary range
-/// and, at a corner, turns left to follow the next wall.
+/// drives forward veering very slightly right (≈ 19.3 / 18.8 units, a 2 m radius: nearly
+/// straight, so that it meets walls front-on rather than grazing them with its left side); a
+/// wall on the right (sensors 4–5) veers it slightly leftwards (≈ 17 / 19.3), so along a wall it
+/// zig-zags at the edge of the binary range; a wall ahead (2–3) spins it left, which leaves the
+/// wall on its right; a wall on the left only (0–1) turns it sharply left (≈ −5 / 19.3) into
+/// the wall-ahead case, so it ends up following that wall on its right too. At a corner the wall
+/// ahead turns it left to follow the next wall.
 pub fn wall_follower_weights() -> [f64; brain::mlp::WEIGHT_COUNT] {
     from_detectors(
         &[&[2, 3], &[4, 5], &[0, 1]],
-        [4.0, 2.67],
-        [&[-16.0, -2.98, 0.0], &[2.66, 2.66, -5.34]],
+        [4.0, 3.47],
+        [&[-16.0, -2.98, -9.0], &[1.06, 1.06, 1.06]],
     )
 }
 
@@ -144,15 +147,15 @@ mod tests {
     }
 
     #[test]
-    fn follower_veers_right_to_find_a_wall_and_turns_left_at_one_ahead() {
+    fn follower_drives_nearly_straight_and_keeps_walls_on_its_right() {
         let net = wall_follower();
         let clear = net.motor_command(&inputs(&[]));
-        assert!(clear.left > clear.right && clear.right > 5.0);
+        assert!(clear.left > clear.right && clear.right > 18.0);
         let right_wall = net.motor_command(&inputs(&[5]));
-        assert!(right_wall.right > right_wall.left && right_wall.left > 10.0);
+        assert!(right_wall.right > right_wall.left && right_wall.left > 15.0);
         let ahead = net.motor_command(&inputs(&[2, 3, 4]));
         assert!(ahead.left < -15.0 && ahead.right > 15.0);
         let left_wall = net.motor_command(&inputs(&[0]));
-        assert!(left_wall.left > 15.0 && left_wall.right.abs() < 2.0);
+        assert!(left_wall.left < 0.0 && left_wall.right > 18.0);
     }
 }
