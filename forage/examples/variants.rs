@@ -1,0 +1,29 @@
+//! Compares the reference configuration with variants over seeds 0..20: brain's trained
+//! cylinder-seek network, and SPEC's ungated persistence.
+use forage::{ForagingConfig, PersistenceRule, summary_over_seeds};
+
+fn main() {
+    let seeds: Vec<u64> = (0..20).collect();
+    let reference = ForagingConfig::reference();
+    let mut trained = reference.clone();
+    trained.cylinder_seek = brain::cylinder_seek::train_default().mlp;
+    let mut spec = reference.clone();
+    spec.persistence_rule = PersistenceRule::Spec;
+    for (name, config) in [
+        ("reference", reference),
+        ("brain's trained cylinder-seek", trained),
+        ("SPEC persistence", spec),
+    ] {
+        let s = summary_over_seeds(&config, &seeds, 2);
+        println!(
+            "{name}: deposited {:.2}, >=3 in {}/20, last {:.1} s, switches {:.1}, none {:.3}, clean {:.3}, fitness {:.3}",
+            s.mean_deposited,
+            s.runs_with_three_or_more,
+            s.mean_last_deposit_seconds,
+            s.mean_switches,
+            s.mean_none_fraction,
+            s.mean_clean_selection_fraction,
+            s.mean_fitness
+        );
+    }
+}
