@@ -4,7 +4,10 @@
 
 use evo::{Behaviour, Parentage, derive_seed};
 use proto::v1 as pb;
-use sqlx::{Row, SqliteConnection, sqlite::SqliteRow};
+use sqlx::{QueryBuilder, Row, Sqlite, SqliteConnection, sqlite::SqliteRow};
+
+/// Rows per multi-row INSERT (6 parameters each, far below SQLite's 32766).
+const INSERT_CHUNK: usize = 500;
 
 use super::{Changes, Store, load_params, params_from_row, weights_from_blob, weights_to_blob};
 use crate::{
@@ -548,34 +551,49 @@ async fn insert_generation(
     .bind(now)
     .execute(&mut *conn)
     .await?;
-    for (index, (genes, parent_a, parent_b)) in genomes.iter().enumerate() {
-        let genome_id = sqlx::query(
-            "INSERT INTO genomes (run_id, generation, idx, weights, parent_a, parent_b) \
-             VALUES (?, ?, ?, ?, ?, ?)",
-        )
-        .bind(run_id)
-        .bind(i64::from(generation))
-        .bind(index as i64)
-        .bind(weights_to_blob(genes))
-        .bind(parent_a)
-        .bind(parent_b)
-        .execute(&mut *conn)
-        .await?
-        .last_insert_rowid();
-        for trial in 0..trials {
-            let seed = job_seed(params.seed, generation, index as u32, trial);
-            sqlx::query(
-                "INSERT INTO jobs (genome_id, run_id, generation, trial, seed, state) \
-                 VALUES (?, ?, ?, ?, ?, 'pending')",
-            )
-            .bind(genome_id)
-            .bind(run_id)
-            .bind(i64::from(generation))
-            .bind(i64::from(trial))
-            .bind(seed as i64)
-            .execute(&mut *conn)
-            .await?;
+    // Multi-row inserts: a generation of thousands of genomes is a few statements, not thousands.
+    let mut genome_ids: Vec<(i64, i64)> = Vec::with_capacity(genomes.len());
+    for (chunk_index, chunk) in genomes.chunks(INSERT_CHUNK).enumerate() {
+        let mut insert = QueryBuilder::<Sqlite>::new(
+            "INSERT INTO genomes (run_id, generation, idx, weights, parent_a, parent_b) ",
+        );
+        insert.push_values(
+            chunk.iter().enumerate(),
+            |mut row, (i, (genes, parent_a, parent_b))| {
+                row.push_bind(run_id)
+                    .push_bind(i64::from(generation))
+                    .push_bind((chunk_index * INSERT_CHUNK + i) as i64)
+                    .push_bind(weights_to_blob(genes))
+                    .push_bind(*parent_a)
+                    .push_bind(*parent_b);
+            },
+        );
+        insert.push(" RETURNING idx, genome_id");
+        for row in insert.build().fetch_all(&mut *conn).await? {
+            genome_ids.push((row.try_get("idx")?, row.try_get("genome_id")?));
         }
+    }
+    genome_ids.sort_unstable();
+    let jobs_to_insert: Vec<(i64, u32, u32)> = genome_ids
+        .iter()
+        .flat_map(|&(index, genome_id)| {
+            (0..trials).map(move |trial| (genome_id, index as u32, trial))
+        })
+        .collect();
+    for chunk in jobs_to_insert.chunks(INSERT_CHUNK) {
+        let mut insert = QueryBuilder::<Sqlite>::new(
+            "INSERT INTO jobs (genome_id, run_id, generation, trial, seed, state) ",
+        );
+        insert.push_values(chunk, |mut row, &(genome_id, index, trial)| {
+            let seed = job_seed(params.seed, generation, index, trial);
+            row.push_bind(genome_id)
+                .push_bind(run_id)
+                .push_bind(i64::from(generation))
+                .push_bind(i64::from(trial))
+                .push_bind(seed as i64)
+                .push_bind("pending");
+        });
+        insert.build().execute(&mut *conn).await?;
     }
     sqlx::query("UPDATE runs SET generation = ?, jobs_total = jobs_total + ? WHERE run_id = ?")
         .bind(i64::from(generation))
@@ -627,15 +645,21 @@ pub(crate) async fn complete_generation(
     }
     let mut scored = Vec::with_capacity(genomes.len());
     let mut ids = Vec::with_capacity(genomes.len());
+    let mut fitnesses = Vec::with_capacity(genomes.len());
     for (genome_id, genes, sum, trials) in genomes {
         let fitness = sum / f64::from(trials);
-        sqlx::query("UPDATE genomes SET fitness = ? WHERE genome_id = ?")
-            .bind(fitness)
-            .bind(genome_id)
-            .execute(&mut *conn)
-            .await?;
+        fitnesses.push((genome_id, fitness));
         ids.push(genome_id);
         scored.push((genes, fitness));
+    }
+    for chunk in fitnesses.chunks(INSERT_CHUNK) {
+        let mut update = QueryBuilder::<Sqlite>::new("WITH f(id, fitness) AS (");
+        update.push_values(chunk, |mut row, &(genome_id, fitness)| {
+            row.push_bind(genome_id).push_bind(fitness);
+        });
+        update
+            .push(") UPDATE genomes SET fitness = f.fitness FROM f WHERE genomes.genome_id = f.id");
+        update.build().execute(&mut *conn).await?;
     }
     let best = scored.iter().map(|s| s.1).fold(f64::NEG_INFINITY, f64::max);
     let worst = scored.iter().map(|s| s.1).fold(f64::INFINITY, f64::min);

@@ -5,7 +5,10 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use evo::Behaviour;
 use proto::v1 as pb;
-use sqlx::Row;
+use sqlx::{QueryBuilder, Row, Sqlite};
+
+/// Results per multi-row UPDATE (9 parameters each, far below SQLite's 32766).
+const UPDATE_CHUNK: usize = 500;
 
 use super::{
     Changes, Store, load_params,
@@ -175,7 +178,9 @@ impl Store {
         Ok(())
     }
 
-    /// Leases up to `max_jobs` pending jobs, oldest first, to a worker.
+    /// Leases up to `max_jobs` pending jobs, oldest first, to a worker. The jobs of one lease
+    /// share its random token; a result is accepted only with the token and worker of the job's
+    /// current lease.
     pub async fn lease_jobs(
         &self,
         worker_id: &str,
@@ -186,13 +191,18 @@ impl Store {
             return Err(Error::InvalidArgument("max_jobs must be at least 1".into()));
         }
         let limit = max_jobs.min(MAX_JOBS_PER_LEASE);
+        let token = random_token();
         let mut tx = self.writer.begin().await?;
         Self::touch_worker(&mut tx, worker_id, now).await?;
-        let rows = sqlx::query(
-            "SELECT j.job_id, j.seed, j.run_id, g.weights FROM jobs j \
-             JOIN genomes g ON g.genome_id = j.genome_id \
-             WHERE j.state = 'pending' ORDER BY j.job_id LIMIT ?",
+        let mut rows = sqlx::query(
+            "UPDATE jobs SET state = 'leased', lease_token = ?, worker_id = ?, \
+             deadline_unix_ms = ? WHERE job_id IN (SELECT job_id FROM jobs \
+             WHERE state = 'pending' ORDER BY job_id LIMIT ?) \
+             RETURNING job_id, seed, run_id, genome_id",
         )
+        .bind(&token)
+        .bind(worker_id)
+        .bind(now + self.lease_ms)
         .bind(i64::from(limit))
         .fetch_all(&mut *tx)
         .await?;
@@ -200,15 +210,39 @@ impl Store {
             tx.commit().await?;
             return Ok(Vec::new());
         }
+        let mut leased = Vec::with_capacity(rows.len());
+        for row in rows.drain(..) {
+            let job_id: i64 = row.try_get("job_id")?;
+            let seed = row.try_get::<i64, _>("seed")? as u64;
+            let run_id: i64 = row.try_get("run_id")?;
+            let genome_id: i64 = row.try_get("genome_id")?;
+            leased.push((job_id, seed, run_id, genome_id));
+        }
+        leased.sort_unstable();
+        let ids = format!(
+            "[{}]",
+            leased
+                .iter()
+                .map(|l| l.3.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        );
+        let mut weights: BTreeMap<i64, Vec<f64>> = BTreeMap::new();
+        for row in sqlx::query(
+            "SELECT genome_id, weights FROM genomes WHERE genome_id IN \
+             (SELECT value FROM json_each(?))",
+        )
+        .bind(ids)
+        .fetch_all(&mut *tx)
+        .await?
+        {
+            let blob: Vec<u8> = row.try_get("weights")?;
+            weights.insert(row.try_get("genome_id")?, weights_from_blob(&blob)?);
+        }
         // What each run's jobs carry besides their own genome.
         let mut tasks: BTreeMap<i64, pb::job::Task> = BTreeMap::new();
-        let deadline = now + self.lease_ms;
-        let mut jobs = Vec::with_capacity(rows.len());
-        for row in rows {
-            let job_id: i64 = row.try_get("job_id")?;
-            let run_id: i64 = row.try_get("run_id")?;
-            let blob: Vec<u8> = row.try_get("weights")?;
-            let weights = weights_from_blob(&blob)?;
+        let mut jobs = Vec::with_capacity(leased.len());
+        for (job_id, seed, run_id, genome_id) in leased {
             let mut task = match tasks.get(&run_id) {
                 Some(task) => task.clone(),
                 None => {
@@ -217,25 +251,18 @@ impl Store {
                     template
                 }
             };
+            let genes = weights
+                .get(&genome_id)
+                .cloned()
+                .ok_or_else(|| Error::Corrupt(format!("job {job_id} has no genome")))?;
             match &mut task {
-                pb::job::Task::FitnessTrial(trial) => trial.weights = weights,
-                pb::job::Task::ForagingTrial(trial) => trial.salience_weights = weights,
+                pb::job::Task::FitnessTrial(trial) => trial.weights = genes,
+                pb::job::Task::ForagingTrial(trial) => trial.salience_weights = genes,
             }
-            let token = random_token();
-            sqlx::query(
-                "UPDATE jobs SET state = 'leased', lease_token = ?, worker_id = ?, \
-                 deadline_unix_ms = ? WHERE job_id = ?",
-            )
-            .bind(&token)
-            .bind(worker_id)
-            .bind(deadline)
-            .bind(job_id)
-            .execute(&mut *tx)
-            .await?;
             jobs.push(pb::Job {
                 job_id,
-                lease_token: token,
-                seed: row.try_get::<i64, _>("seed")? as u64,
+                lease_token: token.clone(),
+                seed,
                 task: Some(task),
             });
         }
@@ -340,15 +367,28 @@ impl Store {
         }
         // (run, generation) → results of the batch in it.
         let mut touched: BTreeMap<(i64, u32), i64> = BTreeMap::new();
+        let ids = format!(
+            "[{}]",
+            results
+                .iter()
+                .map(|r| r.job_id.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        );
+        let mut found: BTreeMap<i64, sqlx::sqlite::SqliteRow> = BTreeMap::new();
+        for row in sqlx::query(
+            "SELECT j.job_id, j.state, j.lease_token, j.worker_id, j.deadline_unix_ms, j.run_id, \
+             j.generation, r.behaviour FROM jobs j JOIN runs r ON r.run_id = j.run_id \
+             WHERE j.job_id IN (SELECT value FROM json_each(?))",
+        )
+        .bind(ids)
+        .fetch_all(&mut *tx)
+        .await?
+        {
+            found.insert(row.try_get("job_id")?, row);
+        }
         for result in results {
-            let row = sqlx::query(
-                "SELECT j.state, j.lease_token, j.worker_id, j.deadline_unix_ms, j.run_id, \
-                 j.generation, r.behaviour FROM jobs j JOIN runs r ON r.run_id = j.run_id \
-                 WHERE j.job_id = ?",
-            )
-            .bind(result.job_id)
-            .fetch_optional(&mut *tx)
-            .await?;
+            let row = found.get(&result.job_id);
             let Some(row) = row else {
                 problems.push(Problem::NotFound(format!(
                     "job {}: no such job",
@@ -393,24 +433,32 @@ impl Store {
         if !problems.is_empty() {
             return Err(batch_error(problems));
         }
-        for result in results {
-            let summary = result.foraging.as_ref();
-            sqlx::query(
-                "UPDATE jobs SET state = 'done', fitness = ?, steps = ?, termination = ?, \
-                 cylinders_deposited = ?, last_deposit_seconds = ?, behaviour_switches = ?, \
-                 none_fraction = ?, done_unix_ms = ?, deadline_unix_ms = NULL WHERE job_id = ?",
-            )
-            .bind(result.fitness)
-            .bind(i64::from(result.steps))
-            .bind(&result.termination)
-            .bind(summary.map(|s| i64::from(s.cylinders_deposited)))
-            .bind(summary.map(|s| s.last_deposit_seconds))
-            .bind(summary.map(|s| i64::from(s.behaviour_switches)))
-            .bind(summary.map(|s| s.none_fraction))
-            .bind(now)
-            .bind(result.job_id)
-            .execute(&mut *tx)
-            .await?;
+        // One multi-row UPDATE per chunk; every value is bound, so floats are stored exactly.
+        for chunk in results.chunks(UPDATE_CHUNK) {
+            let mut update = QueryBuilder::<Sqlite>::new(
+                "WITH r(id, fitness, steps, termination, cylinders, last_deposit, switches, \
+                 none_fraction) AS (",
+            );
+            update.push_values(chunk, |mut row, result| {
+                let summary = result.foraging.as_ref();
+                row.push_bind(result.job_id)
+                    .push_bind(result.fitness)
+                    .push_bind(i64::from(result.steps))
+                    .push_bind(result.termination.clone())
+                    .push_bind(summary.map(|s| i64::from(s.cylinders_deposited)))
+                    .push_bind(summary.map(|s| s.last_deposit_seconds))
+                    .push_bind(summary.map(|s| i64::from(s.behaviour_switches)))
+                    .push_bind(summary.map(|s| s.none_fraction));
+            });
+            update.push(
+                ") UPDATE jobs SET state = 'done', fitness = r.fitness, steps = r.steps, \
+                 termination = r.termination, cylinders_deposited = r.cylinders, \
+                 last_deposit_seconds = r.last_deposit, behaviour_switches = r.switches, \
+                 none_fraction = r.none_fraction, deadline_unix_ms = NULL, done_unix_ms = ",
+            );
+            update.push_bind(now);
+            update.push(" FROM r WHERE jobs.job_id = r.id");
+            update.build().execute(&mut *tx).await?;
         }
         sqlx::query("UPDATE workers SET jobs_done = jobs_done + ? WHERE worker_id = ?")
             .bind(results.len() as i64)
