@@ -26,8 +26,8 @@
 //!   held: its body is disabled (no collisions, invisible to the IR) and carried at the gripper
 //!   point. When the fingers open past the threshold it is released at the gripper point (pulled
 //!   back toward the robot if that point is too close to a wall) and becomes dynamic again.
-//! - **Divergence**: a non-finite pose, or a robot centre more than [`ESCAPE_MARGIN`] outside the
-//!   floor, marks the world diverged; it then stops moving, and trials end with a reason.
+//! - **Divergence**: a non-finite robot or cylinder position, or a robot centre more than
+//!   [`ESCAPE_MARGIN`] outside the floor, marks the world diverged; it then stops moving, and trials end with a reason.
 
 use brain::body::{GripperCommand, IR_SENSOR_COUNT, IrReadings, MotorCommand};
 use rand::{Rng, SeedableRng};
@@ -411,7 +411,11 @@ impl World {
             && pose.x <= self.scenario.width + ESCAPE_MARGIN
             && pose.y >= -ESCAPE_MARGIN
             && pose.y <= self.scenario.height + ESCAPE_MARGIN;
-        if !pose.is_finite() || !inside {
+        let cylinders_finite = self.cylinder_bodies.iter().all(|&handle| {
+            let translation = self.physics.bodies[handle].translation();
+            translation.x.is_finite() && translation.y.is_finite()
+        });
+        if !pose.is_finite() || !inside || !cylinders_finite {
             self.diverged = true;
             return;
         }
