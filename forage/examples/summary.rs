@@ -11,10 +11,12 @@ fn main() {
     }
     let expected = vec![2, 3, 0, 1, 2, 3, 4];
     let mut matching = 0;
+    let mut elsewhere = 0;
     for &seed in &seeds {
         let mut run = config.clone();
         run.seed = seed;
         let report = forage::run_foraging(&run);
+        elsewhere += report.releases_elsewhere;
         let Some(first) = report
             .events
             .iter()
@@ -38,4 +40,5 @@ fn main() {
         "paper's order up to the first deposit: {matching} / {}",
         seeds.len()
     );
+    println!("releases outside a corner, all runs: {elsewhere}");
 }

@@ -7,6 +7,15 @@ fn main() {
     let reference = ForagingConfig::reference();
     let mut trained = reference.clone();
     trained.cylinder_seek = brain::cylinder_seek::train_default().mlp;
+    for level in [0.1, 0.15, 0.2, 0.3] {
+        let mut c = reference.clone();
+        c.clean_loser_min = level;
+        let s = summary_over_seeds(&c, &seeds, 2);
+        println!(
+            "clean-selection share with losers above {level}: {:.3}",
+            s.mean_clean_selection_fraction
+        );
+    }
     let mut spec = reference.clone();
     spec.persistence_rule = PersistenceRule::Spec;
     for (name, config) in [

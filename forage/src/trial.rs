@@ -62,11 +62,15 @@ use crate::motivation::{Motivation, MotivationParameters};
 use crate::perception::{Perception, PerceptionParameters};
 use crate::trace::{ForagingEvent, ForagingTraceStep, PerceptRecord, TimedEvent};
 
-/// Channel indices (SPEC's order).
+/// Channel index of cylinder-seek (SPEC's order).
 pub const CYLINDER_SEEK: usize = 0;
+/// Channel index of cylinder-pickup.
 pub const CYLINDER_PICKUP: usize = 1;
+/// Channel index of wall-seek.
 pub const WALL_SEEK: usize = 2;
+/// Channel index of corner-seek.
 pub const CORNER_SEEK: usize = 3;
+/// Channel index of cylinder-deposit.
 pub const CYLINDER_DEPOSIT: usize = 4;
 
 /// The default seed of a foraging run (the run the documentation and tests show). Over seeds
@@ -77,8 +81,10 @@ pub const DEFAULT_SEED: u64 = 3;
 pub const DEFAULT_DURATION_SECONDS: f64 = 180.0;
 /// Default side of a corner region, metres.
 pub const DEFAULT_CORNER_MARGIN: f64 = 0.15;
-/// Default "well above" level of a loser's GPi for the clean-selection share.
-pub const DEFAULT_CLEAN_LOSER_MIN: f64 = 0.15;
+/// Default "well above" level of a loser's GPi for the clean-selection share: twice the
+/// selection's `off` threshold (0.1), above the resting output (≈ 0.169). Over seeds 0..20 the
+/// share hardly depends on it (0.975 at 0.1, 0.973 at 0.2, 0.961 at 0.3): losers sit far above.
+pub const DEFAULT_CLEAN_LOSER_MIN: f64 = 0.2;
 
 /// How the persistence input is formed (see the module docs).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -94,15 +100,25 @@ pub enum PersistenceRule {
 /// Everything a foraging run needs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ForagingConfig {
+    /// The wall-seek network (evolved, or [`crate::reference_controllers::wall_avoider`]).
     pub wall_seek: Mlp,
+    /// The corner-seek network (evolved, or [`crate::reference_controllers::wall_follower`]).
     pub corner_seek: Mlp,
+    /// The cylinder-seek network.
     pub cylinder_seek: Mlp,
+    /// The 5 × 5 salience weights (hand-picked by default, or tuned).
     pub salience: SalienceWeights,
+    /// How raw saliences enter the basal ganglia (brain's default scaling).
     pub salience_input: SalienceInput,
+    /// The basal ganglia model's parameters (dopamine, variant, …).
     pub gpr: GprParameters,
+    /// The selection thresholds and hysteresis.
     pub selection: SelectionThresholds,
+    /// How the persistence input is formed.
     pub persistence_rule: PersistenceRule,
+    /// Thresholds of the perceptual sub-systems.
     pub perception: PerceptionParameters,
+    /// Rates and initial levels of fear and hunger.
     pub motivation: MotivationParameters,
     /// The arena, cylinders and start region ([`foraging_scenario`] by default).
     pub scenario: Scenario,
@@ -110,7 +126,9 @@ pub struct ForagingConfig {
     pub corner_margin: f64,
     /// A loser's GPi must exceed this for a step to count as a clean selection.
     pub clean_loser_min: f64,
+    /// The run's seed (start pose and sensor noise).
     pub seed: u64,
+    /// Simulated seconds to run.
     pub duration_seconds: f64,
     /// Keep the per-step trace in the report.
     pub record_trace: bool,
@@ -180,11 +198,13 @@ pub enum ForagingTermination {
 /// The outcome of a foraging run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ForagingReport {
+    /// The seed the run used.
     pub seed: u64,
     /// Control steps simulated.
     pub steps: usize,
     /// Simulated seconds (steps × dt).
     pub duration_seconds: f64,
+    /// Why the run ended.
     pub termination: ForagingTermination,
     /// Cylinders lying in a corner at the end, put there by a deposit.
     pub cylinders_deposited: u32,
@@ -248,8 +268,10 @@ fn resting_gripper(held: bool) -> GripperCommand {
 /// Why a foraging run could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum ForagingError {
+    /// The scenario is invalid or has no free start pose.
     #[error("cannot place the robot: {0}")]
     Scenario(#[from] sim::ScenarioError),
+    /// The duration is negative or not finite.
     #[error("the duration must be finite and non-negative, got {0} s")]
     Duration(f64),
 }
