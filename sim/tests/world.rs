@@ -299,3 +299,17 @@ fn a_cylinder_pushed_into_a_wall_stops_the_robot_without_overlaps() {
         world.pose()
     );
 }
+
+#[test]
+fn worlds_and_reports_can_move_between_threads() {
+    fn assert_send<T: Send>() {}
+    assert_send::<World>();
+    assert_send::<sim::TrialReport>();
+    let handle = std::thread::spawn(|| {
+        let mut world = World::new(&Scenario::foraging(), 9);
+        world.step(FORWARD, IDLE);
+        world
+    });
+    let world = handle.join().unwrap();
+    assert_eq!(world.steps(), 1);
+}
