@@ -36,8 +36,10 @@
 //!
 //! # [choice] a completed pattern still selected
 //! A completed pickup that holds nothing (the grasp missed) starts again at once if it is still
-//! selected (the stimulus is still there: try again); any other completed pattern stands still
-//! with busy 0 until it loses the selection, which its now ungated salience soon makes it do.
+//! selected and cylinder-detect still sees a cylinder (the stimulus is still there: try again);
+//! any other completed pattern stands still with busy 0 until it loses the selection, which its
+//! released persistence soon makes it do. (Retrying without the stimulus kept a pickup busy,
+//! and so selected, forever: observed.)
 //!
 //! # [choice] the start and the corners
 //! The robot starts near the middle of the arena, among the cylinders (the paper's set-up):
@@ -390,7 +392,7 @@ pub fn try_run_foraging(config: &ForagingConfig) -> Result<ForagingReport, Forag
             Some(WALL_SEEK) => network_command(&config.wall_seek),
             Some(CORNER_SEEK) => network_command(&config.corner_seek),
             Some(CYLINDER_PICKUP) => {
-                if pickup.is_complete() && !held {
+                if pickup.is_complete() && !held && percepts.cylinder > 0.0 {
                     pickup.reset();
                 }
                 let (motors, gripper) = pickup.step();
