@@ -1,5 +1,6 @@
-//! Hand-designed 40-weight networks for wall-seek (obstacle avoidance) and corner-seek (wall
-//! following), used by the foraging run until evolved genomes are supplied.
+//! Hand-designed 40-weight networks for wall-seek (obstacle avoidance), corner-seek (wall
+//! following) and cylinder-seek, used by the foraging run until evolved (or better trained)
+//! networks are supplied.
 //!
 //! Not evolved and not trained: each network is built by hand from a few "detector" hidden
 //! units. Index order (as `brain::mlp`): `w[h * 6 + i]` for input `i` → hidden `h`;
@@ -78,6 +79,12 @@ pub fn wall_follower_weights() -> [f64; brain::mlp::WEIGHT_COUNT] {
 /// same binary pattern), until the ±45° sensors fire; anything on a side or diagonal sensor
 /// (0, 1, 4, 5: walls, mostly) spins it to the right, always the same way, so in a corner it
 /// turns until it faces open floor instead of dithering between the two walls.
+///
+/// Why not `brain::cylinder_seek::train_default()`: in the foraging arena that network stops
+/// for good in front of a wall met head-on (its binary pattern, sensors 2 and 3 only, is the
+/// centred-cylinder pattern it is trained to stop on) and turns towards whatever a side sensor
+/// sees, so it dithers in corners; with it, no run over seeds 0..20 deposits a cylinder
+/// (`cargo run -p forage --example variants`).
 pub fn cylinder_seeker_weights() -> [f64; brain::mlp::WEIGHT_COUNT] {
     from_detectors(
         &[&[0, 1], &[4, 5], &[2], &[3]],
