@@ -2,7 +2,7 @@
 //!
 //! Not the wall-seek or corner-seek fitness (those live in `sim`).
 //!
-//! [choice] the fitness, from the four numbers of [`ForagingSummary`] and the run's duration `T`:
+//! \[choice\] the fitness, from the four numbers of [`ForagingSummary`] and the run's duration `T`:
 //!
 //! ```text
 //! F = D + speed − switching − idleness

@@ -4,7 +4,7 @@
 //! Not a controller of its own choosing: a pattern advances one step each control step in which
 //! the basal ganglia select its channel, and does nothing otherwise.
 //!
-//! [choice] timings (seconds; converted to whole control steps, at least one each):
+//! \[choice\] timings (seconds; converted to whole control steps, at least one each):
 //!
 //! | pattern | phase | duration | wheels | arm | fingers |
 //! |---|---|---|---|---|---|
@@ -30,7 +30,7 @@
 //! towards whatever its side sensors see, otherwise dithers in the corner it was left in
 //! (observed). Pickup takes 2.85 s and deposit 4.05 s in all.
 //!
-//! [choice] when the winner changes mid-pattern: the pattern is **abandoned** ([`reset`]); it
+//! \[choice\] when the winner changes mid-pattern: the pattern is **abandoned** ([`reset`]); it
 //! starts again from its first phase the next time it is selected, since a half-done grasp can
 //! not be resumed after the robot has moved. The gripper is then left to the loop, which holds the
 //! last commanded gripper position (the networks never command the gripper).

@@ -2,7 +2,7 @@
 //!
 //! Not perception and not selection: only the two drives' dynamics over time.
 //!
-//! [choice] dynamics, per control step of `dt` seconds:
+//! \[choice\] dynamics, per control step of `dt` seconds:
 //! - **fear** starts at [`MotivationParameters::fear_initial`] (high) and decays exponentially
 //!   with the time spent exploring the arena: `fear ← fear · exp(−dt / τ_fear)` on every step in
 //!   which the robot explores. The foraging loop counts every step in which some behaviour is
@@ -26,7 +26,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The [choice] rates and initial levels of fear and hunger.
+/// The \[choice\] rates and initial levels of fear and hunger.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MotivationParameters {
     /// Fear at t = 0, in [0, 1].

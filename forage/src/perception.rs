@@ -4,7 +4,7 @@
 //!
 //! Not motivation and not salience: only the four bipolar signals.
 //!
-//! [choice] rules, on the raw readings r0..r5 of the front sensors (0 = left side, 2 and 3 ahead,
+//! \[choice\] rules, on the raw readings r0..r5 of the front sensors (0 = left side, 2 and 3 ahead,
 //! 5 = right side; readings 0..1023, 0 beyond 50 mm, linear in distance) with the thresholds of
 //! [`PerceptionParameters`]:
 //!
@@ -44,7 +44,7 @@ fn bipolar(present: bool) -> f64 {
     if present { PRESENT } else { ABSENT }
 }
 
-/// The [choice] thresholds of the detection rules (raw IR units, 0..1023).
+/// The \[choice\] thresholds of the detection rules (raw IR units, 0..1023).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PerceptionParameters {
     /// Minimum of r2 and r3 for a cylinder ahead.

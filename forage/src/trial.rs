@@ -20,7 +20,7 @@
 //! 5. the world steps; a release inside a corner region is a deposit (hunger drops); the drives
 //!    advance.
 //!
-//! # [choice] persistence released by the behaviour's own goal
+//! # \[choice\] persistence released by the behaviour's own goal
 //! With SPEC's persistence `p = clamp(1 − y_GPi(t−1)/y_rest, 0, 1)` a selected channel has
 //! p ≈ 1, and with the hand-picked weights that alone outweighs every perceptual change: e.g.
 //! cylinder-seek in front of a cylinder bids 1.0 + 0.9·hunger against cylinder-pickup's
@@ -34,14 +34,14 @@
 //! hands over to the next one through the unchanged weights. [`PersistenceRule::Spec`] turns
 //! the gating off (the bare SPEC signal) for comparison.
 //!
-//! # [choice] a completed pattern still selected
+//! # \[choice\] a completed pattern still selected
 //! A completed pickup that holds nothing (the grasp missed) starts again at once if it is still
 //! selected and cylinder-detect still sees a cylinder (the stimulus is still there: try again);
 //! any other completed pattern stands still with busy 0 until it loses the selection, which its
 //! released persistence soon makes it do. (Retrying without the stimulus kept a pickup busy,
 //! and so selected, forever: observed.)
 //!
-//! # [choice] the start and the corners
+//! # \[choice\] the start and the corners
 //! The robot starts near the middle of the arena, among the cylinders (the paper's set-up):
 //! uniform in the 60 × 60 mm square around the centre, any heading (see [`foraging_scenario`]).
 //! A corner region is the `corner_margin` × `corner_margin` square in each corner (default
