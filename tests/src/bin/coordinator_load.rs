@@ -171,6 +171,37 @@ pub fn pid_with_argument(needle: &Path) -> Option<u32> {
     None
 }
 
+/// CPU time (user + system, seconds) of each thread of process `pid`, summed by thread name
+/// (`tokio-runtime-w`, `sqlx-sqlite-wor`, ...), from `/proc/<pid>/task/*/stat`.
+pub fn thread_cpu_seconds(pid: u32) -> BTreeMap<String, f64> {
+    // SAFETY: sysconf has no memory effects.
+    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    let mut by_name = BTreeMap::new();
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return by_name;
+    };
+    for task in tasks.flatten() {
+        let Ok(stat) = std::fs::read_to_string(task.path().join("stat")) else {
+            continue;
+        };
+        // "tid (name) state ppid ... utime stime ...": fields 14 and 15, counting from 1.
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        let name = stat[open + 1..close].to_owned();
+        let fields: Vec<&str> = stat[close + 1..].split_whitespace().collect();
+        let field = |i: usize| {
+            fields
+                .get(i)
+                .and_then(|v| v.parse::<u64>().ok())
+                .unwrap_or(0)
+        };
+        // After the name, field 3 (state) is index 0, so utime (14) is index 11, stime index 12.
+        *by_name.entry(name).or_insert(0.0) += (field(11) + field(12)) as f64 / ticks;
+    }
+    by_name
+}
+
 fn elapsed_us(start: Instant) -> u64 {
     u64::try_from(start.elapsed().as_micros()).unwrap_or(u64::MAX)
 }
@@ -411,7 +442,7 @@ Options:
     --workers N      simulated workers, one connection each   [default: 200]
     --seconds S      how long to drive the server              [default: 20]
     --batch B        jobs per LeaseJobs call                   [default: 64]
-    --population P   genomes per generation of the run         [default: 5000]
+    --population P   genomes per generation of the run         [default: 20000]
     --help           this text";
 
 struct Args {
@@ -426,7 +457,7 @@ fn parse_args() -> Result<Args> {
         workers: 200,
         seconds: 20,
         batch: 64,
-        population: 5000,
+        population: 20000,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -492,7 +523,11 @@ async fn benchmark(args: Args) -> Result<()> {
         args.population,
         args.seconds
     );
+    let cpu_before = thread_cpu_seconds(pid);
+    let own_before = thread_cpu_seconds(std::process::id());
     let mut report = run_load(&server.client_config(), &options, pid, run.run_id).await?;
+    let cpu_after = thread_cpu_seconds(pid);
+    let own_after = thread_cpu_seconds(std::process::id());
     let status = evolve_tests::run_status(&server.client_config(), run.run_id).await?;
     let tally = &mut report.tally;
     let lease_calls = tally.lease_us.len();
@@ -537,6 +572,24 @@ async fn benchmark(args: Args) -> Result<()> {
         "workers that failed to start: {}; RPC errors: {:?}",
         report.failed_to_start,
         report.error_counts()
+    );
+    let spent = |after: &BTreeMap<String, f64>, before: &BTreeMap<String, f64>| {
+        after
+            .iter()
+            .map(|(name, seconds)| {
+                let used = seconds - before.get(name).copied().unwrap_or(0.0);
+                format!("{name} {used:.1} s")
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    println!(
+        "server CPU by thread during the load: {}",
+        spent(&cpu_after, &cpu_before)
+    );
+    println!(
+        "simulated workers' CPU (this process): {}",
+        spent(&own_after, &own_before)
     );
     if let Some(error) = report.tally.errors.first() {
         println!(
