@@ -16,13 +16,12 @@
 //!
 //! # Figures (reference configuration, 180 s runs, seeds 0..20)
 //! `cargo run -p forage --example summary` prints them; `--example variants` the comparisons.
-//! With the hand-picked salience weights, [`ForagingConfig::reference`]: 3.50 of 4 cylinders
+//! With the hand-picked salience weights, [`ForagingConfig::reference`]: 3.60 of 4 cylinders
 //! deposited on average, ≥ 3 in 19 of 20 runs, none released outside a corner; the paper's
 //! order (wall-seek, corner-seek, then cylinder-seek → pickup → wall-seek → corner-seek →
-//! deposit) up to the first deposit in 18 of 20 runs; 41.5 behaviour switches; 2.7 % of steps
-//! with no action; clean selection in 97.0 % of steps (99.7 % of the steps with a winner);
-//! Table 1 shares cylinder-seek 69 %, pickup 4 %, wall-seek 9 %, corner-seek 9 %, deposit 6 %,
-//! None 3 %. With brain's trained cylinder-seek network instead, or with SPEC's ungated
+//! deposit) up to the first deposit in 20 of 20 runs; 42.2 behaviour switches; 2.8 % of steps
+//! with no action; clean selection in 96.9 % of steps (99.7 % of the steps with a winner).
+//! With brain's trained cylinder-seek network instead, or with SPEC's ungated
 //! persistence, no run deposits anything (see [`trial`] and [`reference_controllers`] for why).
 
 pub mod ethogram;

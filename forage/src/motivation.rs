@@ -5,9 +5,10 @@
 //! \[choice\] dynamics, per control step of `dt` seconds:
 //! - **fear** starts at [`MotivationParameters::fear_initial`] (high) and decays exponentially
 //!   with the time spent exploring the arena: `fear ← fear · exp(−dt / τ_fear)` on every step in
-//!   which the robot explores. The foraging loop counts every step in which some behaviour is
-//!   selected as exploring (a robot that stands still with nothing selected learns nothing about
-//!   its arena). Exponential decay keeps fear in (0, 1] without clamping and makes the initial
+//!   which the robot explores. The foraging loop counts every step as exploring: the whole run is
+//!   time spent in the arena. (Counting only steps with a behaviour selected froze fear during
+//!   "None" stalls — cylinder-seek and corner-seek tied at a corner, observed for 13 s — and
+//!   prolonged them.) Exponential decay keeps fear in (0, 1] without clamping and makes the initial
 //!   avoidance bout last a few time constants' worth of fear advantage.
 //! - **hunger** starts at [`MotivationParameters::hunger_initial`] (low), rises linearly at
 //!   [`MotivationParameters::hunger_rate_per_second`] (saturating at 1), and drops by the fixed
@@ -18,9 +19,10 @@
 //! held, wall-seek's salience is `0.9·fear` and cylinder-seek's `0.6 + 0.9·hunger`. Starting at
 //! fear 1 and hunger 0.05, wall-seek wins first (0.9 > 0.645): the avoidance bout. At the wall,
 //! corner-seek bids `0.8·fear` against cylinder-seek's 0.645, so it takes over only while fear is
-//! above ≈ 0.81: fear's time constant of 30 s keeps it there for the first ≈ 6 s, the time the
-//! robot needs to reach a wall from the middle (≈ 3–5 s observed), and hands the arena to
-//! foraging at the first corner after that. Hunger's slow rise (0.004 /s, +0.72 over a 180 s
+//! above ≈ 0.81: fear's time constant of 40 s keeps it there for the first ≈ 8 s, the time the
+//! robot needs to reach a wall from the middle among the cylinders (≈ 3–7 s observed; with 30 s
+//! two of 20 runs arrived too late and skipped corner-seek), and hands the arena to foraging at
+//! the first corner after that. Hunger's slow rise (0.004 /s, +0.72 over a 180 s
 //! run) and a drop of 0.05 per deposit keep cylinder-seek ahead of the fear-driven behaviours for
 //! the rest of the run, while keeping hunger visibly varying in the ethogram.
 
@@ -45,7 +47,7 @@ impl Default for MotivationParameters {
     fn default() -> Self {
         MotivationParameters {
             fear_initial: 1.0,
-            fear_time_constant_seconds: 30.0,
+            fear_time_constant_seconds: 40.0,
             hunger_initial: 0.05,
             hunger_rate_per_second: 0.004,
             hunger_drop_per_deposit: 0.05,
@@ -119,15 +121,15 @@ mod tests {
         let parameters = MotivationParameters::default();
         let mut explored = Motivation::new(parameters);
         let mut idle = Motivation::new(parameters);
-        for _ in 0..150 * 30 {
+        for _ in 0..150 * 40 {
             explored.step(DT, true);
             idle.step(DT, false);
         }
         // One time constant of exploration: fear = 1/e.
         assert!((explored.fear() - (-1.0f64).exp()).abs() < 1e-9);
         assert_eq!(idle.fear(), 1.0);
-        // 30 s at 0.004 /s.
-        assert!((explored.hunger() - (0.05 + 0.12)).abs() < 1e-9);
+        // 40 s at 0.004 /s.
+        assert!((explored.hunger() - (0.05 + 0.16)).abs() < 1e-9);
         assert_eq!(explored.hunger(), idle.hunger());
     }
 

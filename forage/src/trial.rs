@@ -18,7 +18,7 @@
 //!    selected the wheels stop. The gripper holds its last commanded position unless a pattern
 //!    drives it. Patterns that lose the selection are abandoned;
 //! 5. the world steps; a release inside a corner region is a deposit (hunger drops); the drives
-//!    advance.
+//!    advance (every step counts as exploring for fear, see [`crate::motivation`]).
 //!
 //! # \[choice\] persistence released by the behaviour's own goal
 //! With SPEC's persistence `p = clamp(1 − y_GPi(t−1)/y_rest, 0, 1)` a selected channel has
@@ -461,7 +461,7 @@ pub fn try_run_foraging(config: &ForagingConfig) -> Result<ForagingReport, Forag
                 events: step_records,
             });
         }
-        motivation.step(dt, selected.is_some());
+        motivation.step(dt, true);
         previous_gpi = gpi;
         selections.push(selected);
     }
