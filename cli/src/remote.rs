@@ -383,6 +383,10 @@ fn update_bar(bar: &ProgressBar, run: &pb::Run) {
 fn run_watch(args: ConnectionArgs) -> anyhow::Result<()> {
     let config = config_of(&args.client)?;
     runtime()?.block_on(async {
+        // Registered before anything else, so an early Ctrl-C is not lost.
+        let mut interrupt =
+            tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt())
+                .context("cannot listen for Ctrl-C")?;
         let mut client = connect(&config).await?;
         let runs = client
             .list_runs(pb::ListRunsRequest {})
@@ -433,8 +437,11 @@ fn run_watch(args: ConnectionArgs) -> anyhow::Result<()> {
         rate.enable_steady_tick(Duration::from_millis(200));
         loop {
             tokio::select! {
-                _ = tokio::signal::ctrl_c() => {
+                _ = interrupt.recv() => {
                     rate.finish_with_message("interrupted");
+                    if plain {
+                        println!("interrupted");
+                    }
                     return Ok(());
                 }
                 event = stream.message() => {
@@ -443,6 +450,9 @@ fn run_watch(args: ConnectionArgs) -> anyhow::Result<()> {
                     })?;
                     let Some(event) = event else {
                         rate.finish_with_message("the server closed the progress stream");
+                        if plain {
+                            println!("the server closed the progress stream");
+                        }
                         return Ok(());
                     };
                     rate.set_message(format!(
