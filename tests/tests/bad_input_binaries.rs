@@ -77,6 +77,22 @@ struct Case {
     effects: Vec<Effect>,
 }
 
+/// A port nothing listens on.
+const UNREACHABLE: &str = "http://127.0.0.1:1";
+
+impl Case {
+    /// How long the case may take before it counts as hung: a few seconds against an
+    /// unreachable server (the CLI's connect timeout is 5 s, the worker is given
+    /// `--connect-timeout 2`), 15 s otherwise.
+    fn deadline(&self) -> Duration {
+        if self.args.iter().any(|arg| arg == UNREACHABLE) {
+            Duration::from_secs(8)
+        } else {
+            Duration::from_secs(15)
+        }
+    }
+}
+
 fn strings(args: &[&str]) -> Vec<String> {
     args.iter().map(|s| (*s).to_owned()).collect()
 }
@@ -151,10 +167,15 @@ async fn run_case(case: &Case, cwd: &Path, db: &Path) -> Option<String> {
         .env("NO_COLOR", "1")
         .stdin(Stdio::null())
         .kill_on_drop(true);
-    let output = match tokio::time::timeout(Duration::from_secs(15), command.output()).await {
+    let output = match tokio::time::timeout(case.deadline(), command.output()).await {
         Ok(Ok(output)) => output,
         Ok(Err(error)) => return Some(format!("cannot run {}: {error}", case.bin.name())),
-        Err(_) => return Some("still running after 15 s (killed)".to_owned()),
+        Err(_) => {
+            return Some(format!(
+                "still running after {} s (killed)",
+                case.deadline().as_secs()
+            ));
+        }
     };
     let stderr = String::from_utf8_lossy(&output.stderr);
     let mut problems = Vec::new();
@@ -459,7 +480,7 @@ fn server_cases(root: &Path) -> Vec<(PathBuf, Case)> {
 /// The worker's and the CLI's cases against `server` (running, empty) or an unreachable port.
 fn client_cases(dir: &Path, server: &ServerProcess) -> Vec<Case> {
     let url = server.url();
-    let unreachable = "http://127.0.0.1:1";
+    let unreachable = UNREACHABLE;
     let broken_genome = dir.join("broken.json");
     let broken_text = "{\"behaviour\": \"wall-seek\", \"weights\": [0.5, -0.25";
     std::fs::write(&broken_genome, broken_text).expect("write broken genome");
