@@ -186,4 +186,30 @@ fn the_server_commands_work_and_fail_clearly() {
     );
     assert_eq!(output.status.code(), Some(1));
     assert!(text(&output.stderr).contains("--mutation-rate"));
+
+    // `watch` prints one line per run (no terminal here) and ends cleanly on Ctrl-C.
+    let mut watch = Command::new(env!("CARGO_BIN_EXE_evolve-cli"))
+        .arg("watch")
+        .env("EVOLVE_SERVER", &server.url)
+        .env("EVOLVE_TOKEN", TOKEN)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("watch starts");
+    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(
+        watch.stdout.take().expect("stdout"),
+    ));
+    let first = lines.next().expect("a progress line").expect("utf-8");
+    assert!(first.starts_with("run "), "{first}");
+    let pid = i32::try_from(watch.id()).expect("pid");
+    // SAFETY: sends SIGINT to the child this test started.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGINT) }, 0);
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let status = watch.wait().expect("watch ends");
+    assert!(status.success(), "watch exited with {status}");
+    assert_eq!(
+        rest.last().map(String::as_str),
+        Some("interrupted"),
+        "{rest:?}"
+    );
 }
