@@ -85,7 +85,8 @@ pub const DEFAULT_DURATION_SECONDS: f64 = 180.0;
 pub const DEFAULT_CORNER_MARGIN: f64 = 0.15;
 /// Default "well above" level of a loser's GPi for the clean-selection share: twice the
 /// selection's `off` threshold (0.1), above the resting output (≈ 0.169). Over seeds 0..20 the
-/// share hardly depends on it (0.973 at 0.1, 0.970 at 0.2, 0.958 at 0.3): losers sit far above.
+/// share hardly depends on it (it moves by about one point between 0.1 and 0.3, see
+/// `cargo run -p forage --example variants`): losers sit far above.
 pub const DEFAULT_CLEAN_LOSER_MIN: f64 = 0.2;
 
 /// How the persistence input is formed (see the module docs).
