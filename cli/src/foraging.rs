@@ -4,8 +4,10 @@
 //! [`crate::compare`].
 //!
 //! The run is `forage::run_foraging`. This module chooses the controllers (genome files, the
-//! server's best genomes, or the defaults: forage's reference networks and the cylinder-seek
-//! network trained locally), writes the files and prints Table 1 and a summary.
+//! server's best genomes, or the defaults: forage's reference networks, as
+//! `forage::ForagingConfig::reference` uses; forage's docs say why its cylinder seeker replaces
+//! the backpropagation-trained one by default), writes the files and prints Table 1 and a
+//! summary.
 
 use std::path::{Path, PathBuf};
 
@@ -117,7 +119,8 @@ pub struct ControllerArgs {
     /// Corner-seek genome file (default: forage's reference wall follower).
     #[arg(long, value_name = "FILE")]
     pub corner_seek: Option<PathBuf>,
-    /// Cylinder-seek genome file (default: the network trained by backpropagation here).
+    /// Cylinder-seek genome file (default: forage's wall-safe reference seeker; the network
+    /// trained by backpropagation is written by `plot training --genome-out FILE`).
     #[arg(long, value_name = "FILE")]
     pub cylinder_seek: Option<PathBuf>,
     /// Fetch the best wall-seek, corner-seek and cylinder-seek genomes from this server (files
@@ -258,13 +261,10 @@ pub fn load_controllers(args: &ControllerArgs) -> anyhow::Result<Controllers> {
         )
     })?;
     let cylinder_seek = pick(Behaviour::CylinderSeek, &args.cylinder_seek, &|| {
-        let report = brain::cylinder_seek::train_default();
-        let source = format!(
-            "trained here by backpropagation ({} iterations, total error {:.4})",
-            report.iterations,
-            report.final_error()
-        );
-        (report.mlp, source)
+        (
+            forage::reference_controllers::hand_cylinder_seeker(),
+            "reference wall-safe cylinder seeker".into(),
+        )
     })?;
     Ok(Controllers {
         wall_seek,
