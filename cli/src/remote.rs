@@ -640,16 +640,28 @@ fn run_plot_fitness(args: PlotFitnessArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn run_plot_training(args: PlotTrainingArgs) -> anyhow::Result<()> {
+/// Trains cylinder-seek by backpropagation (brain's deterministic default training, the same
+/// network the server trains) and draws its error curve (Figure 5) to `path`.
+pub fn training_figure(path: &std::path::Path) -> anyhow::Result<brain::TrainingReport> {
     let report = brain::cylinder_seek::train_default();
-    let target = brain::cylinder_seek::TARGET_ERROR;
     let title = format!(
         "cylinder-seek backpropagation on {} patterns: error {:.4} after {} iterations",
         brain::cylinder_seek::PATTERN_COUNT,
         report.final_error(),
         report.iterations
     );
-    plot::draw_error_curve(&args.out, &title, &report.errors, Some(target))?;
+    plot::draw_error_curve(
+        path,
+        &title,
+        &report.errors,
+        Some(brain::cylinder_seek::TARGET_ERROR),
+    )?;
+    Ok(report)
+}
+
+fn run_plot_training(args: PlotTrainingArgs) -> anyhow::Result<()> {
+    let report = training_figure(&args.out)?;
+    let target = brain::cylinder_seek::TARGET_ERROR;
     println!(
         "cylinder-seek: {} iterations, total error {:.5} ({}), wrote {}",
         report.iterations,

@@ -293,3 +293,27 @@ fn forage_seeds_prints_the_averages() {
     .expect("JSON");
     assert_eq!(summary["seeds"], serde_json::json!([1, 2]));
 }
+
+#[test]
+fn plot_training_draws_the_error_curve_and_writes_the_network() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let png = dir.path().join("training.png");
+    let genome = dir.path().join("cylinder-seek.json");
+    let output = cli(&[
+        "plot",
+        "training",
+        "--out",
+        png.to_str().expect("utf-8"),
+        "--genome-out",
+        genome.to_str().expect("utf-8"),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(
+        stdout(&output).contains("below 0.02"),
+        "{}",
+        stdout(&output)
+    );
+    assert!(std::fs::metadata(&png).expect("figure").len() > 1000);
+    let file = GenomeFile::read_expecting(&genome, Behaviour::CylinderSeek).expect("genome");
+    assert_eq!(file.weights.len(), 40);
+}
