@@ -9,10 +9,14 @@
 //! - `threads` std threads take jobs from a shared queue (a mutex and a condition variable, held
 //!   only while pushing or popping, never across an `.await`) and send results back on a tokio
 //!   channel.
-//! - Jobs in hand (queued + running + results not yet submitted) are kept near `2 × threads`
-//!   (the lease batch): the worker leases again as soon as they fall to half of that, and right
-//!   after each submission (which may have completed a generation), so the threads always have the
-//!   next job queued while the network is in flight.
+//! - Jobs in hand (queued + running + results not yet submitted) are kept near a target: the
+//!   worker leases again as soon as they fall to half of it, and right after each submission
+//!   (which may have completed a generation), so the threads always have the next job queued
+//!   while the network is in flight. The target is `--batch` when given; otherwise it adapts
+//!   [choice] to the measured lease round trip and trial time (see `target_in_hand`), from
+//!   `2 × threads` when the server answers well within a trial, up to `16 × threads` when a
+//!   lease takes many trials' time. Few jobs in hand keep a generation's tail short (a worker
+//!   holding many of its last jobs makes the others wait); enough of them keep the cores busy.
 //! - When the server has no job (typically at the end of a generation, while other workers finish
 //!   its last trials) the worker asks again after 10 ms, then 20, 40, ... ms, never longer than the
 //!   server's `retry_after_ms` nor 1 s [choice]: the next generation usually appears within
@@ -96,8 +100,30 @@ impl WorkerConfig {
         }
     }
 
-    fn jobs_in_hand(&self) -> usize {
-        self.batch.unwrap_or(2 * self.threads).max(1)
+    /// The smallest adaptive target of jobs in hand.
+    fn min_in_hand(&self) -> usize {
+        2 * self.threads
+    }
+
+    /// The largest adaptive target of jobs in hand.
+    fn max_in_hand(&self) -> usize {
+        16 * self.threads
+    }
+}
+
+/// An exponentially weighted moving average of durations, in seconds.
+#[derive(Clone, Copy, Debug, Default)]
+struct Average {
+    seconds: Option<f64>,
+}
+
+impl Average {
+    fn add(&mut self, sample: Duration) {
+        let sample = sample.as_secs_f64();
+        self.seconds = Some(match self.seconds {
+            None => sample,
+            Some(mean) => 0.8 * mean + 0.2 * sample,
+        });
     }
 }
 
@@ -184,6 +210,8 @@ pub async fn run_with(
         to_release: Vec::new(),
         backoff: Backoff::default(),
         idle_polls: 0,
+        lease_time: Average::default(),
+        trial_time: Average::default(),
         summary: WorkerSummary::default(),
     };
     let outcome = worker.main_loop(shutdown).await;
@@ -202,6 +230,8 @@ struct Session {
 struct Done {
     job: Job,
     outcome: Result<JobResult, ExecuteError>,
+    /// How long the trial took.
+    elapsed: Duration,
 }
 
 /// How a failed call should be handled.
@@ -280,12 +310,36 @@ struct Worker {
     backoff: Backoff,
     /// Empty lease answers in a row.
     idle_polls: u32,
+    /// How long a lease call takes, and a trial.
+    lease_time: Average,
+    trial_time: Average,
     summary: WorkerSummary,
 }
 
 impl Worker {
     fn in_hand(&self) -> usize {
         self.running.len() + self.unsubmitted.len()
+    }
+
+    /// How many jobs to keep in hand: `--batch` when given; otherwise enough that, when the
+    /// worker leases again at half of it, the jobs left cover a lease call's round trip with a
+    /// job to spare per thread: `threads × (2 + ⌈lease time / trial time⌉) × 2`, between
+    /// `2 × threads` and `16 × threads`.
+    fn target_in_hand(&self) -> usize {
+        if let Some(batch) = self.config.batch {
+            return batch.max(1);
+        }
+        let threads = self.config.threads;
+        let cover = match (self.lease_time.seconds, self.trial_time.seconds) {
+            (Some(lease), Some(trial)) if trial > 0.0 => (lease / trial).ceil().min(64.0) as usize,
+            _ => 0,
+        };
+        let target = if cover == 0 {
+            2 * threads
+        } else {
+            2 * threads * (1 + cover)
+        };
+        target.clamp(self.config.min_in_hand(), self.config.max_in_hand())
     }
 
     async fn main_loop(&mut self, shutdown: impl Future<Output = ()>) -> Result<(), WorkerError> {
@@ -329,7 +383,7 @@ impl Worker {
         let mut next_lease = Instant::now();
         let mut retry_at: Option<Instant> = None;
         loop {
-            let want_lease = self.in_hand() <= self.config.jobs_in_hand() / 2;
+            let want_lease = self.in_hand() <= self.target_in_hand() / 2;
             tokio::select! {
                 () = &mut shutdown => break,
                 done = self.done_rx.recv() => {
@@ -458,7 +512,7 @@ impl Worker {
 
     /// Leases jobs up to the target in hand; returns how long to wait when the server had none.
     async fn lease(&mut self) -> Result<Option<Duration>, Failure> {
-        let wanted = self.config.jobs_in_hand().saturating_sub(self.in_hand());
+        let wanted = self.target_in_hand().saturating_sub(self.in_hand());
         if wanted == 0 {
             return Ok(None);
         }
@@ -466,6 +520,7 @@ impl Worker {
             worker_id: self.worker_id(),
             max_jobs: u32::try_from(wanted).unwrap_or(u32::MAX),
         };
+        let sent = Instant::now();
         let response = call(self.client.lease_jobs(request))
             .await
             .map_err(|status| classify(status, true))?;
@@ -482,7 +537,13 @@ impl Worker {
             ));
         }
         self.idle_polls = 0;
-        debug!(count = response.jobs.len(), "leased jobs");
+        self.lease_time.add(sent.elapsed());
+        debug!(
+            count = response.jobs.len(),
+            ms = sent.elapsed().as_secs_f64() * 1000.0,
+            target = self.target_in_hand(),
+            "leased jobs"
+        );
         for job in &response.jobs {
             self.running.insert(job.job_id);
             self.stale.remove(&job.job_id);
@@ -528,6 +589,7 @@ impl Worker {
 
     fn finished(&mut self, done: Done) {
         let job_id = done.job.job_id;
+        self.trial_time.add(done.elapsed);
         self.running.remove(&job_id);
         if self.stale.remove(&job_id) {
             self.summary.dropped += 1;
@@ -554,8 +616,14 @@ impl Worker {
             worker_id: self.worker_id(),
             results: results.clone(),
         };
+        let sent = Instant::now();
         match call(self.client.submit_results(request)).await {
             Ok(response) => {
+                debug!(
+                    count = results.len(),
+                    ms = sent.elapsed().as_secs_f64() * 1000.0,
+                    "submitted results"
+                );
                 self.summary.submitted += u64::from(response.accepted);
                 self.unsubmitted.clear();
                 self.backoff.reset();
@@ -836,8 +904,22 @@ fn trial_thread(
                     .unwrap_or_else(PoisonError::into_inner);
             }
         };
+        let started = std::time::Instant::now();
         let outcome = executor(&job);
-        if done.send(Done { job, outcome }).is_err() {
+        tracing::trace!(
+            job_id = job.job_id,
+            ms = started.elapsed().as_secs_f64() * 1000.0,
+            "ran job"
+        );
+        let elapsed = started.elapsed();
+        if done
+            .send(Done {
+                job,
+                outcome,
+                elapsed,
+            })
+            .is_err()
+        {
             return;
         }
     }
