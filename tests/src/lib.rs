@@ -307,6 +307,11 @@ impl ServerProcess {
         Ok(self.client_config().user_client().await?)
     }
 
+    /// The server's process id while it runs.
+    pub fn pid(&self) -> Option<u32> {
+        self.child.as_ref().map(Child::id)
+    }
+
     /// Kills the server with SIGKILL and reaps it.
     pub fn kill9(&mut self) {
         kill_and_reap(&mut self.child);
@@ -465,6 +470,18 @@ pub async fn cli(server: Option<&ServerProcess>, args: &[&str]) -> Result<std::p
         .await
         .context("evolve-cli did not finish within 60 s")??;
     Ok(output)
+}
+
+/// CPU seconds (user + system) a live process has used so far, from `/proc/<pid>/stat`.
+pub fn cpu_seconds(pid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    // SAFETY: sysconf has no memory effects.
+    let per_second = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    Some(ticks / per_second)
 }
 
 /// Small but real run parameters: `population` genomes, `generations` generations, one

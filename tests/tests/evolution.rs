@@ -8,9 +8,9 @@ use std::time::Duration;
 use brain::mlp::Mlp;
 use evolve_tests::{
     ServerOptions, ServerProcess, Store, WorkerProcess, check_jobs_and_fitness, cli, create_run,
-    run_status, small_run, wait_finished, wait_jobs_done,
+    small_run, wait_finished, wait_jobs_done,
 };
-use proto::v1::{Behaviour, Genome, GetBestGenomeRequest, RunParameters};
+use proto::v1::{Behaviour, Genome, GetBestGenomeRequest, GetStatusRequest, RunParameters};
 use sim::{TrialBehaviour, TrialOptions};
 
 /// The fitness a genome gets when replayed locally: the mean of its trials, each seeded with
@@ -153,26 +153,39 @@ async fn a_worker_killed_mid_generation_does_not_stop_the_run_nor_count_a_job_tw
         .await
         .expect("server");
     let mut client = server.user_client().await.expect("client");
-    let parameters = small_run(Behaviour::WallSeek, 20, 3, 1, 1500, 7);
+    let parameters = small_run(Behaviour::WallSeek, 60, 3, 1, 3000, 7);
     let run = create_run(&mut client, "kill a worker", parameters)
         .await
         .expect("run created");
+    // The victim works alone at first, so the leases held at the kill are its own.
     let mut victim =
         WorkerProcess::start(&server, 1, dir.path().join("victim.log")).expect("worker");
-    let mut survivor =
-        WorkerProcess::start(&server, 1, dir.path().join("survivor.log")).expect("worker");
     let config = server.client_config();
-    wait_jobs_done(&config, run.run_id, 6, Duration::from_secs(60))
+    wait_jobs_done(&config, run.run_id, 3, Duration::from_secs(60))
         .await
         .expect("progress");
-    let before = run_status(&config, run.run_id).await.expect("status");
-    assert_eq!(before.generation, 0, "killed in the first generation");
+    let status = client
+        .get_status(GetStatusRequest {})
+        .await
+        .expect("status")
+        .into_inner();
     victim.kill9();
+    let held: u32 = status.workers.iter().map(|w| w.jobs_held).sum();
+    let at_kill = status
+        .runs
+        .iter()
+        .find(|r| r.run_id == run.run_id)
+        .expect("the run");
+    assert!(held > 0, "the victim held leases when it was killed");
+    assert_eq!(at_kill.generation, 0, "killed in the first generation");
+    assert!(at_kill.generation_jobs_done < at_kill.generation_jobs_total);
+    let mut survivor =
+        WorkerProcess::start(&server, 1, dir.path().join("survivor.log")).expect("worker");
     let finished = wait_finished(&config, run.run_id, Duration::from_secs(90))
         .await
         .unwrap_or_else(|e| panic!("{e}\nserver log:\n{}", server.log()));
-    assert_eq!(finished.jobs_done, 20 * 3);
-    check_store(&server, run.run_id, 1, 20 * 3).await;
+    assert_eq!(finished.jobs_done, 60 * 3);
+    check_store(&server, run.run_id, 1, 60 * 3).await;
     let status = survivor
         .terminate(Duration::from_secs(20))
         .await

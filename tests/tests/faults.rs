@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use tonic::Code;
 
 const POPULATION: u32 = 16;
-const GENERATIONS: u32 = 5;
+const GENERATIONS: u32 = 6;
 const TRIALS: u32 = 2;
 const TOTAL_JOBS: u64 = (POPULATION * GENERATIONS * TRIALS) as u64;
 
@@ -227,8 +227,15 @@ async fn a_stalled_worker_loses_its_leases_and_its_late_results_are_refused() {
         .expect("run");
     let config = server.client_config();
 
-    // The staller starts alone and is stopped while it holds leased jobs.
-    let staller = WorkerProcess::start(&server, 1, dir.path().join("staller.log")).expect("worker");
+    // The staller starts alone and is stopped while it holds leased jobs (two at most, so that
+    // others are left pending).
+    let staller = WorkerProcess::start_with(
+        &server,
+        1,
+        dir.path().join("staller.log"),
+        &["--batch", "2"],
+    )
+    .expect("worker");
     let mut held = 0;
     for _ in 0..20 {
         wait_jobs_done(&config, run.run_id, 1, Duration::from_secs(30))

@@ -1,0 +1,302 @@
+//! Throughput benchmark (not a test): evaluations per second of wall-seek trials (a) through the
+//! real server with two single-threaded worker processes, and (b) the very same trials (the
+//! genomes and seeds the run evaluated, read back from its database) run in-process on two
+//! threads; prints both rates, their ratio and the time of one generation.
+//!
+//! ```text
+//! cargo build --release -p evolve-server -p evolve-worker
+//! cargo run --release -p evolve-tests --bin throughput -- [--population 100] [--generations 5]
+//!     [--trials 1] [--steps 3000] [--workers 2]
+//! ```
+
+use std::{
+    sync::{
+        Arc,
+        atomic::{AtomicUsize, Ordering},
+    },
+    time::{Duration, Instant},
+};
+
+use anyhow::{Context, Result, bail};
+use brain::mlp::Mlp;
+use evolve_tests::{
+    ServerOptions, ServerProcess, Store, WorkerProcess, cpu_seconds, create_run, small_run,
+};
+use proto::v1::{Behaviour, GetStatusRequest, RunState};
+use sim::{TrialBehaviour, TrialOptions};
+
+struct Settings {
+    population: u32,
+    generations: u32,
+    trials: u32,
+    steps: u32,
+    workers: u32,
+}
+
+fn parse_args() -> Result<Settings> {
+    let mut settings = Settings {
+        population: 100,
+        generations: 5,
+        trials: 1,
+        steps: 3000,
+        workers: 2,
+    };
+    let mut args = std::env::args().skip(1);
+    while let Some(flag) = args.next() {
+        let value: u32 = args
+            .next()
+            .with_context(|| format!("{flag} needs a value"))?
+            .parse()
+            .with_context(|| format!("{flag} needs a whole number"))?;
+        match flag.as_str() {
+            "--population" => settings.population = value,
+            "--generations" => settings.generations = value,
+            "--trials" => settings.trials = value,
+            "--steps" => settings.steps = value,
+            "--workers" => settings.workers = value,
+            other => bail!("unknown flag {other}"),
+        }
+    }
+    Ok(settings)
+}
+
+/// One trial to run in-process: weights, seed, and the fitness the run stored for it.
+struct Trial {
+    weights: Vec<f64>,
+    seed: u64,
+    stored_fitness: f64,
+}
+
+/// Runs `trials` on `threads` threads; returns the elapsed time and whether every fitness matched
+/// the stored one bit for bit.
+fn in_process(trials: Arc<Vec<Trial>>, threads: usize, steps: u32) -> (Duration, bool) {
+    let next = Arc::new(AtomicUsize::new(0));
+    let start = Instant::now();
+    let handles: Vec<_> = (0..threads)
+        .map(|_| {
+            let trials = Arc::clone(&trials);
+            let next = Arc::clone(&next);
+            std::thread::spawn(move || {
+                let options = TrialOptions {
+                    control_steps: steps,
+                    ..TrialOptions::default()
+                };
+                let mut all_match = true;
+                loop {
+                    let index = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(trial) = trials.get(index) else {
+                        break;
+                    };
+                    let controller = Mlp::from_weights(&trial.weights).expect("40 weights");
+                    let report =
+                        sim::run_trial(TrialBehaviour::WallSeek, &controller, trial.seed, &options)
+                            .expect("trial runs");
+                    all_match &= report.fitness.to_bits() == trial.stored_fitness.to_bits();
+                }
+                all_match
+            })
+        })
+        .collect();
+    let all_match = handles.into_iter().all(|h| h.join().expect("trial thread"));
+    (start.elapsed(), all_match)
+}
+
+/// What one distributed run measured.
+struct Distributed {
+    elapsed: Duration,
+    trials: Vec<Trial>,
+    generation_times: String,
+    server_cpu: f64,
+    worker_cpu: Vec<f64>,
+    round_trip: Duration,
+}
+
+/// Runs the benchmark's evolution through a fresh server and `settings.workers` worker processes.
+async fn distributed(settings: &Settings) -> Result<Distributed> {
+    let dir = tempfile::tempdir()?;
+    let options = ServerOptions {
+        lease_seconds: 30,
+        ..ServerOptions::default()
+    };
+    let server = ServerProcess::start(dir.path(), options).await?;
+    let mut client = server.user_client().await?;
+    let mut workers = Vec::new();
+    for i in 0..settings.workers {
+        workers.push(WorkerProcess::start(
+            &server,
+            1,
+            dir.path().join(format!("worker{i}.log")),
+        )?);
+    }
+    // Let the workers register before the clock starts; meanwhile time a small call.
+    let probe = Instant::now();
+    let calls = 20;
+    for _ in 0..calls {
+        client.get_status(GetStatusRequest {}).await?;
+    }
+    let round_trip = probe.elapsed() / calls;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let parameters = small_run(
+        Behaviour::WallSeek,
+        settings.population,
+        settings.generations,
+        settings.trials,
+        settings.steps,
+        2026,
+    );
+    let start = Instant::now();
+    let run = create_run(&mut client, "throughput", parameters).await?;
+    loop {
+        let status = client.get_status(GetStatusRequest {}).await?.into_inner();
+        let finished = status
+            .runs
+            .iter()
+            .any(|r| r.run_id == run.run_id && r.state == RunState::Finished as i32);
+        if finished {
+            break;
+        }
+        if start.elapsed() > Duration::from_secs(600) {
+            bail!("the run did not finish in 10 minutes");
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let elapsed = start.elapsed();
+    let server_cpu = server.pid().and_then(cpu_seconds).unwrap_or(f64::NAN);
+    let worker_cpu = workers
+        .iter()
+        .map(|w| cpu_seconds(w.pid()).unwrap_or(f64::NAN))
+        .collect();
+    for worker in &mut workers {
+        worker.terminate(Duration::from_secs(20)).await?;
+    }
+    let store = Store::open(&server.db_path).await?;
+    let genomes = store.genomes(run.run_id).await?;
+    let jobs = store.jobs(run.run_id).await?;
+    let generation_times = sqlx_generation_times(&server).await?;
+    store.close().await;
+    let weights: std::collections::BTreeMap<i64, Vec<f64>> = genomes
+        .into_iter()
+        .map(|g| (g.genome_id, g.weights))
+        .collect();
+    let trials = jobs
+        .iter()
+        .map(|job| Trial {
+            weights: weights[&job.genome_id].clone(),
+            seed: job.seed,
+            stored_fitness: job.fitness.unwrap_or(f64::NAN),
+        })
+        .collect();
+    Ok(Distributed {
+        elapsed,
+        trials,
+        generation_times,
+        server_cpu,
+        worker_cpu,
+        round_trip,
+    })
+}
+
+fn rate(count: usize, elapsed: Duration) -> f64 {
+    count as f64 / elapsed.as_secs_f64()
+}
+
+#[tokio::main(flavor = "current_thread")]
+async fn main() -> Result<()> {
+    let settings = parse_args()?;
+    // Interleaved (distributed, in-process, distributed, in-process) so that a change in the
+    // machine's other load affects both sides alike.
+    let mut first = distributed(&settings).await?;
+    let count = first.trials.len();
+    let trials = Arc::new(std::mem::take(&mut first.trials));
+    let (local_1, match_1) = in_process(Arc::clone(&trials), 2, settings.steps);
+    let second = distributed(&settings).await?;
+    let same_history = second.trials.len() == count
+        && second.trials.iter().zip(trials.iter()).all(|(a, b)| {
+            a.seed == b.seed
+                && a.stored_fitness.to_bits() == b.stored_fitness.to_bits()
+                && a.weights
+                    .iter()
+                    .zip(&b.weights)
+                    .all(|(x, y)| x.to_bits() == y.to_bits())
+        });
+    let (local_2, match_2) = in_process(Arc::clone(&trials), 2, settings.steps);
+
+    let distributed_rate = rate(2 * count, first.elapsed + second.elapsed);
+    let local_rate = rate(2 * count, local_1 + local_2);
+    println!(
+        "{} wall-seek trials of {} steps ({} genomes x {} generations x {} trials), each side run twice",
+        count, settings.steps, settings.population, settings.generations, settings.trials
+    );
+    println!(
+        "server + {} worker processes: {:>8.1} evaluations/s ({:.2} s, {:.2} s)",
+        settings.workers,
+        distributed_rate,
+        first.elapsed.as_secs_f64(),
+        second.elapsed.as_secs_f64()
+    );
+    println!(
+        "in-process, 2 threads:         {:>8.1} evaluations/s ({:.2} s, {:.2} s)",
+        local_rate,
+        local_1.as_secs_f64(),
+        local_2.as_secs_f64()
+    );
+    println!(
+        "ratio distributed / in-process: {:.3}",
+        distributed_rate / local_rate
+    );
+    println!(
+        "one {}-genome generation through the server: {:.3} s (run time / generations); \
+         per generation from the store: {} | {}",
+        settings.population,
+        (first.elapsed + second.elapsed).as_secs_f64() / f64::from(2 * settings.generations),
+        first.generation_times,
+        second.generation_times
+    );
+    for (name, run) in [("first", &first), ("second", &second)] {
+        println!(
+            "{name} run: CPU seconds server {:.2}, workers {}; GetStatus round trip {:.2} ms",
+            run.server_cpu,
+            run.worker_cpu
+                .iter()
+                .map(|c| format!("{c:.2}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            run.round_trip.as_secs_f64() * 1000.0
+        );
+    }
+    println!(
+        "in-process fitness identical to the stored fitness: {}; the two runs' histories identical: {same_history}",
+        match_1 && match_2
+    );
+    Ok(())
+}
+
+/// The generations' wall times from the store, "a s, b s, ...".
+async fn sqlx_generation_times(server: &ServerProcess) -> Result<String> {
+    use sqlx::Row;
+    let options = sqlx::sqlite::SqliteConnectOptions::new()
+        .filename(&server.db_path)
+        .read_only(true);
+    let pool = sqlx::sqlite::SqlitePoolOptions::new()
+        .max_connections(1)
+        .connect_with(options)
+        .await?;
+    let rows = sqlx::query(
+        "SELECT created_unix_ms, completed_unix_ms FROM generations ORDER BY run_id, generation",
+    )
+    .fetch_all(&pool)
+    .await?;
+    pool.close().await;
+    Ok(rows
+        .iter()
+        .map(|row| {
+            let created: i64 = row.get(0);
+            let completed: Option<i64> = row.get(1);
+            match completed {
+                Some(done) => format!("{:.3} s", (done - created) as f64 / 1000.0),
+                None => "unfinished".to_owned(),
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", "))
+}
