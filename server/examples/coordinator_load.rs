@@ -3,8 +3,9 @@
 //! bounded time. Reports accepted evaluations per second, checks that no job was lost or counted
 //! twice, and prints the process's peak resident memory.
 //!
-//! `cargo run --release -p evolve-server --example coordinator_load -- [WORKERS] [SECONDS] [BATCH]`
-//! (defaults: 200 workers, 20 s, batches of 50).
+//! `cargo run --release -p evolve-server --example coordinator_load -- [WORKERS] [SECONDS] [BATCH]
+//! [RUNS] [POPULATION]` (defaults: 200 workers, 20 s, batches of 50, 4 concurrent runs of 20000
+//! genomes each, so that generation boundaries never leave the workers idle).
 
 use std::{
     sync::{
@@ -24,6 +25,15 @@ fn peak_rss_kib() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// CPU seconds (user + system) this process has used.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses): utime is the 14th, stime the 15th.
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }
 
 async fn connect(url: &str) -> Channel {
@@ -117,6 +127,8 @@ async fn main() -> Result<(), Box<dyn std::error::Error>> {
     let workers: usize = args.next().map_or(Ok(200), |a| a.parse())?;
     let seconds: u64 = args.next().map_or(Ok(20), |a| a.parse())?;
     let batch: u32 = args.next().map_or(Ok(50), |a| a.parse())?;
+    let runs: usize = args.next().map_or(Ok(4), |a| a.parse())?;
+    let population: u32 = args.next().map_or(Ok(20_000), |a| a.parse())?;
 
     let dir = tempfile::tempdir()?;
     let mut config = ServerConfig::new(dir.path().join("load.db"));
@@ -129,20 +141,22 @@ async fn main() -> Result<(), Box<dyn std::error::Error>> {
     }));
 
     let mut users = UserServiceClient::new(connect(&url).await);
-    let run = users
-        .create_run(pb::CreateRunRequest {
-            name: "load".into(),
-            parameters: Some(pb::RunParameters {
-                behaviour: pb::Behaviour::WallSeek as i32,
-                population: 10_000,
-                generations: 1000,
-                trials_per_genome: 1,
-                target_fitness: Some(1e300),
-                ..Default::default()
-            }),
-        })
-        .await?
-        .into_inner();
+    for run in 0..runs {
+        users
+            .create_run(pb::CreateRunRequest {
+                name: format!("load-{run}"),
+                parameters: Some(pb::RunParameters {
+                    behaviour: pb::Behaviour::WallSeek as i32,
+                    population,
+                    generations: 1000,
+                    trials_per_genome: 1,
+                    seed: run as u64 + 1,
+                    target_fitness: Some(1e300),
+                    ..Default::default()
+                }),
+            })
+            .await?;
+    }
 
     let stop = Arc::new(AtomicBool::new(false));
     let accepted = Arc::new(AtomicU64::new(0));
@@ -162,9 +176,11 @@ async fn main() -> Result<(), Box<dyn std::error::Error>> {
     tokio::time::sleep(Duration::from_secs(2)).await;
     let start_count = accepted.load(Ordering::Relaxed);
     let started = Instant::now();
+    let cpu_start = cpu_seconds();
     tokio::time::sleep(Duration::from_secs(seconds)).await;
     let measured = accepted.load(Ordering::Relaxed) - start_count;
     let elapsed = started.elapsed().as_secs_f64();
+    let cpu_used = cpu_start.zip(cpu_seconds()).map(|(a, b)| b - a);
     stop.store(true, Ordering::Relaxed);
     for task in tasks {
         task.await?;
@@ -174,17 +190,21 @@ async fn main() -> Result<(), Box<dyn std::error::Error>> {
         .get_status(pb::GetStatusRequest {})
         .await?
         .into_inner();
-    let stored = status
-        .runs
-        .iter()
-        .find(|r| r.run_id == run.run_id)
-        .map_or(0, |r| r.jobs_done);
+    let stored: u64 = status.runs.iter().map(|r| r.jobs_done).sum();
     let total = accepted.load(Ordering::Relaxed);
     println!("workers: {workers}, batch: {batch}, measured over {elapsed:.1} s");
     println!(
         "accepted evaluations per second: {:.0}",
         measured as f64 / elapsed
     );
+    if let Some(cpu) = cpu_used {
+        println!(
+            "CPU used by the process (server and workers): {cpu:.1} s, {:.2} cores on average; \
+             {:.0} evaluations per CPU-second",
+            cpu / elapsed,
+            measured as f64 / cpu
+        );
+    }
     println!(
         "server's own figure (last minute): {:.0}/s",
         status.evaluations_per_second
@@ -193,7 +213,8 @@ async fn main() -> Result<(), Box<dyn std::error::Error>> {
         "accepted in all: {total}, stored as done: {stored}, errors: {}",
         errors.load(Ordering::Relaxed)
     );
-    println!("generations completed: {}", status.runs[0].generation);
+    let generations: u32 = status.runs.iter().map(|r| r.generation).sum();
+    println!("runs: {runs} of {population} genomes; generations completed: {generations}");
     if let Some(kib) = peak_rss_kib() {
         println!(
             "peak resident memory of the process (server and workers): {} MiB",
