@@ -4,7 +4,9 @@
 //! Meant for `cargo run --release -p evolve-cli -- bench`. The trials drive forage's hand-made
 //! reference controllers (an obstacle avoider for wall-seek, a wall follower for corner-seek), so
 //! the robot meets walls as an evolved genome would. The four kinds of run are interleaved, one of
-//! each per round, so a busy machine slows them alike and the ratios stay fair.
+//! each per round, so a busy machine slows them alike and the ratios stay fair. Both the elapsed
+//! time and the thread's CPU time are measured; the ratios and the real-time factor use the CPU
+//! time, which a loaded machine (other processes on the same cores) does not inflate.
 
 use std::{hint::black_box, time::Instant};
 
@@ -41,10 +43,37 @@ struct Timings {
     bare_corner_seek: f64,
 }
 
-fn time<T>(work: impl FnOnce() -> T) -> f64 {
+/// Elapsed and on-CPU time of one piece of work.
+#[derive(Debug, Default, Clone, Copy)]
+struct Measured {
+    elapsed: f64,
+    cpu: f64,
+}
+
+/// CPU time this thread has used, seconds (the figure that holds on a loaded machine, where
+/// elapsed time also counts the time other processes had the core).
+fn thread_cpu_seconds() -> f64 {
+    let mut now = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `now` is a valid, writable timespec; CLOCK_THREAD_CPUTIME_ID is always available
+    // on Linux.
+    let status = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut now) };
+    if status != 0 {
+        return f64::NAN;
+    }
+    now.tv_sec as f64 + now.tv_nsec as f64 * 1e-9
+}
+
+fn time<T>(work: impl FnOnce() -> T) -> Measured {
+    let cpu = thread_cpu_seconds();
     let start = Instant::now();
     black_box(work());
-    start.elapsed().as_secs_f64()
+    Measured {
+        elapsed: start.elapsed().as_secs_f64(),
+        cpu: thread_cpu_seconds() - cpu,
+    }
 }
 
 /// Entry point of `bench`.
@@ -80,26 +109,39 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     trial(TrialBehaviour::CornerSeek, &corner_seek, 0)?;
     black_box(sim::bench::bare_rapier_loop(&wall_arena, args.steps, 0));
 
-    let mut total = Timings::default();
+    let mut elapsed = Timings::default();
+    let mut cpu = Timings::default();
+    let mut add = |slot: fn(&mut Timings) -> &mut f64, measured: Measured| {
+        *slot(&mut elapsed) += measured.elapsed;
+        *slot(&mut cpu) += measured.cpu;
+    };
     let mut collisions = [0u64; 2];
     for round in 0..args.trials {
         let seed = evo::derive_seed(2007, &[u64::from(round)]);
         let mut report = None;
-        total.wall_seek +=
-            time(|| report = Some(trial(TrialBehaviour::WallSeek, &wall_seek, seed)));
+        add(
+            |t| &mut t.wall_seek,
+            time(|| report = Some(trial(TrialBehaviour::WallSeek, &wall_seek, seed))),
+        );
         collisions[0] += report
             .and_then(Result::ok)
             .map_or(0, |r| u64::from(r.collisions));
         let mut report = None;
-        total.corner_seek +=
-            time(|| report = Some(trial(TrialBehaviour::CornerSeek, &corner_seek, seed)));
+        add(
+            |t| &mut t.corner_seek,
+            time(|| report = Some(trial(TrialBehaviour::CornerSeek, &corner_seek, seed))),
+        );
         collisions[1] += report
             .and_then(Result::ok)
             .map_or(0, |r| u64::from(r.collisions));
-        total.bare_wall_seek +=
-            time(|| sim::bench::bare_rapier_loop(&wall_arena, args.steps, seed));
-        total.bare_corner_seek +=
-            time(|| sim::bench::bare_rapier_loop(&corner_arena, args.steps, seed));
+        add(
+            |t| &mut t.bare_wall_seek,
+            time(|| sim::bench::bare_rapier_loop(&wall_arena, args.steps, seed)),
+        );
+        add(
+            |t| &mut t.bare_corner_seek,
+            time(|| sim::bench::bare_rapier_loop(&corner_arena, args.steps, seed)),
+        );
     }
     let n = f64::from(args.trials);
     let simulated = f64::from(args.steps) / 150.0;
@@ -116,37 +158,47 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
     );
     println!(
-        "{:<28} {:>12} {:>16} {:>18}",
-        "", "ms per run", "x bare loop", "x real time/core"
+        "{:<29} {:>11} {:>11} {:>12} {:>17}",
+        "", "ms elapsed", "ms on CPU", "x bare loop", "x real time/core"
     );
-    let rows = [
+    type Pick = fn(&Timings) -> f64;
+    let rows: [(&str, Pick, Option<Pick>); 4] = [
         (
             "wall-seek trial",
-            total.wall_seek,
-            Some(total.bare_wall_seek),
+            |t: &Timings| t.wall_seek,
+            Some(|t: &Timings| t.bare_wall_seek),
         ),
         (
             "corner-seek trial",
-            total.corner_seek,
-            Some(total.bare_corner_seek),
+            |t: &Timings| t.corner_seek,
+            Some(|t: &Timings| t.bare_corner_seek),
         ),
-        ("bare rapier loop (wall-seek)", total.bare_wall_seek, None),
-        ("bare rapier loop (corner)", total.bare_corner_seek, None),
+        (
+            "bare rapier loop (wall-seek)",
+            |t: &Timings| t.bare_wall_seek,
+            None,
+        ),
+        (
+            "bare rapier loop (corner)",
+            |t: &Timings| t.bare_corner_seek,
+            None,
+        ),
     ];
-    for (name, seconds, bare) in rows {
-        let ratio = bare.map_or_else(|| "-".to_owned(), |b| format!("{:.2}", seconds / b));
+    for (name, of, bare) in rows {
+        let ratio = bare.map_or_else(|| "-".to_owned(), |b| format!("{:.2}", of(&cpu) / b(&cpu)));
         println!(
-            "{name:<28} {:>12.3} {ratio:>16} {:>18.0}",
-            ms(seconds),
-            simulated / (seconds / n)
+            "{name:<29} {:>11.3} {:>11.3} {ratio:>12} {:>17.0}",
+            ms(of(&elapsed)),
+            ms(of(&cpu)),
+            simulated / (of(&cpu) / n)
         );
     }
     let worst_ratio =
-        (total.wall_seek / total.bare_wall_seek).max(total.corner_seek / total.bare_corner_seek);
-    let slowest = total.wall_seek.max(total.corner_seek) / n;
+        (cpu.wall_seek / cpu.bare_wall_seek).max(cpu.corner_seek / cpu.bare_corner_seek);
+    let slowest = cpu.wall_seek.max(cpu.corner_seek) / n;
     println!(
-        "targets: <= 1.3x the bare loop: {} (worst {:.2}x); >= 2000x real time per core: {} \
-         (slowest {:.0}x)",
+        "targets (on CPU time): <= 1.3x the bare loop: {} (worst {:.2}x); >= 2000x real time per \
+         core: {} (slowest {:.0}x)",
         if worst_ratio <= 1.3 { "met" } else { "NOT met" },
         worst_ratio,
         if simulated / slowest >= 2000.0 {

@@ -50,9 +50,13 @@ pub struct CompareArgs {
 /// Both weight sets' results on the same seeds.
 #[derive(Debug, Clone, Serialize)]
 pub struct Comparison {
+    /// Label of the baseline set in tables and figures ("hand-picked" by default).
     pub baseline_name: String,
+    /// Label of the tuned set.
     pub tuned_name: String,
+    /// The baseline's results on every seed.
     pub baseline: SeedSummary,
+    /// The tuned set's results on the same seeds.
     pub tuned: SeedSummary,
 }
 

@@ -169,8 +169,11 @@ pub struct ForageRunArgs {
 /// The controllers chosen for a run, with where each came from.
 #[derive(Debug, Clone)]
 pub struct Controllers {
+    /// The wall-seek network.
     pub wall_seek: Mlp,
+    /// The corner-seek network.
     pub corner_seek: Mlp,
+    /// The cylinder-seek network.
     pub cylinder_seek: Mlp,
     /// One line per controller: its name and source.
     pub sources: Vec<String>,

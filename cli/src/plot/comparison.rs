@@ -10,8 +10,11 @@ use super::{DrawResult, FONT, finish, padded_range};
 /// One metric measured for both sets on every seed.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ComparisonMetric {
+    /// The panel's title (the metric and its unit).
     pub name: String,
+    /// The first set's value per seed.
     pub first: Vec<f64>,
+    /// The second set's value per seed.
     pub second: Vec<f64>,
 }
 

@@ -10,8 +10,11 @@ use super::{DrawResult, FONT, finish, padded_range};
 /// Best and mean fitness of one generation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GenerationPoint {
+    /// Generation number (0 = the initial population).
     pub generation: u32,
+    /// Best fitness of the generation.
     pub best: f64,
+    /// Mean fitness of the generation.
     pub mean: f64,
 }
 

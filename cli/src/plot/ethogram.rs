@@ -10,19 +10,24 @@ use super::{CHANNEL_NAMES, DrawResult, FONT, channel_colour, channel_name, finis
 /// One foraging run's selection over time.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct EthogramData {
+    /// The figure's title.
     pub title: String,
     /// Time of each step, seconds.
     pub times: Vec<f64>,
     /// Selected channel per step (`None` = no action).
     pub selected: Vec<Option<usize>>,
+    /// Fear per step, in [0, 1].
     pub fear: Vec<f64>,
+    /// Hunger per step, in [0, 1].
     pub hunger: Vec<f64>,
 }
 
 /// Per-step salience and GPi output of every channel.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SalienceGpiData {
+    /// The figure's title.
     pub title: String,
+    /// Time of each step, seconds.
     pub times: Vec<f64>,
     /// `saliences[step][channel]`.
     pub saliences: Vec<Vec<f64>>,

@@ -45,8 +45,11 @@ impl SelectionOutcome {
 /// salience `values[j]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SelectionMap {
+    /// The figure's title.
     pub title: String,
+    /// The salience values of each axis, ascending and evenly spaced.
     pub values: Vec<f64>,
+    /// The outcome per pair.
     pub outcomes: Vec<Vec<SelectionOutcome>>,
 }
 

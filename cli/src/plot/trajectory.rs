@@ -11,7 +11,9 @@ use super::{DrawResult, FONT, channel_colour, channel_name, finish};
 /// A disc in arena coordinates (metres).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CircleShape {
+    /// Centre, metres.
     pub center: (f64, f64),
+    /// Radius, metres.
     pub radius: f64,
 }
 
@@ -34,7 +36,9 @@ pub struct ArenaShapes {
 /// A trajectory figure's data.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TrajectoryData {
+    /// The figure's title.
     pub title: String,
+    /// Walls and cylinders.
     pub arena: ArenaShapes,
     /// Robot centre per step.
     pub path: Vec<(f64, f64)>,
