@@ -247,3 +247,61 @@ async fn a_server_killed_and_restarted_resumes_the_run() {
         );
     }
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_worker_stopped_with_sigterm_hands_its_jobs_back_at_once() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    // Leases long enough that only a release (not an expiry) lets the run finish in time.
+    let options = ServerOptions {
+        lease_seconds: 60,
+        ..ServerOptions::default()
+    };
+    let server = ServerProcess::start(dir.path(), options)
+        .await
+        .expect("server");
+    let mut client = server.user_client().await.expect("client");
+    let parameters = small_run(Behaviour::WallSeek, 40, 2, 1, 3000, 21);
+    let run = create_run(&mut client, "sigterm", parameters)
+        .await
+        .expect("run created");
+    let mut leaving = WorkerProcess::start_with(
+        &server,
+        1,
+        dir.path().join("leaving.log"),
+        &["--batch", "8"],
+    )
+    .expect("worker");
+    let config = server.client_config();
+    wait_jobs_done(&config, run.run_id, 2, Duration::from_secs(60))
+        .await
+        .expect("progress");
+    let status = leaving
+        .terminate(Duration::from_secs(20))
+        .await
+        .expect("worker exits");
+    assert!(status.success(), "exit {status}; log:\n{}", leaving.log());
+    let after = client
+        .get_status(GetStatusRequest {})
+        .await
+        .expect("status")
+        .into_inner();
+    let held: u32 = after.workers.iter().map(|w| w.jobs_held).sum();
+    assert_eq!(
+        held,
+        0,
+        "the stopped worker holds nothing; log:\n{}",
+        leaving.log()
+    );
+    assert!(leaving.log().contains("handing back"), "{}", leaving.log());
+    let mut other = WorkerProcess::start(&server, 2, dir.path().join("other.log")).expect("worker");
+    let finished = wait_finished(&config, run.run_id, Duration::from_secs(30))
+        .await
+        .unwrap_or_else(|e| panic!("{e}\nserver log:\n{}", server.log()));
+    assert_eq!(finished.jobs_done, 80);
+    check_store(&server, run.run_id, 1, 80).await;
+    let status = other
+        .terminate(Duration::from_secs(20))
+        .await
+        .expect("worker exits");
+    assert!(status.success());
+}

@@ -241,6 +241,15 @@ mod tests {
     }
 
     #[test]
+    fn a_diverged_trial_is_reported_not_an_error() {
+        assert_eq!(termination_text(Termination::Completed), "completed");
+        assert_eq!(
+            termination_text(Termination::Diverged { step: 17 }),
+            "diverged at step 17"
+        );
+    }
+
+    #[test]
     fn bad_jobs_are_errors_not_panics() {
         let short = wall_seek_job(vec![0.5; 39], 1);
         assert!(matches!(
