@@ -363,10 +363,33 @@ impl WorkerProcess {
         log_path: PathBuf,
         extra_args: &[&str],
     ) -> Result<WorkerProcess> {
+        WorkerProcess::spawn(server, threads, log_path, extra_args, None)
+    }
+
+    /// As [`WorkerProcess::start`], in the working folder `cwd`.
+    pub fn start_in(
+        server: &ServerProcess,
+        threads: u32,
+        log_path: PathBuf,
+        cwd: &Path,
+    ) -> Result<WorkerProcess> {
+        WorkerProcess::spawn(server, threads, log_path, &[], Some(cwd))
+    }
+
+    fn spawn(
+        server: &ServerProcess,
+        threads: u32,
+        log_path: PathBuf,
+        extra_args: &[&str],
+        cwd: Option<&Path>,
+    ) -> Result<WorkerProcess> {
         let (out, err) = log_file(&log_path)?;
         let mut command = Command::new(binary("evolve-worker"));
         if let Some(ca) = server.tls_ca() {
             command.arg("--tls-ca").arg(ca);
+        }
+        if let Some(cwd) = cwd {
+            command.current_dir(cwd);
         }
         let child = command
             .arg("--server")
@@ -688,6 +711,31 @@ impl Store {
                 })
             })
             .collect()
+    }
+
+    /// The weights of a genome.
+    pub async fn genome_weights(&self, genome_id: i64) -> Result<Vec<f64>> {
+        let blob: Vec<u8> = sqlx::query("SELECT weights FROM genomes WHERE genome_id = ?")
+            .bind(genome_id)
+            .fetch_one(&self.pool)
+            .await?
+            .get(0);
+        Ok(blob
+            .chunks_exact(8)
+            .map(|chunk| f64::from_le_bytes(chunk.try_into().expect("8 bytes")))
+            .collect())
+    }
+
+    /// A salience run's behaviour genome ids: wall-seek, corner-seek, cylinder-seek.
+    pub async fn behaviour_genome_ids(&self, run_id: i64) -> Result<[Option<i64>; 3]> {
+        let row = sqlx::query(
+            "SELECT wall_seek_genome_id, corner_seek_genome_id, cylinder_seek_genome_id FROM runs \
+             WHERE run_id = ?",
+        )
+        .bind(run_id)
+        .fetch_one(&self.pool)
+        .await?;
+        Ok([row.get(0), row.get(1), row.get(2)])
     }
 
     /// A run's state column (`waiting`, `running`, `finished`).
