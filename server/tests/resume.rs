@@ -122,3 +122,77 @@ async fn a_killed_server_resumes_and_the_history_is_unchanged() {
     let store = evolve_server::Store::open(&db, 30).await.unwrap();
     assert_eq!(store.integrity_check().await.unwrap(), "ok");
 }
+
+async fn run_with_workers(db: &Path, count: usize) -> pb::RunHistory {
+    let server = TestServer::start(test_config(db.to_path_buf())).await;
+    let run_id = server
+        .users()
+        .await
+        .create_run(tiny_run(8, 6, 2, 99))
+        .await
+        .unwrap()
+        .into_inner()
+        .run_id;
+    let mut tasks = Vec::new();
+    for index in 0..count {
+        let mut workers = server.workers().await;
+        let mut users = server.users().await;
+        tasks.push(tokio::spawn(async move {
+            let worker = register(&mut workers).await;
+            loop {
+                let jobs = workers
+                    .lease_jobs(pb::LeaseJobsRequest {
+                        worker_id: worker.clone(),
+                        max_jobs: 1 + index as u32 % 3,
+                    })
+                    .await
+                    .unwrap()
+                    .into_inner()
+                    .jobs;
+                if jobs.is_empty() {
+                    let runs = users
+                        .list_runs(pb::ListRunsRequest {})
+                        .await
+                        .unwrap()
+                        .into_inner()
+                        .runs;
+                    if runs[0].state == pb::RunState::Finished as i32 {
+                        return;
+                    }
+                    tokio::time::sleep(std::time::Duration::from_millis(2)).await;
+                    continue;
+                }
+                // Submit in reverse order, one at a time: arrival order must not matter.
+                for job in jobs.iter().rev() {
+                    workers
+                        .submit_results(pb::SubmitResultsRequest {
+                            worker_id: worker.clone(),
+                            results: vec![result_for(job)],
+                        })
+                        .await
+                        .unwrap();
+                }
+            }
+        }));
+    }
+    for task in tasks {
+        task.await.unwrap();
+    }
+    let history = history(&server, run_id).await;
+    server.stop().await.unwrap();
+    history
+}
+
+#[tokio::test]
+async fn the_history_is_the_same_with_one_or_four_workers() {
+    let dir = tempfile::tempdir().unwrap();
+    let one = run_with_workers(&dir.path().join("one.db"), 1).await;
+    let four = run_with_workers(&dir.path().join("four.db"), 4).await;
+    assert_eq!(
+        one.run.as_ref().unwrap().state,
+        pb::RunState::Finished as i32
+    );
+    assert_eq!(one.generations.len(), 6);
+    assert_eq!(one.generations, four.generations);
+    assert_eq!(one.genomes, four.genomes);
+}
