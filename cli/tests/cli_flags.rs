@@ -317,3 +317,47 @@ fn plot_training_draws_the_error_curve_and_writes_the_network() {
     let file = GenomeFile::read_expecting(&genome, Behaviour::CylinderSeek).expect("genome");
     assert_eq!(file.weights.len(), 40);
 }
+
+#[test]
+fn bg_accepts_negative_saliences_and_selects_the_strongest() {
+    let output = cli(&["bg", "--saliences", "0.6,0,0.9,0.2,-1.5", "--json"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let report: serde_json::Value = serde_json::from_str(&stdout(&output)).expect("JSON");
+    assert_eq!(report["outputs"]["gpi"][2].as_f64(), Some(0.0), "{report}");
+    assert_eq!(report["selected"], serde_json::json!([2]));
+}
+
+#[test]
+fn forage_takes_a_salience_genome_file_and_rejects_a_broken_one() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let weights = dir.path().join("weights.json");
+    GenomeFile::new(
+        Behaviour::Salience,
+        brain::SalienceWeights::hand_picked().to_genome().to_vec(),
+    )
+    .write(&weights)
+    .expect("write");
+    let out = dir.path().join("run");
+    let args = |weights: &std::path::Path| {
+        cli(&[
+            "forage",
+            "--weights",
+            weights.to_str().expect("utf-8"),
+            "--duration",
+            "2",
+            "--out",
+            out.to_str().expect("utf-8"),
+        ])
+    };
+    let output = args(&weights);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let broken = dir.path().join("broken.json");
+    std::fs::write(&broken, "{\"weights\": [1, 2").expect("write");
+    let output = args(&broken);
+    assert_eq!(output.status.code(), Some(1));
+    assert!(
+        stderr(&output).contains("broken.json"),
+        "{}",
+        stderr(&output)
+    );
+}
