@@ -441,8 +441,16 @@ pub(crate) async fn start_waiting_runs(conn: &mut SqliteConnection, now: i64) ->
         let depends: String = row.try_get("depends_on")?;
         let depends_on = parse_depends(&depends)?;
         if dependencies_finished(conn, &depends_on).await? {
-            start_run(conn, run_id, now).await?;
-            started.push(run_id);
+            // A run that cannot start (its dependencies lack a genome it needs) stays waiting;
+            // it must not make the write that finished its dependencies fail. start_run checks
+            // this before it writes anything.
+            match start_run(conn, run_id, now).await {
+                Ok(()) => started.push(run_id),
+                Err(Error::FailedPrecondition(reason)) => {
+                    tracing::warn!("run {run_id} stays waiting: {reason}")
+                }
+                Err(error) => return Err(error),
+            }
         }
     }
     Ok(started)
