@@ -155,7 +155,11 @@ fn salience_gpi(path: &Path, data: &SalienceGpiData) -> DrawResult {
         let colour = channel_colour(Some(channel));
         let name = CHANNEL_NAMES.get(channel).copied().unwrap_or("channel");
         for (column, (what, series, range)) in [
-            ("salience (raw weighted sum)", &data.saliences, salience_range),
+            (
+                "salience (raw weighted sum)",
+                &data.saliences,
+                salience_range,
+            ),
             ("GPi output", &data.gpi, (0.0, 1.0)),
         ]
         .into_iter()
