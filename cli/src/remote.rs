@@ -499,6 +499,19 @@ fn run_create(args: CreateRunArgs) -> anyhow::Result<()> {
             bail!("{name} must be a probability in [0, 1], got {v}");
         }
     }
+    // On the wire a zero means "the server's default", so a zero asked for here is refused
+    // rather than silently replaced.
+    for (name, value) in [
+        ("--population", args.population.map(u64::from)),
+        ("--generations", args.generations.map(u64::from)),
+        ("--trials", args.trials.map(u64::from)),
+        ("--steps", args.steps.map(u64::from)),
+        ("--seed", args.seed),
+    ] {
+        if value == Some(0) {
+            bail!("{name} must be at least 1 (0 is how the protocol asks for the default)");
+        }
+    }
     if let Some(d) = args.duration
         && !(d.is_finite() && d > 0.0)
     {
