@@ -10,35 +10,73 @@
 //! Inputs are sensors 0–5 binarised at 750, i.e. an object within about 13 mm of a sensor. With
 //! the SPEC §1 layout (sensors 2 and 3 at (25, ±6) mm pointing ±10°, 1 and 4 at ±45°, 0 and 5 at
 //! ±90°), a 25 mm cylinder on the robot's axis within about 10 mm of the body fires exactly
-//! sensors 2 and 3; off the axis it fires 2 or 3 alone, then 1–2 or 3–4, then 1 or 4, then 0 or
-//! 5 as it moves round to the side. A wall (or several objects) fires a wider run of sensors.
-//! Targets are the two motor outputs in (0, 1) (speed = (2·o − 1)·20 units; 0.5 = stop):
+//! sensors 2 and 3; a little off the axis it fires 2 or 3 alone. Everything else the binarised
+//! sensors see in the foraging arena is mostly walls: a wall met head-on fires 2 and 3 too (the
+//! same binary pattern as a centred cylinder), one met obliquely or followed fires a side or
+//! diagonal sensor, a corner several. Targets are the two motor outputs in (0, 1)
+//! (speed = (2·o − 1)·20 units; 0.5 = stop):
 //!
 //! | # | sensors 0–5 | situation | left, right |
 //! |---|---|---|---|
-//! | 1 | 000000 | nothing near | forward 0.85, 0.85 |
-//! | 2 | 001100 | cylinder centred between 2 and 3 | stop 0.5, 0.5 |
-//! | 3 | 001000 | cylinder just left of centre | creep left 0.42, 0.58 |
-//! | 4 | 000100 | cylinder just right of centre | creep right 0.58, 0.42 |
-//! | 5 | 011000 | cylinder front-left | turn left 0.35, 0.65 |
-//! | 6 | 000110 | cylinder front-right | turn right 0.65, 0.35 |
-//! | 7 | 010000 | cylinder at 45° left | turn left 0.3, 0.7 |
-//! | 8 | 000010 | cylinder at 45° right | turn right 0.7, 0.3 |
-//! | 9 | 100000 | object on the left side | turn left 0.25, 0.75 |
-//! | 10 | 000001 | object on the right side | turn right 0.75, 0.25 |
-//! | 11 | 011100 | close cylinder, left of centre | creep left 0.45, 0.55 |
-//! | 12 | 001110 | close cylinder, right of centre | creep right 0.55, 0.45 |
-//! | 13 | 011110 | wall ahead (wide pattern) | spin right 0.8, 0.2 |
-//! | 14 | 111000 | wall front-left | turn away right 0.8, 0.2 |
-//! | 15 | 000111 | wall front-right | turn away left 0.2, 0.8 |
+//! | 1 | 000000 | nothing near | forward curving right 0.84, 0.73 |
+//! | 2 | 001100 | cylinder centred between 2 and 3 (or a wall head-on) | creep forward 0.54, 0.54 |
+//! | 3 | 001000 | cylinder just left of centre | gentle left 0.62, 0.71 |
+//! | 4 | 000100 | cylinder just right of centre | gentle right 0.71, 0.62 |
+//! | 5 | 100000 | something on the left side (a wall, mostly) | spin right 0.9, 0.1 |
+//! | 6 | 010000 | something at 45° left | spin right 0.9, 0.1 |
+//! | 7 | 000010 | something at 45° right | spin right 0.9, 0.1 |
+//! | 8 | 000001 | something on the right side | spin right 0.9, 0.1 |
+//! | 9 | 011000 | object front-left | spin right 0.9, 0.1 |
+//! | 10 | 000110 | object front-right | spin right 0.9, 0.1 |
+//! | 11 | 011110 | wall ahead (wide pattern) | spin right 0.9, 0.1 |
+//! | 12 | 111000 | wall front-left, corner | spin right 0.9, 0.1 |
+//! | 13 | 000111 | wall front-right, corner | spin right 0.9, 0.1 |
+//! | 14 | 011100 | wall ahead, left of the axis | spin right 0.9, 0.1 |
+//! | 15 | 001110 | wall ahead, right of the axis | spin right 0.9, 0.1 |
 //!
-//! Why these: the turns are in place (opposite wheel speeds), slow near the centre and faster
-//! the further round the cylinder is, so the robot rotates the cylinder onto its axis without
-//! pushing it away; the centred pattern is an exact stop (the no-bias network can represent it:
-//! a hidden → output sum of 0); "nothing near" drives forward, because the binarised sensors
-//! only see within ~13 mm and the robot must close the distance blind; wide patterns turn away,
-//! so cylinder-seek does not pin the robot against a wall. Targets stay within [0.2, 0.85],
-//! away from the sigmoid's flat tails, which keeps the set learnable to E < 0.02.
+//! Why these: the network has to work inside the foraging loop, where cylinder-seek is selected
+//! wherever the robot happens to be — usually in a corner just after a deposit, 0.5 m from the
+//! cylinders in the middle — and where the basal ganglia hand over to cylinder-pickup as soon as
+//! perception (which reads the raw values and tells a cylinder from a wall) sees a cylinder in
+//! reach. So:
+//!
+//! - **nothing near → forward, curving right** (≈ 13.6 / 9.2 units as targets; the trained
+//!   network drives ≈ 11.5 / 9.5, a turning radius of ≈ 0.27 m). The binarised sensors see only
+//!   ~13 mm, so the robot closes the distance blind; the curve makes its path, bounced off the
+//!   walls by the spins below, sweep the middle of the arena instead of running along the walls
+//!   or between two walls. Measured over seeds 0..20 with the reference wall/corner networks:
+//!   near-straight drives (radius > 1 m) deposit under 1 cylinder on average, tight curves
+//!   (radius < 0.18 m) orbit one spot and deposit none, 0.2–0.3 m deposits 3.5–4;
+//! - **centred → creep forward** (target ≈ 1.6 units; the trained network ≈ 3.7 / 2.7), not a
+//!   dead stop: a wall met head-on fires the
+//!   same pattern, and a stop there would hold the robot for good (nothing else changes while
+//!   cylinder-seek stays selected). Creeping brings a cylinder into cylinder-detect's reach
+//!   (the pickup takes over) and a wall onto the ±45° sensors (which spin the robot away);
+//! - **one central sensor → turn gently towards it**, which brings a cylinder onto the axis;
+//! - **anything on a side or diagonal sensor → spin right, always the same way**. In the arena
+//!   these readings are walls far more often than cylinders; spinning the same way in every
+//!   case turns the robot out of a corner instead of dithering between two walls, which turning
+//!   towards side readings did (the previous patterns of this module turned towards them and
+//!   deposited no cylinder in 20 foraging runs). The price: a cylinder first seen on a left-side
+//!   sensor is given up (a right-side one is spun onto the axis).
+//!
+//! The motor behaviour (sign of each wheel) of the trained network matches that of
+//! `forage::reference_controllers::hand_cylinder_seeker` on all 64 binary inputs; the 15
+//! patterns are the ones met most while seeking, and the spin of the untrained 49 inputs follows
+//! from the side sensors' weights. Spin targets stay at 0.9 / 0.1 (±16 units) rather than nearer
+//! the sigmoid's tails, which keeps the set learnable to E < 0.02 in about a thousand
+//! iterations.
+//!
+//! # The default run \[choice\]
+//!
+//! Learning rate 0.5, no momentum, initial weights uniform in (−0.5, 0.5), seed
+//! [`DEFAULT_SEED`] = 12: of the seeds 1–12 tried, the trained forward drives range over turning
+//! radii of 0.17–0.31 m and the foraging means over seeds 0..20 over 0.0–4.0 (the patterns fix
+//! the signs; the residual error the stop criterion allows moves the speeds by a unit or two); seed 12 has the radius nearest the
+//! hand network's 0.29 m (0.27 m, well clear of the < 0.18 m orbits) and deposits 3.70 of 4 on
+//! average over foraging seeds 0..20 (the hand network: 3.60) and 3.90 over seeds 20..40, with
+//! `forage`'s reference wall/corner networks and hand-picked salience weights (pinned by
+//! `forage/tests/trained_cylinder_seek.rs`).
 
 use crate::backprop::{BackpropError, Pattern, TrainingOptions, TrainingReport, train};
 
@@ -46,51 +84,53 @@ use crate::backprop::{BackpropError, Pattern, TrainingOptions, TrainingReport, t
 pub const PATTERN_COUNT: usize = 15;
 
 /// The seed of the default run's initial weights.
-pub const DEFAULT_SEED: u64 = 1818;
+pub const DEFAULT_SEED: u64 = 12;
 /// The default run's learning rate.
 pub const DEFAULT_LEARNING_RATE: f64 = 0.5;
 /// The default run's iteration cap.
 pub const DEFAULT_MAX_ITERATIONS: usize = 200_000;
 /// Iterations the default run takes to converge (the paper needed 1818).
-pub const DEFAULT_ITERATIONS: usize = 1313;
+pub const DEFAULT_ITERATIONS: usize = 1015;
 /// The paper's stop criterion: total error below 0.02.
 pub const TARGET_ERROR: f64 = 0.02;
 
 /// What each pattern stands for, in [`patterns`] order.
 pub const SITUATIONS: [&str; PATTERN_COUNT] = [
-    "nothing near: forward",
-    "cylinder centred between sensors 2 and 3: stop",
-    "cylinder just left of centre: creep left",
-    "cylinder just right of centre: creep right",
-    "cylinder front-left: turn left",
-    "cylinder front-right: turn right",
-    "cylinder at 45 degrees left: turn left",
-    "cylinder at 45 degrees right: turn right",
-    "object on the left side: turn left",
-    "object on the right side: turn right",
-    "close cylinder left of centre: creep left",
-    "close cylinder right of centre: creep right",
+    "nothing near: forward, curving right",
+    "cylinder centred between sensors 2 and 3 (or a wall head-on): creep forward",
+    "cylinder just left of centre: gentle left",
+    "cylinder just right of centre: gentle right",
+    "something on the left side: spin right",
+    "something at 45 degrees left: spin right",
+    "something at 45 degrees right: spin right",
+    "something on the right side: spin right",
+    "object front-left: spin right",
+    "object front-right: spin right",
     "wall ahead: spin right",
-    "wall front-left: turn away right",
-    "wall front-right: turn away left",
+    "wall front-left (corner): spin right",
+    "wall front-right (corner): spin right",
+    "wall ahead, left of the axis: spin right",
+    "wall ahead, right of the axis: spin right",
 ];
 
+const SPIN_RIGHT: [f64; 2] = [0.9, 0.1];
+
 const TABLE: [([u8; 6], [f64; 2]); PATTERN_COUNT] = [
-    ([0, 0, 0, 0, 0, 0], [0.85, 0.85]),
-    ([0, 0, 1, 1, 0, 0], [0.5, 0.5]),
-    ([0, 0, 1, 0, 0, 0], [0.42, 0.58]),
-    ([0, 0, 0, 1, 0, 0], [0.58, 0.42]),
-    ([0, 1, 1, 0, 0, 0], [0.35, 0.65]),
-    ([0, 0, 0, 1, 1, 0], [0.65, 0.35]),
-    ([0, 1, 0, 0, 0, 0], [0.3, 0.7]),
-    ([0, 0, 0, 0, 1, 0], [0.7, 0.3]),
-    ([1, 0, 0, 0, 0, 0], [0.25, 0.75]),
-    ([0, 0, 0, 0, 0, 1], [0.75, 0.25]),
-    ([0, 1, 1, 1, 0, 0], [0.45, 0.55]),
-    ([0, 0, 1, 1, 1, 0], [0.55, 0.45]),
-    ([0, 1, 1, 1, 1, 0], [0.8, 0.2]),
-    ([1, 1, 1, 0, 0, 0], [0.8, 0.2]),
-    ([0, 0, 0, 1, 1, 1], [0.2, 0.8]),
+    ([0, 0, 0, 0, 0, 0], [0.84, 0.73]),
+    ([0, 0, 1, 1, 0, 0], [0.54, 0.54]),
+    ([0, 0, 1, 0, 0, 0], [0.62, 0.71]),
+    ([0, 0, 0, 1, 0, 0], [0.71, 0.62]),
+    ([1, 0, 0, 0, 0, 0], SPIN_RIGHT),
+    ([0, 1, 0, 0, 0, 0], SPIN_RIGHT),
+    ([0, 0, 0, 0, 1, 0], SPIN_RIGHT),
+    ([0, 0, 0, 0, 0, 1], SPIN_RIGHT),
+    ([0, 1, 1, 0, 0, 0], SPIN_RIGHT),
+    ([0, 0, 0, 1, 1, 0], SPIN_RIGHT),
+    ([0, 1, 1, 1, 1, 0], SPIN_RIGHT),
+    ([1, 1, 1, 0, 0, 0], SPIN_RIGHT),
+    ([0, 0, 0, 1, 1, 1], SPIN_RIGHT),
+    ([0, 1, 1, 1, 0, 0], SPIN_RIGHT),
+    ([0, 0, 1, 1, 1, 0], SPIN_RIGHT),
 ];
 
 /// The 15 training patterns (see the module docs).
@@ -136,29 +176,52 @@ mod tests {
     use crate::body::MAX_SPEED_UNITS;
 
     #[test]
-    fn the_default_training_converges() {
+    fn the_default_training_converges_after_the_pinned_iterations() {
         let report = train_default();
         assert!(report.converged, "final error {}", report.final_error());
         assert!(report.final_error() < TARGET_ERROR);
-        eprintln!(
-            "cylinder-seek converged after {} iterations",
-            report.iterations
-        );
+        assert_eq!(report.iterations, DEFAULT_ITERATIONS);
+    }
+
+    fn bits(index: usize) -> [f64; 6] {
+        std::array::from_fn(|k| ((index >> (5 - k)) & 1) as f64)
     }
 
     #[test]
-    fn the_trained_network_does_what_the_patterns_say() {
+    fn the_trained_network_does_what_the_patterns_say_on_all_64_inputs() {
         let mlp = train_default().mlp;
-        let command = |bits: [f64; 6]| mlp.motor_command(&bits);
-        let forward = command([0.0; 6]);
-        assert!(forward.left > 10.0 && forward.right > 10.0, "{forward:?}");
-        let stop = command([0.0, 0.0, 1.0, 1.0, 0.0, 0.0]);
-        assert!(stop.left.abs() < 1.5 && stop.right.abs() < 1.5, "{stop:?}");
-        let left = command([0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
-        assert!(left.left < 0.0 && left.right > 0.0, "{left:?}");
-        let right = command([0.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
-        assert!(right.left > 0.0 && right.right < 0.0, "{right:?}");
-        assert!(forward.left <= MAX_SPEED_UNITS);
+        for index in 0..64 {
+            let x = bits(index);
+            let c = mlp.motor_command(&x);
+            let side = x[0] + x[1] + x[4] + x[5] > 0.0;
+            let ok = match (side, x[2] > 0.0, x[3] > 0.0) {
+                // Anything on a side or diagonal sensor: spin right.
+                (true, _, _) => c.left > 8.0 && c.right < -8.0,
+                // Nothing near: forward, curving right.
+                (false, false, false) => c.left > c.right + 1.0 && c.right > 8.0,
+                // Centred: creep forward.
+                (false, true, true) => {
+                    c.left > 0.5 && c.left < 5.0 && c.right > 0.5 && c.right < 5.0
+                }
+                // One central sensor: gentle turn towards it, still forward.
+                (false, true, false) => c.right > c.left + 1.0 && c.left > 0.0,
+                (false, false, true) => c.left > c.right + 1.0 && c.right > 0.0,
+            };
+            assert!(ok, "{x:?}: {c:?}");
+            assert!(c.left.abs() <= MAX_SPEED_UNITS && c.right.abs() <= MAX_SPEED_UNITS);
+        }
+    }
+
+    #[test]
+    fn the_forward_drive_turns_with_a_radius_of_about_a_quarter_metre() {
+        // Half the wheel base (SPEC §1: 53 mm between the wheels).
+        const HALF_AXLE_MM: f64 = 26.5;
+        let forward = train_default().mlp.motor_command(&[0.0; 6]);
+        let radius = HALF_AXLE_MM * (forward.left + forward.right) / (forward.left - forward.right);
+        assert!(
+            (200.0..=350.0).contains(&radius),
+            "{radius} mm: {forward:?}"
+        );
     }
 
     #[test]
