@@ -93,10 +93,11 @@ impl GenomeFile {
     /// Parses and validates (format, length, finiteness) a genome from JSON text; `origin` names
     /// the source in error messages.
     pub fn from_json(text: &str, origin: &str) -> Result<GenomeFile, GenomeFileError> {
-        let file: GenomeFile = serde_json::from_str(text).map_err(|source| GenomeFileError::Parse {
-            path: origin.to_owned(),
-            source,
-        })?;
+        let file: GenomeFile =
+            serde_json::from_str(text).map_err(|source| GenomeFileError::Parse {
+                path: origin.to_owned(),
+                source,
+            })?;
         file.validate(origin)?;
         Ok(file)
     }
@@ -170,7 +171,10 @@ mod tests {
 
     #[test]
     fn a_genome_round_trips_through_json() {
-        let mut file = GenomeFile::new(Behaviour::WallSeek, (0..40).map(|i| i as f64 / 7.0).collect());
+        let mut file = GenomeFile::new(
+            Behaviour::WallSeek,
+            (0..40).map(|i| i as f64 / 7.0).collect(),
+        );
         file.fitness = Some(1234.5);
         let parsed = GenomeFile::from_json(&file.to_json(), "test").unwrap();
         assert_eq!(parsed, file);
@@ -181,11 +185,21 @@ mod tests {
         let short = r#"{"behaviour":"salience","weights":[1.0,2.0]}"#;
         assert!(matches!(
             GenomeFile::from_json(short, "x"),
-            Err(GenomeFileError::Length { expected: 25, found: 2, .. })
+            Err(GenomeFileError::Length {
+                expected: 25,
+                found: 2,
+                ..
+            })
         ));
         let unknown = r#"{"behaviour":"dance","weights":[]}"#;
-        assert!(matches!(GenomeFile::from_json(unknown, "x"), Err(GenomeFileError::Parse { .. })));
+        assert!(matches!(
+            GenomeFile::from_json(unknown, "x"),
+            Err(GenomeFileError::Parse { .. })
+        ));
         let format = r#"{"format":"other/9","behaviour":"salience","weights":[]}"#;
-        assert!(matches!(GenomeFile::from_json(format, "x"), Err(GenomeFileError::Format { .. })));
+        assert!(matches!(
+            GenomeFile::from_json(format, "x"),
+            Err(GenomeFileError::Format { .. })
+        ));
     }
 }

@@ -12,9 +12,12 @@ fn mix(mut z: u64) -> u64 {
 /// Derives a child seed from a parent seed and a path of integers, e.g.
 /// `derive_seed(run_seed, &[generation, genome_index, trial])`.
 pub fn derive_seed(parent: u64, path: &[u64]) -> u64 {
-    path.iter().fold(mix(parent ^ 0x9e37_79b9_7f4a_7c15), |seed, &step| {
-        mix(seed.wrapping_add(0x9e37_79b9_7f4a_7c15).wrapping_add(mix(step)))
-    })
+    path.iter()
+        .fold(mix(parent ^ 0x9e37_79b9_7f4a_7c15), |seed, &step| {
+            mix(seed
+                .wrapping_add(0x9e37_79b9_7f4a_7c15)
+                .wrapping_add(mix(step)))
+        })
 }
 
 #[cfg(test)]
