@@ -18,8 +18,8 @@
 //!   lease takes many trials' time. Few jobs in hand keep a generation's tail short (a worker
 //!   holding many of its last jobs makes the others wait); enough of them keep the cores busy.
 //! - When the server has no job (typically at the end of a generation, while other workers finish
-//!   its last trials) the worker asks again after 10 ms, then 20, 40, ... ms, never longer than the
-//!   server's `retry_after_ms` nor 1 s [choice]: the next generation usually appears within
+//!   its last trials) the worker asks again every 10 ms for 20 empty answers, then after 20, 40,
+//!   ... ms, never longer than the server's `retry_after_ms` nor 1 s [choice]: the next generation usually appears within
 //!   milliseconds of the last result, and a fixed wait of the server's suggestion (500 ms) would
 //!   idle a core for a large part of a 100-genome generation (about half a second on two cores);
 //!   a worker that stays idle still settles at the server's pace.
@@ -67,9 +67,11 @@ pub const BACKOFF_MIN: Duration = Duration::from_millis(100);
 pub const BACKOFF_MAX: Duration = Duration::from_secs(10);
 /// Longest wait for new jobs when the server has none, whatever it asks for.
 pub const MAX_IDLE_POLL: Duration = Duration::from_secs(1);
-/// First wait after an empty lease; it doubles with each further empty answer up to the
-/// server's `retry_after_ms` (and [`MAX_IDLE_POLL`]).
+/// Wait after an empty lease; after [`IDLE_POLLS_BEFORE_BACKOFF`] empty answers in a row it
+/// doubles with each further one, up to the server's `retry_after_ms` (and [`MAX_IDLE_POLL`]).
 pub const FIRST_IDLE_POLL: Duration = Duration::from_millis(10);
+/// Empty lease answers at [`FIRST_IDLE_POLL`] before the wait starts doubling.
+pub const IDLE_POLLS_BEFORE_BACKOFF: u32 = 20;
 
 /// How a worker runs.
 #[derive(Clone, Debug)]
@@ -527,7 +529,13 @@ impl Worker {
         self.backoff.reset();
         if response.jobs.is_empty() {
             let asked = Duration::from_millis(u64::from(response.retry_after_ms));
-            let doubling = FIRST_IDLE_POLL.saturating_mul(1 << self.idle_polls.min(10));
+            // Steady short polls first (a generation boundary lasts tens of milliseconds), then
+            // doubling.
+            let doublings = self
+                .idle_polls
+                .saturating_sub(IDLE_POLLS_BEFORE_BACKOFF)
+                .min(10);
+            let doubling = FIRST_IDLE_POLL.saturating_mul(1 << doublings);
             self.idle_polls = self.idle_polls.saturating_add(1);
             return Ok(Some(
                 doubling
