@@ -22,7 +22,7 @@ use brain::mlp::Mlp;
 use evolve_tests::{
     ServerOptions, ServerProcess, Store, WorkerProcess, cpu_seconds, create_run, small_run,
 };
-use proto::v1::{Behaviour, GetStatusRequest, RunState};
+use proto::v1::{Behaviour, GetStatusRequest, RunState, WatchProgressRequest};
 use sim::{TrialBehaviour, TrialOptions};
 
 struct Settings {
@@ -144,21 +144,24 @@ async fn distributed(settings: &Settings) -> Result<Distributed> {
         settings.steps,
         2026,
     );
+    // The end of the run is taken from the server's progress stream (no polling load).
+    let mut progress = client
+        .watch_progress(WatchProgressRequest {})
+        .await?
+        .into_inner();
     let start = Instant::now();
     let run = create_run(&mut client, "throughput", parameters).await?;
     loop {
-        let status = client.get_status(GetStatusRequest {}).await?.into_inner();
-        let finished = status
-            .runs
-            .iter()
-            .any(|r| r.run_id == run.run_id && r.state == RunState::Finished as i32);
-        if finished {
+        let event = tokio::time::timeout(Duration::from_secs(600), progress.message())
+            .await
+            .context("the run did not finish in 10 minutes")??
+            .context("the progress stream ended")?;
+        if event
+            .run
+            .is_some_and(|r| r.run_id == run.run_id && r.state == RunState::Finished as i32)
+        {
             break;
         }
-        if start.elapsed() > Duration::from_secs(600) {
-            bail!("the run did not finish in 10 minutes");
-        }
-        tokio::time::sleep(Duration::from_millis(5)).await;
     }
     let elapsed = start.elapsed();
     let server_cpu = server.pid().and_then(cpu_seconds).unwrap_or(f64::NAN);
@@ -208,7 +211,9 @@ async fn main() -> Result<()> {
     let mut first = distributed(&settings).await?;
     let count = first.trials.len();
     let trials = Arc::new(std::mem::take(&mut first.trials));
+    let own_cpu_before = cpu_seconds(std::process::id()).unwrap_or(f64::NAN);
     let (local_1, match_1) = in_process(Arc::clone(&trials), 2, settings.steps);
+    let own_cpu_1 = cpu_seconds(std::process::id()).unwrap_or(f64::NAN) - own_cpu_before;
     let second = distributed(&settings).await?;
     let same_history = second.trials.len() == count
         && second.trials.iter().zip(trials.iter()).all(|(a, b)| {
@@ -264,6 +269,7 @@ async fn main() -> Result<()> {
             run.round_trip.as_secs_f64() * 1000.0
         );
     }
+    println!("first in-process pass: CPU seconds {own_cpu_1:.2}");
     println!(
         "in-process fitness identical to the stored fitness: {}; the two runs' histories identical: {same_history}",
         match_1 && match_2
