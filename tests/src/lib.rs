@@ -4,6 +4,13 @@
 //! deadline, so a failing test fails instead of hanging.
 //!
 //! Not a test itself, and not a client library (the tests use `evolve_worker::connect` for that).
+//!
+//! The binaries are taken from the test executable's own profile folder (`target/<profile>/`).
+//! `cargo test --workspace` builds all three first (each binary's package has an integration test
+//! of its own, which makes cargo build the binary); after `cargo test -p evolve-tests` alone they
+//! may be missing or stale, so build them with `cargo build -p evolve-server -p evolve-worker -p
+//! evolve-cli` first. Servers run with `[experiment] skip = true` (no default experiment) unless
+//! told otherwise, a token ([`TEST_TOKEN`]) and short leases, on a port picked free just before.
 
 use std::{
     fs::File,
