@@ -45,13 +45,14 @@
 //!   ~13 mm, so the robot closes the distance blind; the curve makes its path, bounced off the
 //!   walls by the spins below, sweep the middle of the arena instead of running along the walls
 //!   or between two walls. Measured over seeds 0..20 with the reference wall/corner networks:
-//!   near-straight drives (radius > 1 m) deposit under 1 cylinder on average, tight curves
-//!   (radius < 0.18 m) orbit one spot and deposit none, 0.2–0.3 m deposits 3.5–4;
+//!   trained networks with near-straight drives (radius > 1.5 m) deposit about one cylinder or
+//!   fewer on average, tight curves (radius < 0.18 m) orbit one spot and deposit none, radii of
+//!   0.2–0.3 m deposit 3–4;
 //! - **centred → creep forward** (target ≈ 1.6 units; the trained network ≈ 3.7 / 2.7), not a
-//!   dead stop: a wall met head-on fires the
-//!   same pattern, and a stop there would hold the robot for good (nothing else changes while
-//!   cylinder-seek stays selected). Creeping brings a cylinder into cylinder-detect's reach
-//!   (the pickup takes over) and a wall onto the ±45° sensors (which spin the robot away);
+//!   dead stop: a wall met head-on fires the same pattern, and a stop there would hold the
+//!   robot for good (nothing else changes while cylinder-seek stays selected). Creeping brings a
+//!   cylinder into cylinder-detect's reach (the pickup takes over) and a wall onto the ±45° sensors
+//!   (which spin the robot away);
 //! - **one central sensor → turn gently towards it**, which brings a cylinder onto the axis;
 //! - **anything on a side or diagonal sensor → spin right, always the same way**. In the arena
 //!   these readings are walls far more often than cylinders; spinning the same way in every
@@ -60,22 +61,25 @@
 //!   deposited no cylinder in 20 foraging runs). The price: a cylinder first seen on a left-side
 //!   sensor is given up (a right-side one is spun onto the axis).
 //!
-//! The motor behaviour (sign of each wheel) of the trained network matches that of
-//! `forage::reference_controllers::hand_cylinder_seeker` on all 64 binary inputs; the 15
-//! patterns are the ones met most while seeking, and the spin of the untrained 49 inputs follows
-//! from the side sensors' weights. Spin targets stay at 0.9 / 0.1 (±16 units) rather than nearer
-//! the sigmoid's tails, which keeps the set learnable to E < 0.02 in about a thousand
-//! iterations.
+//! The motor behaviour (the sign of each wheel and which wheel is faster) of the trained network
+//! matches that of `forage::reference_controllers::hand_cylinder_seeker` on all 64 binary inputs
+//! (tested in `forage/tests/trained_cylinder_seek.rs`): the 15 patterns cover every single
+//! sensor, the adjacent pairs and the wide wall patterns, and the spin on the 49 untrained inputs
+//! follows from the large weights the side and diagonal sensors get. Spin targets stay at
+//! 0.9 / 0.1 (±16 units) rather than nearer the sigmoid's tails, which keeps the set learnable to
+//! E < 0.02 in about a thousand iterations.
 //!
 //! # The default run \[choice\]
 //!
 //! Learning rate 0.5, no momentum, initial weights uniform in (−0.5, 0.5), seed
-//! [`DEFAULT_SEED`] = 12: of the seeds 1–12 tried, the trained forward drives range over turning
-//! radii of 0.17–0.31 m and the foraging means over seeds 0..20 over 0.0–4.0 (the patterns fix
-//! the signs; the residual error the stop criterion allows moves the speeds by a unit or two); seed 12 has the radius nearest the
-//! hand network's 0.29 m (0.27 m, well clear of the < 0.18 m orbits) and deposits 3.70 of 4 on
-//! average over foraging seeds 0..20 (the hand network: 3.60) and 3.90 over seeds 20..40, with
-//! `forage`'s reference wall/corner networks and hand-picked salience weights (pinned by
+//! [`DEFAULT_SEED`] = 12. The patterns fix the signs; the residual error the stop criterion
+//! allows moves the speeds by a unit or two, and the foraging loop is sensitive to the forward
+//! drive's curve: over the seeds 1–12 tried, the trained forward drives have turning radii of
+//! 0.17–0.31 m and deposit 0.0–4.0 on average over foraging seeds 0..20. Seed 12 was picked on
+//! those 20 runs: a radius near the hand network's 0.29 m (0.27 m, well clear of the < 0.18 m
+//! orbits) and 3.70 of 4 deposited (the hand network: 3.60); checked on runs it was not picked
+//! on, it deposits 3.90 over seeds 20..40 (hand: 3.70) and 3.92 over seeds 40..100 (hand: 3.65),
+//! with `forage`'s reference wall/corner networks and hand-picked salience weights (pinned by
 //! `forage/tests/trained_cylinder_seek.rs`).
 
 use crate::backprop::{BackpropError, Pattern, TrainingOptions, TrainingReport, train};

@@ -1,6 +1,6 @@
 //! The trained cylinder-seek network, driving the simulated robot, brings a cylinder that
 //! reaches its front sensors to the pickup's hand-over: cylinder-detect fires with the cylinder
-//! centred in front of the gripper (issue 4, point 4).
+//! in the gripper's reach (issue 4, point 4).
 //!
 //! 50 deterministic starts around one cylinder in the plain arena: 80–160 mm from the
 //! cylinder's centre, on any side of it, heading towards it give or take 25°. Each run drives

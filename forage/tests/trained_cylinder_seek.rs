@@ -10,8 +10,9 @@ const SEEDS: std::ops::Range<u64> = 0..20;
 
 /// Measured: 3.70 of 4 deposited on average over seeds 0..20 with the trained network (1015
 /// training iterations), against 3.60 with the hand-designed network over the same seeds
-/// (`cargo run -p forage --example summary`); over seeds 20..40, 3.90. The floor is the hand
-/// network's figure less 0.3, the margin the trained network is meant to stay within.
+/// (`cargo run -p forage --example summary`); over seeds 20..40, 3.90 (hand: 3.70), over seeds
+/// 40..100, 3.92 (hand: 3.65). The floor is the hand network's figure less 0.3, the margin the
+/// trained network is meant to stay within.
 const MEAN_DEPOSITED_FLOOR: f64 = 3.3;
 
 fn trained_config() -> ForagingConfig {
