@@ -305,3 +305,35 @@ async fn a_worker_stopped_with_sigterm_hands_its_jobs_back_at_once() {
         .expect("worker exits");
     assert!(status.success());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn heartbeats_keep_the_leases_of_trials_longer_than_a_lease() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let options = ServerOptions {
+        lease_seconds: 1,
+        ..ServerOptions::default()
+    };
+    let server = ServerProcess::start(dir.path(), options)
+        .await
+        .expect("server");
+    let mut client = server.user_client().await.expect("client");
+    // About 1.5 s of simulation per trial, longer than the 1 s lease.
+    let parameters = small_run(Behaviour::WallSeek, 4, 1, 1, 450_000, 5);
+    let run = create_run(&mut client, "long trials", parameters)
+        .await
+        .expect("run created");
+    let mut worker =
+        WorkerProcess::start(&server, 2, dir.path().join("worker.log")).expect("worker");
+    let finished = wait_finished(&server.client_config(), run.run_id, Duration::from_secs(60))
+        .await
+        .unwrap_or_else(|e| panic!("{e}\nworker log:\n{}", worker.log()));
+    assert_eq!(finished.jobs_done, 4);
+    let log = worker.log();
+    assert!(!log.contains("dropping"), "no lease was lost: {log}");
+    check_store(&server, run.run_id, 1, 4).await;
+    let status = worker
+        .terminate(Duration::from_secs(20))
+        .await
+        .expect("worker exits");
+    assert!(status.success());
+}
