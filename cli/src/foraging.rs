@@ -119,8 +119,8 @@ pub struct ControllerArgs {
     /// Corner-seek genome file (default: forage's reference wall follower).
     #[arg(long, value_name = "FILE")]
     pub corner_seek: Option<PathBuf>,
-    /// Cylinder-seek genome file (default: forage's wall-safe reference seeker; the network
-    /// trained by backpropagation is written by `plot training --genome-out FILE`).
+    /// Cylinder-seek genome file (default: the network trained by backpropagation here, as
+    /// `plot training --genome-out FILE` writes it).
     #[arg(long, value_name = "FILE")]
     pub cylinder_seek: Option<PathBuf>,
     /// Fetch the best wall-seek, corner-seek and cylinder-seek genomes from this server (files
@@ -265,8 +265,8 @@ pub fn load_controllers(args: &ControllerArgs) -> anyhow::Result<Controllers> {
     })?;
     let cylinder_seek = pick(Behaviour::CylinderSeek, &args.cylinder_seek, &|| {
         (
-            forage::reference_controllers::hand_cylinder_seeker(),
-            "reference wall-safe cylinder seeker".into(),
+            brain::cylinder_seek::train_default().mlp,
+            "trained by backpropagation (brain::cylinder_seek)".into(),
         )
     })?;
     Ok(Controllers {

@@ -1,12 +1,12 @@
-//! Compares the reference configuration with variants over seeds 0..20: brain's trained
-//! cylinder-seek network, and SPEC's ungated persistence.
+//! Compares the reference configuration (whose cylinder-seek is brain's trained network) with
+//! variants over seeds 0..20: the hand-built cylinder seeker, and SPEC's ungated persistence.
 use forage::{ForagingConfig, PersistenceRule, summary_over_seeds};
 
 fn main() {
     let seeds: Vec<u64> = (0..20).collect();
     let reference = ForagingConfig::reference();
-    let mut trained = reference.clone();
-    trained.cylinder_seek = brain::cylinder_seek::train_default().mlp;
+    let mut hand = reference.clone();
+    hand.cylinder_seek = forage::reference_controllers::hand_cylinder_seeker();
     for level in [0.1, 0.15, 0.2, 0.3] {
         let mut c = reference.clone();
         c.clean_loser_min = level;
@@ -20,7 +20,7 @@ fn main() {
     spec.persistence_rule = PersistenceRule::Spec;
     for (name, config) in [
         ("reference", reference),
-        ("brain's trained cylinder-seek", trained),
+        ("hand-built cylinder seeker", hand),
         ("SPEC persistence", spec),
     ] {
         let s = summary_over_seeds(&config, &seeds, 2);

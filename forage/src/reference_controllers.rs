@@ -80,11 +80,10 @@ pub fn wall_follower_weights() -> [f64; brain::mlp::WEIGHT_COUNT] {
 /// (0, 1, 4, 5: walls, mostly) spins it to the right, always the same way, so in a corner it
 /// turns until it faces open floor instead of dithering between the two walls.
 ///
-/// Why not `brain::cylinder_seek::train_default()`: in the foraging arena that network stops
-/// for good in front of a wall met head-on (its binary pattern, sensors 2 and 3 only, is the
-/// centred-cylinder pattern it is trained to stop on) and turns towards whatever a side sensor
-/// sees, so it dithers in corners; with it, no run over seeds 0..20 deposits a cylinder
-/// (`cargo run -p forage --example variants`).
+/// This is the behaviour `brain::cylinder_seek`'s 15 training patterns teach: the trained
+/// network turns its wheels the same way as this one on all 64 binary inputs (a test checks
+/// it), and it is the one the foraging runs use; this hand-built network stays as the reference
+/// it is compared with.
 pub fn cylinder_seeker_weights() -> [f64; brain::mlp::WEIGHT_COUNT] {
     from_detectors(
         &[&[0, 1], &[4, 5], &[2], &[3]],

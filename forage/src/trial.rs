@@ -165,11 +165,16 @@ impl ForagingConfig {
 
 impl ForagingConfig {
     /// The reference configuration: the hand-designed networks of
-    /// [`crate::reference_controllers`] (wall avoider for wall-seek, wall follower for
-    /// corner-seek, the wall-safe cylinder seeker for cylinder-seek) and every default.
+    /// [`crate::reference_controllers`] for wall-seek (wall avoider) and corner-seek (wall
+    /// follower), cylinder-seek trained by backpropagation
+    /// ([`brain::cylinder_seek::train_default`]), and every default.
     pub fn reference() -> ForagingConfig {
-        use crate::reference_controllers::{hand_cylinder_seeker, wall_avoider, wall_follower};
-        ForagingConfig::new(wall_avoider(), wall_follower(), hand_cylinder_seeker())
+        use crate::reference_controllers::{wall_avoider, wall_follower};
+        ForagingConfig::new(
+            wall_avoider(),
+            wall_follower(),
+            brain::cylinder_seek::train_default().mlp,
+        )
     }
 }
 
