@@ -23,10 +23,9 @@ use proto::v1::{
 };
 use thiserror::Error;
 use tokio::net::TcpListener;
-use tokio_stream::wrappers::TcpListenerStream;
 use tonic::{
     service::interceptor::InterceptedService,
-    transport::{Identity, Server, ServerTlsConfig},
+    transport::{Identity, Server, ServerTlsConfig, server::TcpIncoming},
 };
 
 pub use config::{ConfigError, FileConfig, ServerConfig};
@@ -146,10 +145,14 @@ pub async fn run(
         .add_service(reflection_v1alpha)
         .add_service(workers)
         .add_service(users)
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
-            shutdown.await;
-            let _ = stop_sender.send(true);
-        })
+        .serve_with_incoming_shutdown(
+            // Small RPCs back to back: without TCP_NODELAY each waits ~40 ms on Nagle's timer.
+            TcpIncoming::from(listener).with_nodelay(Some(true)),
+            async move {
+                shutdown.await;
+                let _ = stop_sender.send(true);
+            },
+        )
         .await;
     reaper.abort();
     store.close().await;
