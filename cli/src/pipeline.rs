@@ -422,27 +422,14 @@ fn draw_replay(
         ..sim::TrialOptions::default()
     };
     let report = sim::run_trial(trial, &network(genome)?, seed, &options)?;
-    let mut points: Vec<(f64, f64)> = report
-        .trace
-        .iter()
-        .flatten()
-        .map(|step| (step.pose.x, step.pose.y))
-        .collect();
-    points.push((report.final_pose.x, report.final_pose.y));
-    let data = plot::TrajectoryData {
-        title: format!(
-            "best {} genome (generation {}), held-out seed {seed}: fitness {:.1}, {} collision(s)",
-            genome.behaviour,
-            genome.generation.unwrap_or_default(),
-            report.fitness,
-            report.collisions
-        ),
-        arena: crate::arena::scenario_shapes(&sim::scenario_for(trial)),
-        path: points,
-        labels: Vec::new(),
-        robot_radius: sim::robot::ROBOT_RADIUS,
-    };
-    plot::draw_trajectory(path, &data)
+    let title = format!(
+        "best {} genome (generation {}), held-out seed {seed}: fitness {:.1}, {} collision(s)",
+        genome.behaviour,
+        genome.generation.unwrap_or_default(),
+        report.fitness,
+        report.collisions
+    );
+    crate::replay::draw_trial(path, title, &report)
 }
 
 fn network(genome: &GenomeFile) -> anyhow::Result<Mlp> {

@@ -197,7 +197,26 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
 }
 
 fn draw(path: &std::path::Path, args: &ReplayArgs, report: &TrialReport) -> anyhow::Result<()> {
-    let scenario = sim::scenario_for(args.behaviour.trial());
+    let title = format!(
+        "{} replay of {} (seed {}): fitness {:.2}, {} collision(s)",
+        args.behaviour.behaviour(),
+        args.genome
+            .file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
+        args.seed,
+        report.fitness,
+        report.collisions
+    );
+    draw_trial(path, title, report)
+}
+
+/// Draws a traced trial's arena and the robot's path (the paper's Figure 9 style).
+pub fn draw_trial(
+    path: &std::path::Path,
+    title: String,
+    report: &TrialReport,
+) -> anyhow::Result<()> {
+    let scenario = sim::scenario_for(report.behaviour);
     let mut points: Vec<(f64, f64)> = report
         .trace
         .iter()
@@ -206,16 +225,7 @@ fn draw(path: &std::path::Path, args: &ReplayArgs, report: &TrialReport) -> anyh
         .collect();
     points.push((report.final_pose.x, report.final_pose.y));
     let data = TrajectoryData {
-        title: format!(
-            "{} replay of {} (seed {}): fitness {:.2}, {} collision(s)",
-            args.behaviour.behaviour(),
-            args.genome
-                .file_name()
-                .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
-            args.seed,
-            report.fitness,
-            report.collisions
-        ),
+        title,
         arena: arena::scenario_shapes(&scenario),
         path: points,
         labels: Vec::new(),
