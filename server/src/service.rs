@@ -120,51 +120,25 @@ impl Shared {
         }
     }
 
-    /// Creates the default experiment (module [`crate::experiment`]).
+    /// Creates the default experiment (module [`crate::experiment`]) in one transaction:
+    /// cylinder-seek is trained first, so a crash at any moment leaves all of the experiment or
+    /// none of it (and an empty database gets it again at the next start).
     pub async fn create_default_experiment(&self, experiment: &ExperimentConfig) -> Result<()> {
-        let [wall, corner, cylinder, salience] = experiment.runs();
-        let now = self.now();
-        let (wall_id, changes) = self.store.create_run("wall-seek", &wall, &[], now).await?;
-        self.publish(&changes).await;
-        let (corner_id, changes) = self
-            .store
-            .create_run("corner-seek", &corner, &[], now)
-            .await?;
-        self.publish(&changes).await;
-        tracing::info!(
-            "created the default experiment: wall-seek run {wall_id}, corner-seek run {corner_id}"
-        );
+        let runs = experiment.runs();
         let trained = tokio::task::spawn_blocking(train_cylinder_seek)
             .await
             .map_err(|e| Error::Corrupt(format!("cylinder-seek training panicked: {e}")))?;
-        match trained {
-            Ok(weights) => {
-                let (cylinder_id, changes) = self
-                    .store
-                    .create_trained_run("cylinder-seek", &cylinder, &weights, self.now())
-                    .await?;
-                self.publish(&changes).await;
-                let (salience_id, changes) = self
-                    .store
-                    .create_run(
-                        "salience",
-                        &salience,
-                        &[wall_id, corner_id, cylinder_id],
-                        self.now(),
-                    )
-                    .await?;
-                self.publish(&changes).await;
-                tracing::info!(
-                    "cylinder-seek trained (run {cylinder_id}); salience run {salience_id} waits for \
-                     runs {wall_id}, {corner_id} and {cylinder_id}"
-                );
-            }
-            Err(reason) => {
-                tracing::warn!(
-                    "no cylinder-seek or salience stage in the default experiment: {reason}"
-                )
-            }
+        if let Err(reason) = &trained {
+            tracing::warn!(
+                "no cylinder-seek or salience stage in the default experiment: {reason}"
+            );
         }
+        let (ids, changes) = self
+            .store
+            .create_experiment(&runs, trained.as_deref().ok(), self.now())
+            .await?;
+        self.publish(&changes).await;
+        tracing::info!("created the default experiment: runs {ids:?}");
         Ok(())
     }
 }

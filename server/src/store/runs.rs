@@ -135,33 +135,10 @@ impl Store {
         depends_on: &[i64],
         now: i64,
     ) -> Result<(i64, Changes)> {
-        params.validate()?;
-        if params.behaviour == Behaviour::CylinderSeek {
-            return Err(Error::InvalidArgument(
-                "cylinder-seek is trained, not evolved: create it with create_trained_run".into(),
-            ));
-        }
         let mut tx = self.writer.begin().await?;
-        for &dependency in depends_on {
-            let exists: Option<i64> =
-                sqlx::query_scalar("SELECT run_id FROM runs WHERE run_id = ?")
-                    .bind(dependency)
-                    .fetch_optional(&mut *tx)
-                    .await?;
-            if exists.is_none() {
-                return Err(Error::NotFound(format!(
-                    "run depends on run {dependency}, which does not exist"
-                )));
-            }
-        }
-        let run_id = insert_run(&mut tx, name, params, depends_on, "waiting", now).await?;
-        let mut changes = Changes { runs: vec![run_id] };
-        if dependencies_finished(&mut tx, depends_on).await? {
-            start_run(&mut tx, run_id, now).await?;
-        }
-        changes.runs.sort_unstable();
+        let created = create_run_in(&mut tx, name, params, depends_on, now).await?;
         tx.commit().await?;
-        Ok((run_id, changes))
+        Ok(created)
     }
 
     /// Stores a network trained on the server (cylinder-seek) as a finished run of one genome, and
@@ -173,41 +150,41 @@ impl Store {
         weights: &[f64],
         now: i64,
     ) -> Result<(i64, Changes)> {
-        if weights.len() != params.behaviour.genome_length()
-            || weights.iter().any(|w| !w.is_finite())
-        {
-            return Err(Error::InvalidArgument(format!(
-                "a trained {} network needs {} finite weights, got {}",
-                params.behaviour,
-                params.behaviour.genome_length(),
-                weights.len()
-            )));
-        }
         let mut tx = self.writer.begin().await?;
-        let run_id = insert_run(&mut tx, name, params, &[], "finished", now).await?;
-        sqlx::query(
-            "INSERT INTO generations (run_id, generation, jobs_total, created_unix_ms, \
-             completed_unix_ms) VALUES (?, 0, 0, ?, ?)",
-        )
-        .bind(run_id)
-        .bind(now)
-        .bind(now)
-        .execute(&mut *tx)
-        .await?;
-        sqlx::query("INSERT INTO genomes (run_id, generation, idx, weights) VALUES (?, 0, 0, ?)")
-            .bind(run_id)
-            .bind(weights_to_blob(weights))
-            .execute(&mut *tx)
-            .await?;
-        sqlx::query("UPDATE runs SET finished_unix_ms = ? WHERE run_id = ?")
-            .bind(now)
-            .bind(run_id)
-            .execute(&mut *tx)
-            .await?;
-        let mut changes = Changes { runs: vec![run_id] };
-        changes.runs.extend(start_waiting_runs(&mut tx, now).await?);
+        let created = create_trained_run_in(&mut tx, name, params, weights, now).await?;
         tx.commit().await?;
-        Ok((run_id, changes))
+        Ok(created)
+    }
+
+    /// Creates the default experiment in one transaction, so a crash leaves either all of it or
+    /// none: the wall-seek and corner-seek runs, the trained cylinder-seek network (when given)
+    /// and the salience run waiting for the three. Returns the run ids in that order.
+    pub async fn create_experiment(
+        &self,
+        [wall, corner, cylinder, salience]: &[RunParams; 4],
+        cylinder_weights: Option<&[f64]>,
+        now: i64,
+    ) -> Result<(Vec<i64>, Changes)> {
+        let mut tx = self.writer.begin().await?;
+        let mut created = vec![
+            create_run_in(&mut tx, "wall-seek", wall, &[], now).await?,
+            create_run_in(&mut tx, "corner-seek", corner, &[], now).await?,
+        ];
+        if let Some(weights) = cylinder_weights {
+            created.push(
+                create_trained_run_in(&mut tx, "cylinder-seek", cylinder, weights, now).await?,
+            );
+            let inputs = [created[0].0, created[1].0, created[2].0];
+            created.push(create_run_in(&mut tx, "salience", salience, &inputs, now).await?);
+        }
+        let ids = created.iter().map(|(id, _)| *id).collect();
+        let mut changes = Changes {
+            runs: created.into_iter().flat_map(|(_, c)| c.runs).collect(),
+        };
+        tx.commit().await?;
+        changes.runs.sort_unstable();
+        changes.runs.dedup();
+        Ok((ids, changes))
     }
 
     /// The newest run of a behaviour, if any.
@@ -747,4 +724,79 @@ pub(crate) async fn salience_inputs_of(
         corner_seek: get("corner_seek_genome_id")?,
         cylinder_seek: get("cylinder_seek_genome_id")?,
     })
+}
+
+async fn create_run_in(
+    conn: &mut SqliteConnection,
+    name: &str,
+    params: &RunParams,
+    depends_on: &[i64],
+    now: i64,
+) -> Result<(i64, Changes)> {
+    params.validate()?;
+    if params.behaviour == Behaviour::CylinderSeek {
+        return Err(Error::InvalidArgument(
+            "cylinder-seek is trained, not evolved: create it with create_trained_run".into(),
+        ));
+    }
+    for &dependency in depends_on {
+        let exists: Option<i64> = sqlx::query_scalar("SELECT run_id FROM runs WHERE run_id = ?")
+            .bind(dependency)
+            .fetch_optional(&mut *conn)
+            .await?;
+        if exists.is_none() {
+            return Err(Error::NotFound(format!(
+                "run depends on run {dependency}, which does not exist"
+            )));
+        }
+    }
+    let run_id = insert_run(&mut *conn, name, params, depends_on, "waiting", now).await?;
+    let mut changes = Changes { runs: vec![run_id] };
+    if dependencies_finished(&mut *conn, depends_on).await? {
+        start_run(&mut *conn, run_id, now).await?;
+    }
+    changes.runs.sort_unstable();
+    Ok((run_id, changes))
+}
+
+async fn create_trained_run_in(
+    conn: &mut SqliteConnection,
+    name: &str,
+    params: &RunParams,
+    weights: &[f64],
+    now: i64,
+) -> Result<(i64, Changes)> {
+    if weights.len() != params.behaviour.genome_length() || weights.iter().any(|w| !w.is_finite()) {
+        return Err(Error::InvalidArgument(format!(
+            "a trained {} network needs {} finite weights, got {}",
+            params.behaviour,
+            params.behaviour.genome_length(),
+            weights.len()
+        )));
+    }
+    let run_id = insert_run(&mut *conn, name, params, &[], "finished", now).await?;
+    sqlx::query(
+        "INSERT INTO generations (run_id, generation, jobs_total, created_unix_ms, \
+         completed_unix_ms) VALUES (?, 0, 0, ?, ?)",
+    )
+    .bind(run_id)
+    .bind(now)
+    .bind(now)
+    .execute(&mut *conn)
+    .await?;
+    sqlx::query("INSERT INTO genomes (run_id, generation, idx, weights) VALUES (?, 0, 0, ?)")
+        .bind(run_id)
+        .bind(weights_to_blob(weights))
+        .execute(&mut *conn)
+        .await?;
+    sqlx::query("UPDATE runs SET finished_unix_ms = ? WHERE run_id = ?")
+        .bind(now)
+        .bind(run_id)
+        .execute(&mut *conn)
+        .await?;
+    let mut changes = Changes { runs: vec![run_id] };
+    changes
+        .runs
+        .extend(start_waiting_runs(&mut *conn, now).await?);
+    Ok((run_id, changes))
 }
