@@ -29,7 +29,14 @@ foraging_duration_seconds = 20
 fn pipeline(out: &Path, config: &Path) -> Command {
     let mut command = Command::new(CLI);
     command
-        .args(["pipeline", "--workers", "2", "--comparison-seeds", "2", "--out"])
+        .args([
+            "pipeline",
+            "--workers",
+            "2",
+            "--comparison-seeds",
+            "2",
+            "--out",
+        ])
         .arg(out)
         .arg("--config")
         .arg(config)
@@ -86,7 +93,9 @@ fn the_pipeline_writes_everything_and_a_killed_one_resumes_to_the_same_result() 
 
     // Kill a second pipeline once the coordinator has stored some work, then start it again.
     let resumed = root.path().join("resumed");
-    let mut first = pipeline(&resumed, &config).spawn().expect("pipeline starts");
+    let mut first = pipeline(&resumed, &config)
+        .spawn()
+        .expect("pipeline starts");
     let deadline = Instant::now() + Duration::from_secs(60);
     let wal = resumed.join("evolve.db-wal");
     while !(wal.is_file() && wal.metadata().map_or(0, |m| m.len()) > 64 * 1024) {
