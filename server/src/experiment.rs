@@ -2,9 +2,11 @@
 //! weights, the salience stage's initial population, and the hook that trains cylinder-seek.
 //!
 //! The default experiment is the paper's pipeline, in this order of run ids:
-//! 1. **wall-seek**, evolved ([`RunParams::defaults`]: 100 genomes, 2 trials each, at most 30
-//!    generations, finished early when the best fitness reaches the target);
-//! 2. **corner-seek**, evolved (100 genomes, 2 trials, 15 generations), at the same time as 1;
+//! 1. **wall-seek**, evolved ([`crate::params::experiment_defaults`]: 100 genomes, 2 trials
+//!    each, genes from (−4, 4), per-gene mutation 0.03, at most 30 generations, finished early
+//!    when the best fitness reaches 2000);
+//! 2. **corner-seek**, evolved (100 genomes, 2 trials, the same genes and mutation, 25
+//!    generations), at the same time as 1;
 //! 3. **cylinder-seek**, trained by backpropagation on the server when the experiment is created
 //!    and stored as a finished run holding one genome (its fitness is left empty: it was never
 //!    evaluated in a trial);
@@ -17,7 +19,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
 
-use crate::params::{RunOverrides, RunParams};
+use crate::params::{RunOverrides, RunParams, experiment_defaults};
 
 /// SPEC §8's hand-picked salience weights, row-major `w[channel * 5 + input]` (the brain
 /// crate's table).
@@ -88,6 +90,10 @@ pub struct ExperimentConfig {
     /// Set to true to start on an empty database without creating the default experiment.
     #[serde(default)]
     pub skip: bool,
+    /// Set to true to evolve wall-seek and corner-seek with the paper's GA unchanged (genes in
+    /// (−1, 1), no per-gene mutation) instead of [`crate::params::experiment_defaults`].
+    #[serde(default)]
+    pub paper_ga: bool,
     #[serde(default)]
     pub wall_seek: RunOverrides,
     #[serde(default)]
@@ -100,10 +106,13 @@ impl ExperimentConfig {
     /// The parameters of the experiment's runs: wall-seek, corner-seek, cylinder-seek, salience.
     pub fn runs(&self) -> [RunParams; 4] {
         [
-            self.wall_seek.apply(Behaviour::WallSeek),
-            self.corner_seek.apply(Behaviour::CornerSeek),
+            self.wall_seek
+                .apply_to(experiment_defaults(Behaviour::WallSeek, self.paper_ga)),
+            self.corner_seek
+                .apply_to(experiment_defaults(Behaviour::CornerSeek, self.paper_ga)),
             RunParams::defaults(Behaviour::CylinderSeek),
-            self.salience.apply(Behaviour::Salience),
+            self.salience
+                .apply_to(experiment_defaults(Behaviour::Salience, self.paper_ga)),
         ]
     }
 }

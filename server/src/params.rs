@@ -193,10 +193,58 @@ pub struct RunOverrides {
     pub initial_range: Option<f64>,
 }
 
+/// The default experiment's genes for wall-seek and corner-seek start uniform in (−4, 4)
+/// (deviation from the paper's (−1, 1), see [`experiment_defaults`]).
+pub const EXPERIMENT_INITIAL_RANGE: f64 = 4.0;
+/// The default experiment's per-gene mutation rate for wall-seek and corner-seek, on top of the
+/// paper's one-gene mutation of 1 % of the individuals.
+pub const EXPERIMENT_PER_GENE_MUTATION_RATE: f64 = 0.03;
+/// The default experiment's wall-seek "maximum fitness" criterion: 2000 of eq. 1, what a
+/// hand-designed obstacle avoider scores (2074 over five seeds) — a robot that cruises near top
+/// speed through the whole trial and turns away from walls in time.
+pub const EXPERIMENT_WALL_SEEK_TARGET_FITNESS: f64 = 2000.0;
+
+/// The parameters of a run of the **default experiment** [choice]: [`RunParams::defaults`]
+/// (the paper's GA), except that wall-seek and corner-seek start from genes uniform in (−4, 4)
+/// with a per-gene mutation rate of 0.03, wall-seek stops at
+/// [`EXPERIMENT_WALL_SEEK_TARGET_FITNESS`] and corner-seek gets 25 generations. Why: with the
+/// paper's (−1, 1) a network without biases and with binary inputs cannot turn sharply, the GA
+/// settles on circling in open floor (wall-seek ≈ 1030) and parking against a wall
+/// (corner-seek ≈ 100), and the foraging robot built from them deposits no cylinder; with these
+/// settings wall-seek reaches 2072 in generation 17, corner-seek follows walls (tgh 0.73–0.97)
+/// and the evolved pair forages (2.7 of 4 cylinders over 10 seeds). `paper_ga = true` in the
+/// `[experiment]` table gives the paper's GA unchanged.
+pub fn experiment_defaults(behaviour: Behaviour, paper_ga: bool) -> RunParams {
+    let paper = RunParams::defaults(behaviour);
+    if paper_ga {
+        return paper;
+    }
+    match behaviour {
+        Behaviour::WallSeek => RunParams {
+            initial_range: EXPERIMENT_INITIAL_RANGE,
+            per_gene_mutation_rate: EXPERIMENT_PER_GENE_MUTATION_RATE,
+            target_fitness: Some(EXPERIMENT_WALL_SEEK_TARGET_FITNESS),
+            ..paper
+        },
+        Behaviour::CornerSeek => RunParams {
+            initial_range: EXPERIMENT_INITIAL_RANGE,
+            per_gene_mutation_rate: EXPERIMENT_PER_GENE_MUTATION_RATE,
+            generations: 25,
+            ..paper
+        },
+        Behaviour::Salience | Behaviour::CylinderSeek => paper,
+    }
+}
+
 impl RunOverrides {
     /// The behaviour's defaults with these overrides applied.
     pub fn apply(&self, behaviour: Behaviour) -> RunParams {
-        let d = RunParams::defaults(behaviour);
+        self.apply_to(RunParams::defaults(behaviour))
+    }
+
+    /// `d` with these overrides applied.
+    pub fn apply_to(&self, d: RunParams) -> RunParams {
+        let behaviour = d.behaviour;
         RunParams {
             behaviour,
             population: self.population.unwrap_or(d.population),
@@ -229,6 +277,32 @@ impl RunOverrides {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_default_experiment_widens_the_genes_unless_told_to_use_the_papers_ga() {
+        for behaviour in [Behaviour::WallSeek, Behaviour::CornerSeek] {
+            let ours = experiment_defaults(behaviour, false);
+            assert_eq!(ours.initial_range, EXPERIMENT_INITIAL_RANGE);
+            assert_eq!(
+                ours.per_gene_mutation_rate,
+                EXPERIMENT_PER_GENE_MUTATION_RATE
+            );
+            assert_eq!(
+                (ours.population, ours.elites, ours.tournament_size),
+                (100, 2, 4)
+            );
+            assert_eq!(
+                experiment_defaults(behaviour, true),
+                RunParams::defaults(behaviour)
+            );
+            assert_eq!(RunParams::defaults(behaviour).initial_range, 1.0);
+            ours.validate().unwrap();
+        }
+        assert_eq!(
+            experiment_defaults(Behaviour::Salience, false),
+            RunParams::defaults(Behaviour::Salience)
+        );
+    }
 
     #[test]
     fn defaults_validate_and_bad_values_are_named() {

@@ -235,11 +235,15 @@ async fn the_default_experiment_has_the_documented_parameters() {
     );
     assert_eq!(
         wall.target_fitness,
-        Some(evolve_server::params::WALL_SEEK_TARGET_FITNESS)
+        Some(evolve_server::params::EXPERIMENT_WALL_SEEK_TARGET_FITNESS)
+    );
+    assert_eq!(
+        (wall.initial_range, wall.per_gene_mutation_rate),
+        (4.0, 0.03)
     );
     assert_eq!(
         (params[1].generations, params[1].target_fitness),
-        (15, None)
+        (25, None)
     );
     let salience = params[3];
     assert_eq!(
