@@ -453,6 +453,19 @@ impl WorkerProcess {
         wait_exit(&mut child, timeout).await
     }
 
+    /// Stops the worker with SIGTERM and panics, showing its log, unless it exits 0 within 20 s.
+    pub async fn stop_cleanly(&mut self) {
+        let status = self
+            .terminate(Duration::from_secs(20))
+            .await
+            .expect("worker exits");
+        assert!(
+            status.success(),
+            "worker exit {status}; log:\n{}",
+            self.log()
+        );
+    }
+
     /// Whether the process has exited.
     pub fn has_exited(&mut self) -> bool {
         match &mut self.child {

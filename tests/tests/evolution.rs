@@ -130,15 +130,7 @@ async fn two_workers_evolve_wall_seek_and_the_best_genome_replays_bit_for_bit() 
 
     check_store(&server, run.run_id, 2, 12 * 3 * 2).await;
     for worker in &mut workers {
-        let status = worker
-            .terminate(Duration::from_secs(20))
-            .await
-            .expect("worker exits");
-        assert!(
-            status.success(),
-            "worker exit {status}; log:\n{}",
-            worker.log()
-        );
+        worker.stop_cleanly().await;
     }
 }
 
@@ -236,15 +228,7 @@ async fn a_server_killed_and_restarted_resumes_the_run() {
     assert_eq!(finished.jobs_done, 16 * 4);
     check_store(&server, run.run_id, 1, 16 * 4).await;
     for worker in &mut workers {
-        let status = worker
-            .terminate(Duration::from_secs(20))
-            .await
-            .expect("worker exits");
-        assert!(
-            status.success(),
-            "worker exit {status}; log:\n{}",
-            worker.log()
-        );
+        worker.stop_cleanly().await;
     }
 }
 
@@ -275,11 +259,7 @@ async fn a_worker_stopped_with_sigterm_hands_its_jobs_back_at_once() {
     wait_jobs_done(&config, run.run_id, 2, Duration::from_secs(60))
         .await
         .expect("progress");
-    let status = leaving
-        .terminate(Duration::from_secs(20))
-        .await
-        .expect("worker exits");
-    assert!(status.success(), "exit {status}; log:\n{}", leaving.log());
+    leaving.stop_cleanly().await;
     let after = client
         .get_status(GetStatusRequest {})
         .await

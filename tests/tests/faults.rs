@@ -109,15 +109,7 @@ async fn undisturbed(workers: usize) -> Outcome {
         .collect();
     let outcome = finish_and_collect(&server, run.run_id).await;
     for worker in &mut processes {
-        let status = worker
-            .terminate(Duration::from_secs(20))
-            .await
-            .expect("worker exits");
-        assert!(
-            status.success(),
-            "worker exit {status}; log:\n{}",
-            worker.log()
-        );
+        worker.stop_cleanly().await;
     }
     outcome
 }
@@ -170,15 +162,7 @@ async fn under_fire(seed: u64) -> (Outcome, usize) {
     }
     let outcome = finish_and_collect(&server, run.run_id).await;
     for worker in &mut workers {
-        let status = worker
-            .terminate(Duration::from_secs(20))
-            .await
-            .expect("worker exits");
-        assert!(
-            status.success(),
-            "worker exit {status}; log:\n{}",
-            worker.log()
-        );
+        worker.stop_cleanly().await;
     }
     (outcome, kills)
 }
@@ -352,13 +336,5 @@ async fn a_stalled_worker_loses_its_leases_and_its_late_results_are_refused() {
         .expect("worker exits");
     assert!(status.success());
     let mut staller = staller;
-    let status = staller
-        .terminate(Duration::from_secs(20))
-        .await
-        .expect("staller exits");
-    assert!(
-        status.success(),
-        "staller exit {status}; log:\n{}",
-        staller.log()
-    );
+    staller.stop_cleanly().await;
 }

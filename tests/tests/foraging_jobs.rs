@@ -144,14 +144,6 @@ async fn foraging_jobs_carry_everything_a_worker_needs() {
     assert_eq!(store.integrity_check().await.expect("integrity"), "ok");
     store.close().await;
     for worker in &mut workers {
-        let status = worker
-            .terminate(Duration::from_secs(20))
-            .await
-            .expect("worker exits");
-        assert!(
-            status.success(),
-            "worker exit {status}; log:\n{}",
-            worker.log()
-        );
+        worker.stop_cleanly().await;
     }
 }

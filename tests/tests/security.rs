@@ -73,15 +73,7 @@ async fn a_worker_and_the_cli_work_over_tls_with_the_given_ca() {
             .expect_err("plain text on a TLS port fails");
     }
 
-    let status = worker
-        .terminate(Duration::from_secs(20))
-        .await
-        .expect("worker exits");
-    assert!(
-        status.success(),
-        "worker exit {status}; log:\n{}",
-        worker.log()
-    );
+    worker.stop_cleanly().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
