@@ -72,6 +72,7 @@ async fn worker(
             .lease_jobs(pb::LeaseJobsRequest {
                 worker_id: worker_id.clone(),
                 max_jobs: batch,
+                wait_ms: 0,
             })
             .await
         {
@@ -107,6 +108,7 @@ async fn worker(
             .submit_results(pb::SubmitResultsRequest {
                 worker_id: worker_id.clone(),
                 results,
+                lease_max_jobs: 0,
             })
             .await
         {

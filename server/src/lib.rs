@@ -12,6 +12,7 @@ pub mod clock;
 pub mod config;
 pub mod error;
 pub mod experiment;
+pub mod oversized;
 pub mod params;
 pub mod service;
 pub mod store;
@@ -35,6 +36,7 @@ pub use store::Store;
 use crate::{
     auth::TokenCheck,
     config::MAX_MESSAGE_BYTES,
+    oversized::SizeLimitStatus,
     service::{Shared, UserApi, WorkerApi},
 };
 
@@ -93,6 +95,7 @@ pub async fn run(
     }
 
     let reaper = tokio::spawn(reap(shared.clone(), config.reaper_interval));
+    let checkpointer = tokio::spawn(checkpoint(store.clone()));
 
     let (health_reporter, health_service) = tonic_health::server::health_reporter();
     health_reporter
@@ -111,18 +114,18 @@ pub async fn run(
         .build_v1alpha()?;
 
     let check = TokenCheck::new(config.token.clone());
-    let workers = InterceptedService::new(
+    let workers = SizeLimitStatus(InterceptedService::new(
         WorkerServiceServer::new(WorkerApi(shared.clone()))
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES),
         check.clone(),
-    );
-    let users = InterceptedService::new(
+    ));
+    let users = SizeLimitStatus(InterceptedService::new(
         UserServiceServer::new(UserApi(shared.clone()))
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES),
         check,
-    );
+    ));
 
     let mut builder = Server::builder();
     if let Some(tls) = &config.tls {
@@ -155,9 +158,22 @@ pub async fn run(
         )
         .await;
     reaper.abort();
+    checkpointer.abort();
     store.close().await;
     tracing::info!("evolve-server stopped");
     result.map_err(ServerError::from)
+}
+
+/// Copies the WAL back into the database file in the background (see [`Store::checkpoint`]).
+async fn checkpoint(store: Store) {
+    let mut ticker = tokio::time::interval(store::CHECKPOINT_INTERVAL);
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        ticker.tick().await;
+        if let Err(error) = store.checkpoint().await {
+            tracing::warn!("WAL checkpoint: {error}");
+        }
+    }
 }
 
 /// Re-queues expired leases every `interval`.
@@ -168,7 +184,10 @@ async fn reap(shared: Arc<Shared>, interval: std::time::Duration) {
         ticker.tick().await;
         match shared.store.requeue_expired(shared.clock.now_ms()).await {
             Ok(0) => {}
-            Ok(n) => tracing::info!("re-queued {n} jobs whose lease expired"),
+            Ok(n) => {
+                tracing::info!("re-queued {n} jobs whose lease expired");
+                shared.jobs_available.notify_waiters();
+            }
             Err(error) => tracing::warn!("reaper: {error}"),
         }
     }

@@ -10,7 +10,7 @@ use std::{
 
 use evo::Behaviour;
 use proto::v1 as pb;
-use tokio::sync::{broadcast, mpsc, watch};
+use tokio::sync::{Notify, broadcast, mpsc, watch};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
@@ -21,6 +21,13 @@ use crate::{
     params::{RunOverrides, RunParams},
     store::{Changes, Store},
 };
+
+/// The longest a `LeaseJobs` call is held open waiting for a job (its `wait_ms` is capped here).
+pub const MAX_LEASE_WAIT_MS: u32 = 5000;
+
+/// How often a held `LeaseJobs` call looks again even without a wake-up (a safety net: every
+/// change that makes jobs pending also wakes the held calls).
+const LEASE_WAIT_RECHECK: Duration = Duration::from_millis(250);
 
 /// Accepted evaluations per whole second, for "evaluations per second over the last minute".
 #[derive(Debug)]
@@ -77,6 +84,8 @@ pub struct Shared {
     rate: RateMeter,
     events: broadcast::Sender<pb::Run>,
     stopping: watch::Receiver<bool>,
+    /// Woken whenever jobs may have become pending (held `LeaseJobs` calls wait on it).
+    pub jobs_available: Notify,
 }
 
 impl Shared {
@@ -98,6 +107,7 @@ impl Shared {
             progress_interval,
             events,
             stopping,
+            jobs_available: Notify::new(),
         }
     }
 
@@ -107,6 +117,10 @@ impl Shared {
 
     /// Sends a progress event for every run a write changed.
     pub async fn publish(&self, changes: &Changes) {
+        if !changes.runs.is_empty() {
+            // A run that changed may have new jobs (a generation, a run started).
+            self.jobs_available.notify_waiters();
+        }
         for &run_id in &changes.runs {
             match self.store.run(run_id).await {
                 Ok(run) => {
@@ -185,16 +199,41 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
         request: Request<pb::LeaseJobsRequest>,
     ) -> Result<Response<pb::LeaseJobsResponse>, Status> {
         let request = request.into_inner();
-        let jobs = self
-            .0
-            .store
-            .lease_jobs(&request.worker_id, request.max_jobs, self.0.now())
-            .await?;
-        let retry_after_ms = if jobs.is_empty() { 500 } else { 0 };
-        Ok(Response::new(pb::LeaseJobsResponse {
-            jobs,
-            retry_after_ms,
-        }))
+        let shared = &self.0;
+        let wait = Duration::from_millis(u64::from(request.wait_ms.min(MAX_LEASE_WAIT_MS)));
+        let deadline = tokio::time::Instant::now() + wait;
+        let mut stopping = shared.stopping.clone();
+        loop {
+            // Registered before the store is asked, so a commit in between is not missed.
+            let notified = shared.jobs_available.notified();
+            tokio::pin!(notified);
+            notified.as_mut().enable();
+            let jobs = shared
+                .store
+                .lease_jobs(&request.worker_id, request.max_jobs, shared.now())
+                .await?;
+            let now = tokio::time::Instant::now();
+            if !jobs.is_empty() || now >= deadline || *stopping.borrow() {
+                let retry_after_ms = if jobs.is_empty() { 500 } else { 0 };
+                return Ok(Response::new(pb::LeaseJobsResponse {
+                    jobs,
+                    retry_after_ms,
+                }));
+            }
+            tokio::select! {
+                () = &mut notified => {}
+                () = tokio::time::sleep_until(deadline.min(now + LEASE_WAIT_RECHECK)) => {}
+                changed = stopping.changed() => {
+                    if changed.is_err() {
+                        // The server is going away: answer now.
+                        return Ok(Response::new(pb::LeaseJobsResponse {
+                            jobs: Vec::new(),
+                            retry_after_ms: 500,
+                        }));
+                    }
+                }
+            }
+        }
     }
 
     async fn heartbeat(
@@ -219,12 +258,18 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
         let outcome = self
             .0
             .store
-            .submit_results(&request.worker_id, &request.results, now)
+            .submit_and_lease(
+                &request.worker_id,
+                &request.results,
+                request.lease_max_jobs,
+                now,
+            )
             .await?;
         self.0.rate.record(now, u64::from(outcome.accepted));
         self.0.publish(&outcome.changes).await;
         Ok(Response::new(pb::SubmitResultsResponse {
             accepted: outcome.accepted,
+            jobs: outcome.jobs,
         }))
     }
 
@@ -238,6 +283,9 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
             .store
             .release_jobs(&request.worker_id, &request.job_ids, self.0.now())
             .await?;
+        if released > 0 {
+            self.0.jobs_available.notify_waiters();
+        }
         Ok(Response::new(pb::ReleaseJobsResponse { released }))
     }
 }

@@ -23,6 +23,7 @@ fn submit(worker_id: &str, results: Vec<pb::JobResult>) -> pb::SubmitResultsRequ
     pb::SubmitResultsRequest {
         worker_id: worker_id.into(),
         results,
+        lease_max_jobs: 0,
     }
 }
 
@@ -41,6 +42,7 @@ async fn bad_requests_get_precise_statuses_and_change_nothing() {
         .lease_jobs(pb::LeaseJobsRequest {
             worker_id: worker.clone(),
             max_jobs: 3,
+            wait_ms: 0,
         })
         .await
         .unwrap()
@@ -135,8 +137,8 @@ async fn bad_requests_get_precise_statuses_and_change_nothing() {
                 &worker,
                 vec![with(&|r| r.termination = "x".repeat(5 * 1024 * 1024))],
             ),
-            // tonic reports a request over the decoding limit as OUT_OF_RANGE.
-            Code::OutOfRange,
+            // Over the server's message size limit: rejected before any handler runs.
+            Code::ResourceExhausted,
             "too large".into(),
         ),
     ];
@@ -159,6 +161,7 @@ async fn bad_requests_get_precise_statuses_and_change_nothing() {
         .lease_jobs(pb::LeaseJobsRequest {
             worker_id: "w-nobody".into(),
             max_jobs: 1,
+            wait_ms: 0,
         })
         .await
         .unwrap_err();
@@ -167,6 +170,7 @@ async fn bad_requests_get_precise_statuses_and_change_nothing() {
         .lease_jobs(pb::LeaseJobsRequest {
             worker_id: worker.clone(),
             max_jobs: 0,
+            wait_ms: 0,
         })
         .await
         .unwrap_err();

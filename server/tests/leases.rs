@@ -18,6 +18,7 @@ async fn lease(
         .lease_jobs(pb::LeaseJobsRequest {
             worker_id: worker.into(),
             max_jobs,
+            wait_ms: 0,
         })
         .await
         .unwrap()
@@ -74,6 +75,7 @@ async fn a_stalled_workers_jobs_are_reaped_and_its_late_results_refused() {
         .submit_results(pb::SubmitResultsRequest {
             worker_id: healthy.clone(),
             results: reaped.iter().map(result_for).collect(),
+            lease_max_jobs: 0,
         })
         .await
         .unwrap();
@@ -81,6 +83,7 @@ async fn a_stalled_workers_jobs_are_reaped_and_its_late_results_refused() {
         .submit_results(pb::SubmitResultsRequest {
             worker_id: stalled.clone(),
             results: held.iter().map(result_for).collect(),
+            lease_max_jobs: 0,
         })
         .await
         .unwrap_err();
@@ -89,6 +92,7 @@ async fn a_stalled_workers_jobs_are_reaped_and_its_late_results_refused() {
         .submit_results(pb::SubmitResultsRequest {
             worker_id: healthy.clone(),
             results: reaped.iter().map(result_for).collect(),
+            lease_max_jobs: 0,
         })
         .await
         .unwrap_err();
@@ -153,6 +157,7 @@ async fn heartbeats_keep_a_lease_alive_past_its_first_deadline() {
         .submit_results(pb::SubmitResultsRequest {
             worker_id: worker.clone(),
             results: held.iter().map(result_for).collect(),
+            lease_max_jobs: 0,
         })
         .await
         .unwrap();
@@ -192,6 +197,7 @@ async fn several_workers_finish_a_run_with_every_job_counted_once() {
                     .submit_results(pb::SubmitResultsRequest {
                         worker_id: worker.clone(),
                         results: jobs.iter().map(result_for).collect(),
+                        lease_max_jobs: 0,
                     })
                     .await
                     .unwrap();
@@ -200,6 +206,7 @@ async fn several_workers_finish_a_run_with_every_job_counted_once() {
                     .submit_results(pb::SubmitResultsRequest {
                         worker_id: worker.clone(),
                         results: jobs.iter().map(result_for).collect(),
+                        lease_max_jobs: 0,
                     })
                     .await
                     .unwrap_err();

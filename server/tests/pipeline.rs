@@ -104,6 +104,7 @@ async fn the_default_experiment_runs_every_stage_in_order() {
             .lease_jobs(pb::LeaseJobsRequest {
                 worker_id: worker.clone(),
                 max_jobs: 7,
+                wait_ms: 0,
             })
             .await
             .unwrap()
@@ -135,6 +136,7 @@ async fn the_default_experiment_runs_every_stage_in_order() {
                 .submit_results(pb::SubmitResultsRequest {
                     worker_id: worker.clone(),
                     results: bare,
+                    lease_max_jobs: 0,
                 })
                 .await
                 .unwrap_err();
@@ -145,6 +147,7 @@ async fn the_default_experiment_runs_every_stage_in_order() {
             .submit_results(pb::SubmitResultsRequest {
                 worker_id: worker.clone(),
                 results: jobs.iter().map(result_for).collect(),
+                lease_max_jobs: 0,
             })
             .await
             .unwrap();

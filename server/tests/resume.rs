@@ -33,6 +33,7 @@ async fn work_some(server: &TestServer, batches: usize, leave_leased: bool) -> u
             .lease_jobs(pb::LeaseJobsRequest {
                 worker_id: worker.clone(),
                 max_jobs: 4,
+                wait_ms: 0,
             })
             .await
             .unwrap()
@@ -46,6 +47,7 @@ async fn work_some(server: &TestServer, batches: usize, leave_leased: bool) -> u
             .submit_results(pb::SubmitResultsRequest {
                 worker_id: worker.clone(),
                 results: jobs.iter().map(result_for).collect(),
+                lease_max_jobs: 0,
             })
             .await
             .unwrap();
@@ -55,6 +57,7 @@ async fn work_some(server: &TestServer, batches: usize, leave_leased: bool) -> u
             .lease_jobs(pb::LeaseJobsRequest {
                 worker_id: worker.clone(),
                 max_jobs: 3,
+                wait_ms: 0,
             })
             .await
             .unwrap();
@@ -144,6 +147,7 @@ async fn run_with_workers(db: &Path, count: usize) -> pb::RunHistory {
                     .lease_jobs(pb::LeaseJobsRequest {
                         worker_id: worker.clone(),
                         max_jobs: 1 + index as u32 % 3,
+                        wait_ms: 0,
                     })
                     .await
                     .unwrap()
@@ -168,6 +172,7 @@ async fn run_with_workers(db: &Path, count: usize) -> pb::RunHistory {
                         .submit_results(pb::SubmitResultsRequest {
                             worker_id: worker.clone(),
                             results: vec![result_for(job)],
+                            lease_max_jobs: 0,
                         })
                         .await
                         .unwrap();

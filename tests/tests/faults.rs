@@ -259,6 +259,7 @@ async fn a_stalled_worker_loses_its_leases_and_its_late_results_are_refused() {
         .lease_jobs(LeaseJobsRequest {
             worker_id: registration.worker_id.clone(),
             max_jobs: 1,
+            wait_ms: 0,
         })
         .await
         .expect("lease")
@@ -281,6 +282,7 @@ async fn a_stalled_worker_loses_its_leases_and_its_late_results_are_refused() {
         .submit_results(SubmitResultsRequest {
             worker_id: registration.worker_id.clone(),
             results: vec![late_result],
+            lease_max_jobs: 0,
         })
         .await
         .expect_err("a result after the lease expired is refused");

@@ -17,13 +17,15 @@
 //!   `2 × threads` when the server answers well within a trial, up to `16 × threads` when a
 //!   lease takes many trials' time. Few jobs in hand keep a generation's tail short (a worker
 //!   holding many of its last jobs makes the others wait); enough of them keep the cores busy.
-//! - When the server has no job (typically at the end of a generation, while other workers finish
-//!   its last trials) the worker asks again every 10 ms for 20 empty answers, then after 20, 40,
-//!   ... ms, never longer than the server's `retry_after_ms` nor 1 s [choice]: the next generation usually appears within
-//!   milliseconds of the last result, and a fixed wait of the server's suggestion (500 ms) would
-//!   idle a core for a large part of a 100-genome generation (about half a second on two cores);
-//!   a worker that stays idle still settles at the server's pace.
-//! - Results are submitted as soon as they arrive, batched with whatever else finished meanwhile.
+//! - A worker that holds no job asks with a long poll ([`LONG_POLL`]): the server holds the call
+//!   until a job is pending (typically the next generation, the moment the other workers finish
+//!   the last trials of this one) or the wait is over, and the worker asks again at once. Against
+//!   a server that answers at once, the worker asks again every 10 ms for 20 empty answers, then
+//!   after 20, 40, ... ms, never longer than the server's `retry_after_ms` nor 1 s [choice].
+//! - Results are submitted once the jobs running or queued are down to half the target in hand,
+//!   with a lease for the jobs that top it up in the same call (the server stores the results and
+//!   leases in one transaction), or at most [`MAX_RESULT_HOLD`] after they finish; see
+//!   `should_submit`. One call per half-target of jobs instead of two per job.
 //!   If the server rejects a batch because one of its jobs is no longer ours (lease expired,
 //!   already done, unknown), the others are resubmitted one by one and the stale ones dropped.
 //! - When the server is away (unavailable, timeouts) every call backs off exponentially (100 ms
@@ -72,6 +74,11 @@ pub const MAX_IDLE_POLL: Duration = Duration::from_secs(1);
 pub const FIRST_IDLE_POLL: Duration = Duration::from_millis(10);
 /// Empty lease answers at [`FIRST_IDLE_POLL`] before the wait starts doubling.
 pub const IDLE_POLLS_BEFORE_BACKOFF: u32 = 20;
+/// How long a lease asked for while holding no job lets the server hold the call open until a
+/// job is pending (a long poll: the next generation reaches the worker the moment it exists).
+pub const LONG_POLL: Duration = Duration::from_secs(1);
+/// The longest a finished result waits to be submitted with others.
+pub const MAX_RESULT_HOLD: Duration = Duration::from_millis(500);
 
 /// How a worker runs.
 #[derive(Clone, Debug)]
@@ -212,6 +219,7 @@ pub async fn run_with(
         to_release: Vec::new(),
         backoff: Backoff::default(),
         idle_polls: 0,
+        unsubmitted_since: None,
         lease_time: Average::default(),
         trial_time: Average::default(),
         summary: WorkerSummary::default(),
@@ -303,6 +311,8 @@ struct Worker {
     session: Option<Session>,
     /// Finished results not yet accepted by the server.
     unsubmitted: Vec<JobResult>,
+    /// When the oldest of `unsubmitted` finished.
+    unsubmitted_since: Option<Instant>,
     /// Jobs a thread has taken (or queued) and not finished: every job in hand but unsubmitted.
     running: BTreeSet<i64>,
     /// Jobs the server no longer gives us: their results are dropped when they come.
@@ -321,6 +331,40 @@ struct Worker {
 impl Worker {
     fn in_hand(&self) -> usize {
         self.running.len() + self.unsubmitted.len()
+    }
+
+    /// Results are submitted [choice] once the jobs still running or queued are down to half the
+    /// target in hand (the same moment the worker leases again, so one call does both), or when
+    /// the oldest has waited [`MAX_RESULT_HOLD`]. Holding them meanwhile delays no generation:
+    /// the worker still has more than that many of the same jobs to finish first. Near the end
+    /// of a generation the queue is short and every result goes at once.
+    fn should_submit(&self) -> bool {
+        !self.unsubmitted.is_empty()
+            && (self.running.len() <= self.target_in_hand() / 2
+                || self.hold_deadline().is_some_and(|at| at <= Instant::now()))
+    }
+
+    /// When the oldest unsubmitted result must be submitted.
+    fn hold_deadline(&self) -> Option<Instant> {
+        if self.unsubmitted.is_empty() {
+            return None;
+        }
+        self.unsubmitted_since.map(|since| since + MAX_RESULT_HOLD)
+    }
+
+    /// Jobs leased (by a lease or with a submission) go to the threads.
+    fn take_jobs(&mut self, jobs: Vec<Job>) {
+        for job in &jobs {
+            self.running.insert(job.job_id);
+            self.stale.remove(&job.job_id);
+        }
+        self.pool.push(jobs);
+    }
+
+    /// Forgets the unsubmitted results (accepted or dropped).
+    fn clear_unsubmitted(&mut self) {
+        self.unsubmitted.clear();
+        self.unsubmitted_since = None;
     }
 
     /// How many jobs to keep in hand: `--batch` when given; otherwise enough that, when the
@@ -385,7 +429,10 @@ impl Worker {
         let mut next_lease = Instant::now();
         let mut retry_at: Option<Instant> = None;
         loop {
-            let want_lease = self.in_hand() <= self.target_in_hand() / 2;
+            let hold_deadline = self.hold_deadline();
+            // With results to submit, the submission leases (one call instead of two).
+            let want_lease =
+                self.unsubmitted.is_empty() && self.in_hand() <= self.target_in_hand() / 2;
             tokio::select! {
                 () = &mut shutdown => break,
                 done = self.done_rx.recv() => {
@@ -413,9 +460,10 @@ impl Worker {
                     retry_at = None;
                     next_lease = Instant::now();
                 }
+                () = sleep_until_option(hold_deadline), if retry_at.is_none() => {}
             }
-            if retry_at.is_none() && !self.unsubmitted.is_empty() {
-                match self.submit().await {
+            if retry_at.is_none() && self.should_submit() {
+                match self.submit(true).await {
                     Ok(()) => next_lease = Instant::now(),
                     Err(failure) => retry_at = self.failed(failure, &mut heartbeat).await?,
                 }
@@ -518,15 +566,28 @@ impl Worker {
         if wanted == 0 {
             return Ok(None);
         }
+        // Holding nothing, the worker cannot need to submit or heartbeat meanwhile: let the
+        // server hold the call until a job is pending.
+        let wait = if self.in_hand() == 0 {
+            LONG_POLL
+        } else {
+            Duration::ZERO
+        };
         let request = LeaseJobsRequest {
             worker_id: self.worker_id(),
             max_jobs: u32::try_from(wanted).unwrap_or(u32::MAX),
+            wait_ms: wait.as_millis() as u32,
         };
         let sent = Instant::now();
         let response = call(self.client.lease_jobs(request))
             .await
             .map_err(|status| classify(status, true))?;
         self.backoff.reset();
+        if response.jobs.is_empty() && !wait.is_zero() && sent.elapsed() >= wait / 2 {
+            // The server held the call: ask again at once (it holds the next one too).
+            self.idle_polls = 0;
+            return Ok(None);
+        }
         if response.jobs.is_empty() {
             let asked = Duration::from_millis(u64::from(response.retry_after_ms));
             // Steady short polls first (a generation boundary lasts tens of milliseconds), then
@@ -552,11 +613,7 @@ impl Worker {
             target = self.target_in_hand(),
             "leased jobs"
         );
-        for job in &response.jobs {
-            self.running.insert(job.job_id);
-            self.stale.remove(&job.job_id);
-        }
-        self.pool.push(response.jobs);
+        self.take_jobs(response.jobs);
         Ok(None)
     }
 
@@ -605,7 +662,10 @@ impl Worker {
             return;
         }
         match done.outcome {
-            Ok(result) => self.unsubmitted.push(result),
+            Ok(result) => {
+                self.unsubmitted.push(result);
+                self.unsubmitted_since.get_or_insert_with(Instant::now);
+            }
             Err(error) => {
                 error!(job_id, %error, "cannot run job; handing it back");
                 self.summary.failed += 1;
@@ -614,27 +674,42 @@ impl Worker {
         }
     }
 
-    async fn submit(&mut self) -> Result<(), Failure> {
+    /// Submits the finished results; with `lease`, asks for jobs up to the target in hand in
+    /// the same call when the jobs left are down to half of it.
+    async fn submit(&mut self, lease: bool) -> Result<(), Failure> {
         self.release_failed().await?;
         if self.unsubmitted.is_empty() {
             return Ok(());
         }
         let results = self.unsubmitted.clone();
+        let target = self.target_in_hand();
+        let lease_max_jobs = if lease && self.running.len() <= target / 2 {
+            target.saturating_sub(self.running.len())
+        } else {
+            0
+        };
         let request = SubmitResultsRequest {
             worker_id: self.worker_id(),
             results: results.clone(),
+            lease_max_jobs: u32::try_from(lease_max_jobs).unwrap_or(u32::MAX),
         };
         let sent = Instant::now();
         match call(self.client.submit_results(request)).await {
             Ok(response) => {
                 debug!(
                     count = results.len(),
+                    leased = response.jobs.len(),
                     ms = sent.elapsed().as_secs_f64() * 1000.0,
                     "submitted results"
                 );
                 self.summary.submitted += u64::from(response.accepted);
-                self.unsubmitted.clear();
+                self.clear_unsubmitted();
                 self.backoff.reset();
+                if !response.jobs.is_empty() {
+                    self.idle_polls = 0;
+                    self.lease_time.add(sent.elapsed());
+                    self.take_jobs(response.jobs);
+                }
                 Ok(())
             }
             Err(status) if is_stale(&status) && results.len() > 1 => {
@@ -651,7 +726,7 @@ impl Worker {
                     "dropping a stale result"
                 );
                 self.summary.dropped += 1;
-                self.unsubmitted.clear();
+                self.clear_unsubmitted();
                 Ok(())
             }
             Err(status) => match classify(status, false) {
@@ -659,7 +734,7 @@ impl Worker {
                     // Invalid content (e.g. a non-finite fitness): resubmitting cannot help.
                     error!(code = ?status.code(), error = status.message(), "results refused; dropping them");
                     self.summary.dropped += results.len() as u64;
-                    self.unsubmitted.clear();
+                    self.clear_unsubmitted();
                     Ok(())
                 }
                 other => Err(other),
@@ -672,6 +747,7 @@ impl Worker {
             let request = SubmitResultsRequest {
                 worker_id: self.worker_id(),
                 results: vec![result.clone()],
+                lease_max_jobs: 0,
             };
             match call(self.client.submit_results(request)).await {
                 Ok(response) => self.summary.submitted += u64::from(response.accepted),
@@ -689,6 +765,7 @@ impl Worker {
             }
             self.unsubmitted.pop();
         }
+        self.clear_unsubmitted();
         Ok(())
     }
 
@@ -770,7 +847,7 @@ impl Worker {
             if self.unsubmitted.is_empty() && self.to_release.is_empty() {
                 break;
             }
-            match self.submit().await {
+            match self.submit(false).await {
                 Ok(()) => {}
                 Err(failure) => {
                     warn!(error = %failure_message(&failure), "could not submit at shutdown");

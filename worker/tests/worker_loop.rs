@@ -170,7 +170,11 @@ impl WorkerService for Mock {
             state.accepted.push(result.job_id);
             state.done.insert(result.job_id, result);
         }
-        Ok(Response::new(SubmitResultsResponse { accepted }))
+        // Like a server that predates leasing with a submission: no jobs come back.
+        Ok(Response::new(SubmitResultsResponse {
+            accepted,
+            jobs: Vec::new(),
+        }))
     }
 
     async fn release_jobs(

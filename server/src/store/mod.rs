@@ -9,12 +9,20 @@
 //! jobs are then evaluated again with the same seed and so give the same fitness.
 //!
 //! **One writer**: the write pool holds exactly one connection, so transactions never contend
-//! for SQLite's write lock and a lease is never handed out twice.
+//! for SQLite's write lock and a lease is never handed out twice. WAL checkpoints run on a
+//! connection of their own in the background ([`Store::checkpoint`]), not inside the writer's
+//! commits.
 
 mod runs;
 mod work;
 
-use std::{path::Path, str::FromStr, time::Duration};
+use std::{
+    collections::BTreeMap,
+    path::Path,
+    str::FromStr,
+    sync::{Arc, Mutex},
+    time::Duration,
+};
 
 use evo::Behaviour;
 use sqlx::{
@@ -31,12 +39,23 @@ use crate::{
 
 pub use work::SubmitOutcome;
 
+/// The writer's own automatic checkpoint starts at this many WAL pages (about 40 MB), a backstop:
+/// the background checkpoint normally keeps the WAL far shorter.
+pub const WRITER_AUTOCHECKPOINT_PAGES: u32 = 10_000;
+
+/// How often the server checkpoints the WAL in the background.
+pub const CHECKPOINT_INTERVAL: Duration = Duration::from_millis(250);
+
 /// The coordinator's database.
 #[derive(Clone, Debug)]
 pub struct Store {
     writer: SqlitePool,
     reader: SqlitePool,
+    /// One connection that copies the WAL back into the database file (see [`Store::checkpoint`]).
+    checkpointer: SqlitePool,
     lease_ms: i64,
+    /// Each running run's job task without the genome (see `Store::task_template`).
+    templates: Arc<Mutex<BTreeMap<i64, proto::v1::job::Task>>>,
 }
 
 /// What a state change did to runs, for the progress feed.
@@ -60,9 +79,17 @@ impl Store {
             .max_connections(1)
             .min_connections(1)
             .acquire_timeout(Duration::from_secs(60))
-            .connect_with(options.clone())
+            .connect_with(options.clone().pragma(
+                "wal_autocheckpoint",
+                WRITER_AUTOCHECKPOINT_PAGES.to_string(),
+            ))
             .await?;
         sqlx::migrate!("../migrations").run(&writer).await?;
+        let checkpointer = SqlitePoolOptions::new()
+            .max_connections(1)
+            .acquire_timeout(Duration::from_secs(60))
+            .connect_with(options.clone())
+            .await?;
         let reader = SqlitePoolOptions::new()
             .max_connections(4)
             .acquire_timeout(Duration::from_secs(60))
@@ -71,7 +98,9 @@ impl Store {
         Ok(Store {
             writer,
             reader,
+            checkpointer,
             lease_ms: i64::from(lease_seconds) * 1000,
+            templates: Arc::default(),
         })
     }
 
@@ -80,10 +109,23 @@ impl Store {
         self.lease_ms
     }
 
-    /// Closes both pools, waiting for running transactions.
+    /// Closes the pools, waiting for running transactions.
     pub async fn close(&self) {
         self.writer.close().await;
         self.reader.close().await;
+        self.checkpointer.close().await;
+    }
+
+    /// Copies what it can of the WAL back into the database file without blocking the writer
+    /// (`PRAGMA wal_checkpoint(PASSIVE)`, on a connection of its own); returns the frames
+    /// checkpointed. The server calls it every [`CHECKPOINT_INTERVAL`], so that the writer,
+    /// whose own automatic checkpoint waits for [`WRITER_AUTOCHECKPOINT_PAGES`], does not spend
+    /// its transactions' time (and fsyncs) on it.
+    pub async fn checkpoint(&self) -> Result<i64> {
+        let row = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
+            .fetch_one(&self.checkpointer)
+            .await?;
+        Ok(row.try_get(2)?)
     }
 
     /// True when the database holds no run at all.

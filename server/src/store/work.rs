@@ -1,7 +1,10 @@
 //! The job queue: workers, leases (a random token and a deadline per leased job), heartbeats,
 //! atomic result batches, hand-backs and the reaper's re-queueing of expired leases.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::{
+    collections::{BTreeMap, BTreeSet},
+    sync::PoisonError,
+};
 
 use evo::Behaviour;
 use proto::v1 as pb;
@@ -24,10 +27,12 @@ pub const MAX_JOBS_PER_LEASE: u32 = 1000;
 pub const MAX_RESULTS_PER_SUBMISSION: usize = 5000;
 
 /// What an accepted batch did.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct SubmitOutcome {
     pub accepted: u32,
     pub changes: Changes,
+    /// Jobs leased with the submission.
+    pub jobs: Vec<pb::Job>,
 }
 
 fn random_token() -> String {
@@ -180,7 +185,8 @@ impl Store {
 
     /// Leases up to `max_jobs` pending jobs, oldest first, to a worker. The jobs of one lease
     /// share its random token; a result is accepted only with the token and worker of the job's
-    /// current lease.
+    /// current lease. When nothing is pending the transaction is rolled back, so an empty lease
+    /// writes nothing (nor refreshes the worker's last-seen time: heartbeats and results do).
     pub async fn lease_jobs(
         &self,
         worker_id: &str,
@@ -190,71 +196,56 @@ impl Store {
         if max_jobs == 0 {
             return Err(Error::InvalidArgument("max_jobs must be at least 1".into()));
         }
-        let limit = max_jobs.min(MAX_JOBS_PER_LEASE);
-        let token = random_token();
         let mut tx = self.writer.begin().await?;
         Self::touch_worker(&mut tx, worker_id, now).await?;
-        let mut rows = sqlx::query(
+        let jobs = self.lease_in(&mut tx, worker_id, max_jobs, now).await?;
+        if jobs.is_empty() {
+            tx.rollback().await?;
+        } else {
+            tx.commit().await?;
+        }
+        Ok(jobs)
+    }
+
+    /// Leases up to `max_jobs` pending jobs inside a transaction (the caller has checked the worker):
+    /// one UPDATE marks them and returns them with their genomes' weights; the rest of each job
+    /// comes from its run's cached task template.
+    async fn lease_in(
+        &self,
+        conn: &mut sqlx::SqliteConnection,
+        worker_id: &str,
+        max_jobs: u32,
+        now: i64,
+    ) -> Result<Vec<pb::Job>> {
+        let limit = max_jobs.min(MAX_JOBS_PER_LEASE);
+        let token = random_token();
+        let rows = sqlx::query(
             "UPDATE jobs SET state = 'leased', lease_token = ?, worker_id = ?, \
              deadline_unix_ms = ? WHERE job_id IN (SELECT job_id FROM jobs \
              WHERE state = 'pending' ORDER BY job_id LIMIT ?) \
-             RETURNING job_id, seed, run_id, genome_id",
+             RETURNING job_id, seed, run_id, genome_id, \
+             (SELECT weights FROM genomes g WHERE g.genome_id = jobs.genome_id) AS weights",
         )
         .bind(&token)
         .bind(worker_id)
         .bind(now + self.lease_ms)
         .bind(i64::from(limit))
-        .fetch_all(&mut *tx)
+        .fetch_all(&mut *conn)
         .await?;
-        if rows.is_empty() {
-            tx.commit().await?;
-            return Ok(Vec::new());
-        }
         let mut leased = Vec::with_capacity(rows.len());
-        for row in rows.drain(..) {
+        for row in &rows {
             let job_id: i64 = row.try_get("job_id")?;
             let seed = row.try_get::<i64, _>("seed")? as u64;
             let run_id: i64 = row.try_get("run_id")?;
-            let genome_id: i64 = row.try_get("genome_id")?;
-            leased.push((job_id, seed, run_id, genome_id));
+            let weights: Option<Vec<u8>> = row.try_get("weights")?;
+            let weights =
+                weights.ok_or_else(|| Error::Corrupt(format!("job {job_id} has no genome")))?;
+            leased.push((job_id, seed, run_id, weights_from_blob(&weights)?));
         }
-        leased.sort_unstable();
-        let ids = format!(
-            "[{}]",
-            leased
-                .iter()
-                .map(|l| l.3.to_string())
-                .collect::<Vec<_>>()
-                .join(",")
-        );
-        let mut weights: BTreeMap<i64, Vec<f64>> = BTreeMap::new();
-        for row in sqlx::query(
-            "SELECT genome_id, weights FROM genomes WHERE genome_id IN \
-             (SELECT value FROM json_each(?))",
-        )
-        .bind(ids)
-        .fetch_all(&mut *tx)
-        .await?
-        {
-            let blob: Vec<u8> = row.try_get("weights")?;
-            weights.insert(row.try_get("genome_id")?, weights_from_blob(&blob)?);
-        }
-        // What each run's jobs carry besides their own genome.
-        let mut tasks: BTreeMap<i64, pb::job::Task> = BTreeMap::new();
+        leased.sort_unstable_by_key(|l| l.0);
         let mut jobs = Vec::with_capacity(leased.len());
-        for (job_id, seed, run_id, genome_id) in leased {
-            let mut task = match tasks.get(&run_id) {
-                Some(task) => task.clone(),
-                None => {
-                    let template = task_template(&mut tx, run_id).await?;
-                    tasks.insert(run_id, template.clone());
-                    template
-                }
-            };
-            let genes = weights
-                .get(&genome_id)
-                .cloned()
-                .ok_or_else(|| Error::Corrupt(format!("job {job_id} has no genome")))?;
+        for (job_id, seed, run_id, genes) in leased {
+            let mut task = self.task_template(conn, run_id).await?;
             match &mut task {
                 pb::job::Task::FitnessTrial(trial) => trial.weights = genes,
                 pb::job::Task::ForagingTrial(trial) => trial.salience_weights = genes,
@@ -266,8 +257,34 @@ impl Store {
                 task: Some(task),
             });
         }
-        tx.commit().await?;
         Ok(jobs)
+    }
+
+    /// The task of a run's jobs with everything but the job's own genome filled in, cached: it
+    /// never changes once the run has jobs (a salience run's behaviour genomes are fixed when it
+    /// starts, before its first job exists).
+    async fn task_template(
+        &self,
+        conn: &mut sqlx::SqliteConnection,
+        run_id: i64,
+    ) -> Result<pb::job::Task> {
+        if let Some(task) = self.cached_template(run_id) {
+            return Ok(task);
+        }
+        let task = task_template(conn, run_id).await?;
+        self.templates
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .insert(run_id, task.clone());
+        Ok(task)
+    }
+
+    fn cached_template(&self, run_id: i64) -> Option<pb::job::Task> {
+        self.templates
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get(&run_id)
+            .cloned()
     }
 
     /// Extends every valid lease of a worker; returns the ids of the jobs it still holds.
@@ -332,13 +349,30 @@ impl Store {
         self.requeue_expired(i64::MAX).await
     }
 
-    /// Stores a batch of results atomically, after validating all of them: nothing is stored
-    /// when any result is at fault. Completes generations whose last job this was, in the same
-    /// transaction.
+    /// Stores a batch of results atomically (see [`Store::submit_and_lease`]) without leasing.
     pub async fn submit_results(
         &self,
         worker_id: &str,
         results: &[pb::JobResult],
+        now: i64,
+    ) -> Result<SubmitOutcome> {
+        self.submit_and_lease(worker_id, results, 0, now).await
+    }
+
+    /// Stores a batch of results atomically: nothing is stored when any result is at fault, and
+    /// the error names every fault. Completes the generations whose last job this was, and then
+    /// leases up to `lease_max_jobs` pending jobs to the worker, all in one transaction (so the
+    /// jobs of a generation the batch completed are already offered).
+    ///
+    /// The common case costs one UPDATE per chunk of results: it stores exactly the results that
+    /// are valid (current lease of this worker, not expired, a foraging summary for a foraging
+    /// trial). When it stores fewer than the batch, the transaction is rolled back and the batch
+    /// is checked result by result to say what is wrong.
+    pub async fn submit_and_lease(
+        &self,
+        worker_id: &str,
+        results: &[pb::JobResult],
+        lease_max_jobs: u32,
         now: i64,
     ) -> Result<SubmitOutcome> {
         if results.len() > MAX_RESULTS_PER_SUBMISSION {
@@ -347,6 +381,7 @@ impl Store {
                 results.len()
             )));
         }
+        check_worker_id(worker_id)?;
         let mut problems = Vec::new();
         let mut seen = BTreeSet::new();
         for result in results {
@@ -361,87 +396,37 @@ impl Store {
             }
         }
         let mut tx = self.writer.begin().await?;
-        Self::touch_worker(&mut tx, worker_id, now).await?;
+        let known = sqlx::query(
+            "UPDATE workers SET last_seen_unix_ms = ?, jobs_done = jobs_done + ? \
+             WHERE worker_id = ?",
+        )
+        .bind(now)
+        .bind(results.len() as i64)
+        .bind(worker_id)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if known == 0 {
+            return Err(Error::NotFound(format!(
+                "unknown worker {worker_id:?}; register first"
+            )));
+        }
         if !problems.is_empty() {
             return Err(batch_error(problems));
         }
         // (run, generation) → results of the batch in it.
         let mut touched: BTreeMap<(i64, u32), i64> = BTreeMap::new();
-        let ids = format!(
-            "[{}]",
-            results
-                .iter()
-                .map(|r| r.job_id.to_string())
-                .collect::<Vec<_>>()
-                .join(",")
-        );
-        let mut found: BTreeMap<i64, sqlx::sqlite::SqliteRow> = BTreeMap::new();
-        for row in sqlx::query(
-            "SELECT j.job_id, j.state, j.lease_token, j.worker_id, j.deadline_unix_ms, j.run_id, \
-             j.generation, r.behaviour FROM jobs j JOIN runs r ON r.run_id = j.run_id \
-             WHERE j.job_id IN (SELECT value FROM json_each(?))",
-        )
-        .bind(ids)
-        .fetch_all(&mut *tx)
-        .await?
-        {
-            found.insert(row.try_get("job_id")?, row);
-        }
-        for result in results {
-            let row = found.get(&result.job_id);
-            let Some(row) = row else {
-                problems.push(Problem::NotFound(format!(
-                    "job {}: no such job",
-                    result.job_id
-                )));
-                continue;
-            };
-            let state: String = row.try_get("state")?;
-            let token: Option<String> = row.try_get("lease_token")?;
-            let holder: Option<String> = row.try_get("worker_id")?;
-            let deadline: Option<i64> = row.try_get("deadline_unix_ms")?;
-            let behaviour: String = row.try_get("behaviour")?;
-            let same_lease = token.as_deref() == Some(result.lease_token.as_str())
-                && holder.as_deref() == Some(worker_id);
-            let id = result.job_id;
-            match state.as_str() {
-                "done" if same_lease => {
-                    problems.push(Problem::Duplicate(format!(
-                        "job {id}: duplicate submission"
-                    )));
-                    continue;
-                }
-                "leased" if same_lease && deadline.is_some_and(|d| d >= now) => {}
-                _ => {
-                    problems.push(Problem::Expired(format!(
-                        "job {id}: lease expired (the job was re-queued or handed to another \
-                         worker)"
-                    )));
-                    continue;
-                }
-            }
-            if behaviour == Behaviour::Salience.name() && result.foraging.is_none() {
-                problems.push(Problem::Invalid(format!(
-                    "job {id}: a foraging trial's result needs a foraging summary"
-                )));
-                continue;
-            }
-            let run_id: i64 = row.try_get("run_id")?;
-            let generation = row.try_get::<i64, _>("generation")? as u32;
-            *touched.entry((run_id, generation)).or_default() += 1;
-        }
-        if !problems.is_empty() {
-            return Err(batch_error(problems));
-        }
+        let mut stored = 0;
         // One multi-row UPDATE per chunk; every value is bound, so floats are stored exactly.
         for chunk in results.chunks(UPDATE_CHUNK) {
             let mut update = QueryBuilder::<Sqlite>::new(
-                "WITH r(id, fitness, steps, termination, cylinders, last_deposit, switches, \
-                 none_fraction) AS (",
+                "WITH r(id, token, fitness, steps, termination, cylinders, last_deposit, \
+                 switches, none_fraction) AS (",
             );
             update.push_values(chunk, |mut row, result| {
                 let summary = result.foraging.as_ref();
                 row.push_bind(result.job_id)
+                    .push_bind(result.lease_token.clone())
                     .push_bind(result.fitness)
                     .push_bind(i64::from(result.steps))
                     .push_bind(result.termination.clone())
@@ -457,14 +442,38 @@ impl Store {
                  none_fraction = r.none_fraction, deadline_unix_ms = NULL, done_unix_ms = ",
             );
             update.push_bind(now);
-            update.push(" FROM r WHERE jobs.job_id = r.id");
-            update.build().execute(&mut *tx).await?;
+            update.push(
+                " FROM r WHERE jobs.job_id = r.id AND jobs.state = 'leased' \
+                 AND jobs.lease_token = r.token AND jobs.worker_id = ",
+            );
+            update.push_bind(worker_id);
+            update.push(" AND jobs.deadline_unix_ms >= ");
+            update.push_bind(now);
+            update.push(
+                " AND (r.cylinders IS NOT NULL OR jobs.run_id NOT IN \
+                 (SELECT run_id FROM runs WHERE behaviour = 'salience')) \
+                 RETURNING jobs.run_id, jobs.generation",
+            );
+            for row in update.build().fetch_all(&mut *tx).await? {
+                let run_id: i64 = row.try_get(0)?;
+                let generation = row.try_get::<i64, _>(1)? as u32;
+                *touched.entry((run_id, generation)).or_default() += 1;
+                stored += 1;
+            }
         }
-        sqlx::query("UPDATE workers SET jobs_done = jobs_done + ? WHERE worker_id = ?")
-            .bind(results.len() as i64)
-            .bind(worker_id)
-            .execute(&mut *tx)
-            .await?;
+        if stored != results.len() {
+            tx.rollback().await?;
+            let mut conn = self.writer.acquire().await?;
+            let problems = diagnose_batch(&mut conn, worker_id, results, now).await?;
+            if problems.is_empty() {
+                return Err(Error::FailedPrecondition(
+                    "batch rejected, nothing stored: its jobs' leases changed while it was being \
+                     stored"
+                        .into(),
+                ));
+            }
+            return Err(batch_error(problems));
+        }
         let mut changes = Changes::default();
         for (&(run_id, generation), &count) in &touched {
             sqlx::query("UPDATE runs SET jobs_done = jobs_done + ? WHERE run_id = ?")
@@ -488,12 +497,19 @@ impl Store {
                     .extend(complete_generation(&mut tx, run_id, generation, now).await?);
             }
         }
+        let jobs = if lease_max_jobs > 0 {
+            self.lease_in(&mut tx, worker_id, lease_max_jobs, now)
+                .await?
+        } else {
+            Vec::new()
+        };
         tx.commit().await?;
         changes.runs.sort_unstable();
         changes.runs.dedup();
         Ok(SubmitOutcome {
             accepted: results.len() as u32,
             changes,
+            jobs,
         })
     }
 
@@ -540,6 +556,76 @@ impl Store {
         }
         Ok(counts)
     }
+}
+
+/// Why a batch that was not stored in full is at fault: each result checked against its job
+/// (no such job, not this worker's current lease or expired, already stored, a foraging trial
+/// without a summary).
+async fn diagnose_batch(
+    conn: &mut sqlx::SqliteConnection,
+    worker_id: &str,
+    results: &[pb::JobResult],
+    now: i64,
+) -> Result<Vec<Problem>> {
+    let mut problems = Vec::new();
+    let ids = format!(
+        "[{}]",
+        results
+            .iter()
+            .map(|r| r.job_id.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    );
+    let mut found: BTreeMap<i64, sqlx::sqlite::SqliteRow> = BTreeMap::new();
+    for row in sqlx::query(
+        "SELECT j.job_id, j.state, j.lease_token, j.worker_id, j.deadline_unix_ms, \
+         r.behaviour FROM jobs j JOIN runs r ON r.run_id = j.run_id \
+         WHERE j.job_id IN (SELECT value FROM json_each(?))",
+    )
+    .bind(ids)
+    .fetch_all(&mut *conn)
+    .await?
+    {
+        found.insert(row.try_get("job_id")?, row);
+    }
+    for result in results {
+        let Some(row) = found.get(&result.job_id) else {
+            problems.push(Problem::NotFound(format!(
+                "job {}: no such job",
+                result.job_id
+            )));
+            continue;
+        };
+        let state: String = row.try_get("state")?;
+        let token: Option<String> = row.try_get("lease_token")?;
+        let holder: Option<String> = row.try_get("worker_id")?;
+        let deadline: Option<i64> = row.try_get("deadline_unix_ms")?;
+        let behaviour: String = row.try_get("behaviour")?;
+        let same_lease = token.as_deref() == Some(result.lease_token.as_str())
+            && holder.as_deref() == Some(worker_id);
+        let id = result.job_id;
+        match state.as_str() {
+            "done" if same_lease => {
+                problems.push(Problem::Duplicate(format!(
+                    "job {id}: duplicate submission"
+                )));
+                continue;
+            }
+            "leased" if same_lease && deadline.is_some_and(|d| d >= now) => {}
+            _ => {
+                problems.push(Problem::Expired(format!(
+                    "job {id}: lease expired (the job was re-queued or handed to another worker)"
+                )));
+                continue;
+            }
+        }
+        if behaviour == Behaviour::Salience.name() && result.foraging.is_none() {
+            problems.push(Problem::Invalid(format!(
+                "job {id}: a foraging trial's result needs a foraging summary"
+            )));
+        }
+    }
+    Ok(problems)
 }
 
 /// The task of a run's jobs with everything but the job's own genome filled in.

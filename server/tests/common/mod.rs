@@ -164,6 +164,7 @@ pub async fn work_until_idle(
             .lease_jobs(pb::LeaseJobsRequest {
                 worker_id: worker_id.into(),
                 max_jobs: batch,
+                wait_ms: 0,
             })
             .await
             .unwrap()
@@ -177,6 +178,7 @@ pub async fn work_until_idle(
             .submit_results(pb::SubmitResultsRequest {
                 worker_id: worker_id.into(),
                 results: jobs.iter().map(result_for).collect(),
+                lease_max_jobs: 0,
             })
             .await
             .unwrap();

@@ -31,11 +31,14 @@ use std::{
 use anyhow::{Context, Result, bail};
 use evolve_worker::ClientConfig;
 use proto::v1::{
-    GetStatusRequest, HeartbeatRequest, JobResult, LeaseJobsRequest, RegisterRequest, RunState,
-    SubmitResultsRequest, job::Task,
+    GetStatusRequest, HeartbeatRequest, Job, JobResult, LeaseJobsRequest, RegisterRequest,
+    RunState, SubmitResultsRequest, job::Task,
 };
 use tokio::sync::Barrier;
 use tonic::Code;
+
+/// How long a simulated worker holding no job lets the server hold its lease call.
+pub const LONG_POLL_MS: u32 = 1000;
 
 /// How a load is shaped.
 #[derive(Clone, Debug)]
@@ -259,6 +262,8 @@ pub async fn simulated_worker(
     let heartbeat_every = Duration::from_millis(u64::from(registration.heartbeat_interval_ms));
     let deadline = Instant::now() + duration;
     let mut last_heartbeat = Instant::now();
+    // Jobs leased and not yet evaluated.
+    let mut in_hand: Vec<Job> = Vec::new();
     while !stop.load(Ordering::Relaxed) && Instant::now() < deadline {
         if last_heartbeat.elapsed() >= heartbeat_every {
             last_heartbeat = Instant::now();
@@ -276,34 +281,42 @@ pub async fn simulated_worker(
                 }),
             }
         }
-        let started = Instant::now();
-        let leased = client
-            .lease_jobs(LeaseJobsRequest {
-                worker_id: worker_id.clone(),
-                max_jobs: batch,
-            })
-            .await;
-        tally.lease_us.push(elapsed_us(started));
-        let leased = match leased {
-            Ok(response) => response.into_inner(),
-            Err(status) => {
-                tally.errors.push(RpcError {
-                    rpc: "LeaseJobs",
-                    code: status.code(),
-                    message: status.message().to_owned(),
-                });
-                tokio::time::sleep(max_retry_wait).await;
+        if in_hand.is_empty() {
+            // Holding nothing: a long poll, as the real worker does.
+            let started = Instant::now();
+            let leased = client
+                .lease_jobs(LeaseJobsRequest {
+                    worker_id: worker_id.clone(),
+                    max_jobs: batch,
+                    wait_ms: LONG_POLL_MS,
+                })
+                .await;
+            tally.lease_us.push(elapsed_us(started));
+            let leased = match leased {
+                Ok(response) => response.into_inner(),
+                Err(status) => {
+                    tally.errors.push(RpcError {
+                        rpc: "LeaseJobs",
+                        code: status.code(),
+                        message: status.message().to_owned(),
+                    });
+                    tokio::time::sleep(max_retry_wait).await;
+                    continue;
+                }
+            };
+            if leased.jobs.is_empty() {
+                tally.empty_leases += 1;
+                if started.elapsed() < Duration::from_millis(u64::from(LONG_POLL_MS / 2)) {
+                    // A server that answered at once: wait as it asks.
+                    let wait =
+                        Duration::from_millis(u64::from(leased.retry_after_ms)).min(max_retry_wait);
+                    tokio::time::sleep(wait).await;
+                }
                 continue;
             }
-        };
-        if leased.jobs.is_empty() {
-            tally.empty_leases += 1;
-            let wait = Duration::from_millis(u64::from(leased.retry_after_ms)).min(max_retry_wait);
-            tokio::time::sleep(wait).await;
-            continue;
+            in_hand = leased.jobs;
         }
-        let results: Vec<JobResult> = leased
-            .jobs
+        let results: Vec<JobResult> = in_hand
             .iter()
             .map(|job| {
                 let (fitness, steps) = match &job.task {
@@ -325,18 +338,22 @@ pub async fn simulated_worker(
                 }
             })
             .collect();
+        in_hand.clear();
         let ids: Vec<i64> = results.iter().map(|result| result.job_id).collect();
+        // The results and the next batch in one call, as the real worker does.
         let started = Instant::now();
         let submitted = client
             .submit_results(SubmitResultsRequest {
                 worker_id: worker_id.clone(),
                 results,
+                lease_max_jobs: batch,
             })
             .await;
         tally.submit_us.push(elapsed_us(started));
         match submitted {
             Ok(response) => {
-                let accepted = response.into_inner().accepted as usize;
+                let response = response.into_inner();
+                let accepted = response.accepted as usize;
                 if accepted == ids.len() {
                     tally.accepted.extend(ids);
                 } else {
@@ -346,6 +363,7 @@ pub async fn simulated_worker(
                         message: format!("{accepted} of {} results accepted", ids.len()),
                     });
                 }
+                in_hand = response.jobs;
             }
             Err(status) => tally.errors.push(RpcError {
                 rpc: "SubmitResults",
