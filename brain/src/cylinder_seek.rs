@@ -23,10 +23,10 @@
 //! | 3 | 001000 | cylinder just left of centre | gentle left 0.62, 0.71 |
 //! | 4 | 000100 | cylinder just right of centre | gentle right 0.71, 0.62 |
 //! | 5 | 100000 | something on the left side (a wall, mostly) | spin right 0.9, 0.1 |
-//! | 6 | 010000 | something at 45° left | spin right 0.9, 0.1 |
+//! | 6 | 010000 | cylinder at 45° left | turn left, nearly in place 0.3, 0.8 |
 //! | 7 | 000010 | something at 45° right | spin right 0.9, 0.1 |
 //! | 8 | 000001 | something on the right side | spin right 0.9, 0.1 |
-//! | 9 | 011000 | object front-left | spin right 0.9, 0.1 |
+//! | 9 | 011000 | cylinder front-left (or a wall met at about 30°) | turn left moving forward 0.4, 0.8 |
 //! | 10 | 000110 | object front-right | spin right 0.9, 0.1 |
 //! | 11 | 011110 | wall ahead (wide pattern) | spin right 0.9, 0.1 |
 //! | 12 | 111000 | wall front-left, corner | spin right 0.9, 0.1 |
@@ -38,48 +38,65 @@
 //! wherever the robot happens to be — usually in a corner just after a deposit, 0.5 m from the
 //! cylinders in the middle — and where the basal ganglia hand over to cylinder-pickup as soon as
 //! perception (which reads the raw values and tells a cylinder from a wall) sees a cylinder in
-//! reach. So:
+//! reach. The network has no memory, so any two neighbouring binary patterns that turn it opposite
+//! ways hold it for good at a wall that produces them (nothing else changes while cylinder-seek
+//! stays selected); the patterns are chosen so that no wall can do that. So:
 //!
 //! - **nothing near → forward, curving right** (≈ 13.6 / 9.2 units as targets; the trained
-//!   network drives ≈ 11.5 / 9.5, a turning radius of ≈ 0.27 m). The binarised sensors see only
+//!   network drives ≈ 12.3 / 10.1, a turning radius of ≈ 0.28 m). The binarised sensors see only
 //!   ~13 mm, so the robot closes the distance blind; the curve makes its path, bounced off the
 //!   walls by the spins below, sweep the middle of the arena instead of running along the walls
-//!   or between two walls. Measured over seeds 0..20 with the reference wall/corner networks:
-//!   trained networks with near-straight drives (radius > 1.5 m) deposit about one cylinder or
-//!   fewer on average, tight curves (radius < 0.18 m) orbit one spot and deposit none, radii of
-//!   0.2–0.3 m deposit 3–4;
-//! - **centred → creep forward** (target ≈ 1.6 units; the trained network ≈ 3.7 / 2.7), not a
+//!   or between two walls. Measured over seeds 0..20 with the reference wall/corner networks on
+//!   237 networks trained from variants of these patterns: radii of 0.2–0.45 m deposit 2.65–4.0
+//!   on average (mean 3.64, 113 networks), tight curves (< 0.18 m) orbit one spot and deposit
+//!   0.12 on average, near-straight drives (> 2 m or turning left) 0.8;
+//! - **centred → creep forward** (target ≈ 1.6 units; the trained network ≈ 2.7 / 2.8), not a
 //!   dead stop: a wall met head-on fires the same pattern, and a stop there would hold the
-//!   robot for good (nothing else changes while cylinder-seek stays selected). Creeping brings a
-//!   cylinder into cylinder-detect's reach (the pickup takes over) and a wall onto the ±45° sensors
-//!   (which spin the robot away);
+//!   robot for good. Creeping brings a cylinder into cylinder-detect's reach (the pickup takes
+//!   over) and a wall onto the ±45° sensors (which spin the robot away);
 //! - **one central sensor → turn gently towards it**, which brings a cylinder onto the axis;
-//! - **anything on a side or diagonal sensor → spin right, always the same way**. In the arena
-//!   these readings are walls far more often than cylinders; spinning the same way in every
-//!   case turns the robot out of a corner instead of dithering between two walls, which turning
-//!   towards side readings did (the previous patterns of this module turned towards them and
-//!   deposited no cylinder in 20 foraging runs). The price: a cylinder first seen on a left-side
-//!   sensor is given up (a right-side one is spun onto the axis).
+//! - **the left diagonal sensor alone, or with sensor 2 → turn left**, which brings a cylinder
+//!   seen front-left onto the axis. Sensor 1 alone turns almost in place (−8 / +12 units); with
+//!   sensor 2 (a cylinder close at about 30°, or a wall met at that angle) the turn moves forward
+//!   (−4 / +12). The forward part matters at walls: a robot spinning right away from a wall just
+//!   ahead passes through 011100 and 011000; an in-place left turn on 011000 holds it there,
+//!   dithering between the two patterns (seen in the foraging runs), whereas moving
+//!   forward brings the wall onto sensor 0 as well (111000, a spin right) and the spin goes on
+//!   (with the in-place turn the network deposited nothing in 20 foraging runs);
+//! - **anything else on a side or diagonal sensor → spin right, always the same way**: sensor
+//!   0 alone, everything on the right, and the wide wall patterns. In the arena these readings
+//!   are walls far more often than cylinders; spinning the same way in every case turns the
+//!   robot out of a corner instead of dithering between two walls. Sensor 0 alone is what a wall
+//!   alongside on the left gives at the end of every right spin away from a wall, so it must spin
+//!   right too (turning left on it, or moving forward-left, held the robot at the wall or made it
+//!   follow the walls: 0 deposits in 20 foraging runs, measured). The price: a cylinder that is
+//!   seen first on the left side sensor alone is given up (a right-side one is spun onto the
+//!   axis).
 //!
-//! The motor behaviour (the sign of each wheel and which wheel is faster) of the trained network
-//! matches that of `forage::reference_controllers::hand_cylinder_seeker` on all 64 binary inputs
-//! (tested in `forage/tests/trained_cylinder_seek.rs`): the 15 patterns cover every single
-//! sensor, the adjacent pairs and the wide wall patterns, and the spin on the 49 untrained inputs
-//! follows from the large weights the side and diagonal sensors get. Spin targets stay at
-//! 0.9 / 0.1 (±16 units) rather than nearer the sigmoid's tails, which keeps the set learnable to
-//! E < 0.02 in about a thousand iterations.
+//! On the 49 untrained inputs the spin right follows from the large weights the side sensors
+//! get (tested on all 64 in this module); inputs with readings on both sides at once (e.g. 1 and
+//! 4) turn right more weakly while moving forward. Spin targets stay at 0.9 / 0.1 (±16 units)
+//! rather than nearer the sigmoid's tails, which keeps the set learnable to E < 0.02 in about a
+//! thousand iterations. Compared with `forage::reference_controllers::hand_cylinder_seeker`, the
+//! trained network turns its wheels the same way on every input without a reading on sensor 1,
+//! and turns left where the hand-built one spins right on 010000 and 011000 (tested in
+//! `forage/tests/trained_cylinder_seek.rs`).
+//!
+//! Measured with the default training (`forage/tests/cylinder_seek_centring.rs`): from 50 starts
+//! with a cylinder in view of the front sensors (on any side of the robot), 41 end centred in the
+//! gripper's reach (82 %); the 9 others are the starts where only sensor 0 sees it.
 //!
 //! # The default run \[choice\]
 //!
 //! Learning rate 0.5, no momentum, initial weights uniform in (−0.5, 0.5), seed
-//! [`DEFAULT_SEED`] = 12. The patterns fix the signs; the residual error the stop criterion
+//! [`DEFAULT_SEED`] = 1. The patterns fix the signs; the residual error the stop criterion
 //! allows moves the speeds by a unit or two, and the foraging loop is sensitive to the forward
 //! drive's curve: over the seeds 1–12 tried, the trained forward drives have turning radii of
-//! 0.17–0.31 m and deposit 0.0–4.0 on average over foraging seeds 0..20. Seed 12 was picked on
-//! those 20 runs: a radius near the hand network's 0.29 m (0.27 m, well clear of the < 0.18 m
-//! orbits) and 3.70 of 4 deposited (the hand network: 3.60); checked on runs it was not picked
-//! on, it deposits 3.90 over seeds 20..40 (hand: 3.70) and 3.92 over seeds 40..100 (hand: 3.65),
-//! with `forage`'s reference wall/corner networks and hand-picked salience weights (pinned by
+//! 0.16–0.42 m and deposit 0.0–4.0 on average over foraging seeds 0..20. Seed 1 was picked on
+//! those 20 runs: a radius of 0.28 m (well clear of the < 0.19 m orbits) and 4.00 of 4
+//! deposited (20 of 20 runs with ≥ 3; the hand network: 3.60); checked on runs it was not picked
+//! on, it deposits 3.92 over seeds 20..60 (40 of 40 with ≥ 3), with `forage`'s reference
+//! wall/corner networks and hand-picked salience weights (pinned by
 //! `forage/tests/trained_cylinder_seek.rs`).
 
 use crate::backprop::{BackpropError, Pattern, TrainingOptions, TrainingReport, train};
@@ -88,13 +105,13 @@ use crate::backprop::{BackpropError, Pattern, TrainingOptions, TrainingReport, t
 pub const PATTERN_COUNT: usize = 15;
 
 /// The seed of the default run's initial weights.
-pub const DEFAULT_SEED: u64 = 12;
+pub const DEFAULT_SEED: u64 = 1;
 /// The default run's learning rate.
 pub const DEFAULT_LEARNING_RATE: f64 = 0.5;
 /// The default run's iteration cap.
 pub const DEFAULT_MAX_ITERATIONS: usize = 200_000;
 /// Iterations the default run takes to converge (the paper needed 1818).
-pub const DEFAULT_ITERATIONS: usize = 1015;
+pub const DEFAULT_ITERATIONS: usize = 997;
 /// The paper's stop criterion: total error below 0.02.
 pub const TARGET_ERROR: f64 = 0.02;
 
@@ -105,10 +122,10 @@ pub const SITUATIONS: [&str; PATTERN_COUNT] = [
     "cylinder just left of centre: gentle left",
     "cylinder just right of centre: gentle right",
     "something on the left side: spin right",
-    "something at 45 degrees left: spin right",
+    "cylinder at 45 degrees left: turn left, nearly in place",
     "something at 45 degrees right: spin right",
     "something on the right side: spin right",
-    "object front-left: spin right",
+    "cylinder front-left (or a wall met at about 30 degrees): turn left moving forward",
     "object front-right: spin right",
     "wall ahead: spin right",
     "wall front-left (corner): spin right",
@@ -125,10 +142,10 @@ const TABLE: [([u8; 6], [f64; 2]); PATTERN_COUNT] = [
     ([0, 0, 1, 0, 0, 0], [0.62, 0.71]),
     ([0, 0, 0, 1, 0, 0], [0.71, 0.62]),
     ([1, 0, 0, 0, 0, 0], SPIN_RIGHT),
-    ([0, 1, 0, 0, 0, 0], SPIN_RIGHT),
+    ([0, 1, 0, 0, 0, 0], [0.3, 0.8]),
     ([0, 0, 0, 0, 1, 0], SPIN_RIGHT),
     ([0, 0, 0, 0, 0, 1], SPIN_RIGHT),
-    ([0, 1, 1, 0, 0, 0], SPIN_RIGHT),
+    ([0, 1, 1, 0, 0, 0], [0.4, 0.8]),
     ([0, 0, 0, 1, 1, 0], SPIN_RIGHT),
     ([0, 1, 1, 1, 1, 0], SPIN_RIGHT),
     ([1, 1, 1, 0, 0, 0], SPIN_RIGHT),
@@ -198,9 +215,13 @@ mod tests {
             let x = bits(index);
             let c = mlp.motor_command(&x);
             let side = x[0] + x[1] + x[4] + x[5] > 0.0;
+            // Sensor 1 alone or with sensor 2: a cylinder front-left.
+            let front_left = x[1] > 0.0 && x[0] + x[3] + x[4] + x[5] == 0.0;
             let ok = match (side, x[2] > 0.0, x[3] > 0.0) {
-                // Anything on a side or diagonal sensor: spin right.
-                (true, _, _) => c.left > 8.0 && c.right < -8.0,
+                // Front-left: turn left.
+                _ if front_left => c.right > c.left + 10.0 && c.left < 0.0 && c.right > 8.0,
+                // Anything else on a side or diagonal sensor: turn right.
+                (true, _, _) => c.left > c.right + 2.0 && c.left > 0.0,
                 // Nothing near: forward, curving right.
                 (false, false, false) => c.left > c.right + 1.0 && c.right > 8.0,
                 // Centred: creep forward.
@@ -213,6 +234,17 @@ mod tests {
             };
             assert!(ok, "{x:?}: {c:?}");
             assert!(c.left.abs() <= MAX_SPEED_UNITS && c.right.abs() <= MAX_SPEED_UNITS);
+        }
+    }
+
+    #[test]
+    fn every_spin_right_pattern_spins_the_trained_network_right() {
+        let mlp = train_default().mlp;
+        for (bits, targets) in TABLE {
+            if targets == SPIN_RIGHT {
+                let c = mlp.motor_command(&bits.map(f64::from));
+                assert!(c.left > 12.0 && c.right < -12.0, "{bits:?}: {c:?}");
+            }
         }
     }
 

@@ -1,25 +1,31 @@
-//! The trained cylinder-seek network, driving the simulated robot, brings a cylinder that
-//! reaches its front sensors to the pickup's hand-over: cylinder-detect fires with the cylinder
-//! in the gripper's reach (issue 4, point 4).
+//! The trained cylinder-seek network, driving the simulated robot, centres a nearby cylinder
+//! in the gripper's reach, where cylinder-detect hands over to the pickup (issue 4, point 4).
 //!
-//! 50 deterministic starts around one cylinder in the plain arena: 80–160 mm from the
-//! cylinder's centre, on any side of it, heading towards it give or take 25°. Each run drives
-//! the network for 5 simulated seconds with the gripper up and open. A run ends **centred** at
-//! the first step where forage's perception sees the cylinder pattern (cylinder-detect, the
-//! signal that hands over to cylinder-pickup in the foraging loop) while the cylinder is in the
-//! gripper's reach: its centre within `sim::robot::GRIPPER_TOLERANCE` (12 mm) of the gripper
-//! point `GRIPPER_REACH` (42 mm) ahead of the robot's centre, where the pickup can grasp it.
+//! Each run drives the network for 5 simulated seconds in the plain 1 m arena with one cylinder
+//! in the middle and the gripper up and open. A run ends **centred** at the first step where
+//! forage's perception sees the cylinder pattern (cylinder-detect: both central sensors 2 and 3
+//! see it about equally, the flanks much less — the signal that hands over to cylinder-pickup in
+//! the foraging loop) while the cylinder is in the gripper's reach: its centre within
+//! `sim::robot::GRIPPER_TOLERANCE` (12 mm) of the gripper point `GRIPPER_REACH` (42 mm) ahead of
+//! the robot's centre, where the pickup can grasp it.
 //!
-//! \[choice\] the criterion. The network creeps forward on the centred pattern rather than
-//! stopping (a stop there also stops it for good at a wall met head-on, see
-//! `brain::cylinder_seek`), so it is judged at the hand-over, not at the end of the run (while
-//! it pushes a cylinder, the cylinder settles about 7.5 mm to one side, outside the earlier
-//! window of |y| ≤ 6 mm between the lines of sensors 2 and 3 but in the gripper's reach); and it
-//! spins right at anything on a side or diagonal sensor (in the foraging arena those are walls,
-//! mostly), so a cylinder that first comes within binary range on the robot's left is given up
-//! by design. The 80 % floor is therefore on the runs in which the cylinder reaches the front
-//! sensors 2 or 3 (binary) at all, the network's job; the number of those runs is pinned
-//! separately, so a change to the blind approach shows too.
+//! \[choice\] **near** = the cylinder is in view of the network: at the start at least one of
+//! its six inputs (front sensors 0–5, binarised at 750) sees it. The binarised sensors see about
+//! 13 mm, so a cylinder further away gives the network no input at all and it drives its blind
+//! "nothing near" curve (radius ≈ 0.28 m, see `brain::cylinder_seek`), which is how it searches
+//! the arena, not how it centres. The 50 starts come from a low-discrepancy sequence over the
+//! distance (42–58 mm between the centres; 40 mm is contact), the robot's position round the
+//! cylinder (any side) and the cylinder's bearing from the robot's heading (±110°, so every
+//! front sensor, left and right, gets its share); candidates in which no input sees the cylinder
+//! are skipped. The count is over all 50.
+//!
+//! The network gives up, by design, a cylinder seen first on the left side sensor (0) alone: in
+//! the foraging arena that reading is a wall alongside after a spin away from it, and it must
+//! spin right (see `brain::cylinder_seek`). The test checks that those are the only misses.
+//!
+//! Also measured: the blind approach from further away, the first definition of "near" (80–160
+//! mm between the centres, heading towards the cylinder ±25°), where the curve of the forward
+//! drive makes the robot pass some cylinders without seeing them.
 
 use brain::body::binary_inputs;
 use brain::cylinder_seek;
@@ -33,14 +39,20 @@ const STARTS: usize = 50;
 const STEPS: usize = 750;
 const CYLINDER: [f64; 2] = [0.5, 0.5];
 
-/// Measured with the default training (1015 iterations): the cylinder reaches sensor 2 or 3 in
-/// 26 of the 50 runs, and 23 of those 26 (88 %) end centred. The three misses push the
-/// cylinder off the axis onto a diagonal sensor, which spins the robot away; the other 24 runs
-/// pass the cylinder on the left or lose it to the spin. The floor leaves a margin of three for
-/// physics changes that do not change the behaviour.
-const SEEN_FLOOR: usize = 23;
-/// Centred runs among those in which the cylinder reaches the front sensors, at least.
-const CENTRED_SHARE_FLOOR: f64 = 0.8;
+/// Measured with the default training (997 iterations): 41 of the 50 starts in view end
+/// centred; the 9 misses are the starts where only sensor 0 sees the cylinder. The floor is the
+/// issue's aim (80 %).
+const CENTRED_FLOOR: usize = 40;
+
+/// Measured with the default training: 33 of the 50 blind starts 80–160 mm away end centred
+/// (the others pass the cylinder on the curve, or see it first on sensor 0). The floor leaves a
+/// margin of three for physics changes that do not change the behaviour.
+const BLIND_CENTRED_FLOOR: usize = 30;
+
+/// The range of distances between the centres of robot and cylinder tried for starts in view.
+const IN_VIEW_DISTANCE: [f64; 2] = [0.042, 0.058];
+/// The largest bearing of the cylinder from the robot's heading tried for starts in view.
+const IN_VIEW_MAX_BEARING_DEGREES: f64 = 110.0;
 
 fn scenario() -> Scenario {
     let mut scenario = Scenario::square("cylinder-seek", 1.0, 1.0);
@@ -52,22 +64,60 @@ fn scenario() -> Scenario {
     scenario
 }
 
-/// The i-th start: an additive recurrence (the R3 low-discrepancy sequence) over distance,
-/// side and heading error, so the 50 starts cover the ranges evenly without an RNG.
-fn start_pose(i: usize) -> Pose {
+/// The i-th point of the R3 low-discrepancy sequence (an additive recurrence), so the starts
+/// cover the ranges evenly without an RNG.
+fn r3(i: usize) -> [f64; 3] {
     const ALPHA: [f64; 3] = [
         0.819_172_513_396_164_4,
         0.671_043_606_703_789_2,
         0.549_700_477_901_970_4,
     ];
-    let u = ALPHA.map(|a| (0.5 + a * (i as f64 + 1.0)).fract());
-    let distance = 0.08 + 0.08 * u[0];
-    let side = 2.0 * PI * u[1];
-    let heading_error = (2.0 * u[2] - 1.0) * 25.0_f64.to_radians();
+    ALPHA.map(|a| (0.5 + a * (i as f64 + 1.0)).fract())
+}
+
+/// A pose `distance` from the cylinder's centre, at angle `side` round it, with the cylinder at
+/// `bearing` (radians, positive to the left) from the heading.
+fn pose_near_cylinder(distance: f64, side: f64, bearing: f64) -> Pose {
     let x = CYLINDER[0] + distance * side.cos();
     let y = CYLINDER[1] + distance * side.sin();
     let towards = (CYLINDER[1] - y).atan2(CYLINDER[0] - x);
-    Pose::new(x, y, towards + heading_error)
+    Pose::new(x, y, towards - bearing)
+}
+
+/// A start in view: its pose, the world seed of its run, and the network's inputs at the start.
+struct Start {
+    pose: Pose,
+    seed: u64,
+    inputs: [f64; 6],
+}
+
+/// The 50 starts with the cylinder in view of the network (see the module docs).
+fn starts_in_view() -> Vec<Start> {
+    let mut starts = Vec::with_capacity(STARTS);
+    let mut i = 0;
+    while starts.len() < STARTS {
+        let u = r3(i);
+        i += 1;
+        let [near, far] = IN_VIEW_DISTANCE;
+        let distance = near + (far - near) * u[0];
+        let bearing = (2.0 * u[2] - 1.0) * IN_VIEW_MAX_BEARING_DEGREES.to_radians();
+        let pose = pose_near_cylinder(distance, 2.0 * PI * u[1], bearing);
+        let seed = starts.len() as u64;
+        let inputs = binary_inputs(&World::with_start_pose(&scenario(), pose, seed).ir_readings());
+        if inputs.iter().any(|&x| x > 0.0) {
+            starts.push(Start { pose, seed, inputs });
+        }
+    }
+    starts
+}
+
+/// The i-th blind start: 80–160 mm from the cylinder's centre, on any side of it, heading
+/// towards it give or take 25°.
+fn blind_start(i: usize) -> Pose {
+    let u = r3(i);
+    let distance = 0.08 + 0.08 * u[0];
+    let heading_error = (2.0 * u[2] - 1.0) * 25.0_f64.to_radians();
+    pose_near_cylinder(distance, 2.0 * PI * u[1], -heading_error)
 }
 
 /// The cylinder's centre in the robot frame (x forward, y left), metres.
@@ -84,78 +134,129 @@ fn in_reach(local: [f64; 2]) -> bool {
     (local[0] - GRIPPER_REACH).hypot(local[1]) <= GRIPPER_TOLERANCE
 }
 
-/// How one run went.
-struct Run {
-    /// The cylinder reached sensor 2 or 3 (binary) at some step.
-    seen: bool,
-    /// The cylinder's position in the robot frame when cylinder-detect fired with it in the
-    /// gripper's reach, if it did.
-    centred_at: Option<[f64; 2]>,
-}
-
-fn drive(mlp: &Mlp, start: Pose, seed: u64) -> Run {
+/// Drives the network from the start; the cylinder's position in the robot frame when
+/// cylinder-detect fired with it in the gripper's reach, if it did.
+fn centred_at(mlp: &Mlp, start: Pose, seed: u64) -> Option<[f64; 2]> {
     let perception = Perception::default();
     let mut world = World::with_start_pose(&scenario(), start, seed);
-    let mut seen = false;
     for _ in 0..STEPS {
         let readings = world.ir_readings();
-        let inputs = binary_inputs(&readings);
-        seen |= inputs[2] > 0.0 || inputs[3] > 0.0;
         let local = cylinder_in_robot_frame(&world);
         if perception.cylinder_pattern(&readings) && in_reach(local) {
-            return Run {
-                seen,
-                centred_at: Some(local),
-            };
+            return Some(local);
         }
-        world.step(mlp.motor_command(&inputs), GripperCommand::default());
+        world.step(
+            mlp.motor_command(&binary_inputs(&readings)),
+            GripperCommand::default(),
+        );
     }
-    Run {
-        seen,
-        centred_at: None,
-    }
+    None
+}
+
+fn pattern(inputs: &[f64; 6]) -> String {
+    inputs
+        .iter()
+        .map(|&x| if x > 0.0 { '1' } else { '0' })
+        .collect()
 }
 
 #[test]
-fn the_trained_network_centres_a_cylinder_that_reaches_its_front_sensors() {
+fn the_trained_network_centres_a_cylinder_in_view_from_most_starts() {
     let report = cylinder_seek::train_default();
     assert!(report.converged);
-    let (mut seen, mut centred) = (0, 0);
-    for i in 0..STARTS {
-        let run = drive(&report.mlp, start_pose(i), i as u64);
-        seen += usize::from(run.seen);
-        centred += usize::from(run.centred_at.is_some());
-        match run.centred_at {
-            Some(local) => println!(
-                "start {i:2}: centred, cylinder at x {:5.1} mm, y {:5.1} mm",
-                local[0] * 1000.0,
-                local[1] * 1000.0
-            ),
-            None => println!(
-                "start {i:2}: not centred{}",
-                if run.seen { " (seen ahead)" } else { "" }
-            ),
+    let mut centred = 0;
+    let mut unexpected_misses = Vec::new();
+    for (i, start) in starts_in_view().iter().enumerate() {
+        let seen = pattern(&start.inputs);
+        match centred_at(&report.mlp, start.pose, start.seed) {
+            Some(local) => {
+                centred += 1;
+                println!(
+                    "start {i:2} (sees {seen}): centred, cylinder at x {:5.1} mm, y {:5.1} mm",
+                    local[0] * 1000.0,
+                    local[1] * 1000.0
+                );
+            }
+            None => {
+                println!("start {i:2} (sees {seen}): not centred");
+                if seen != "100000" {
+                    unexpected_misses.push(i);
+                }
+            }
         }
     }
     println!(
-        "cylinder-seek ({} training iterations): {seen} of {STARTS} starts bring the cylinder \
-         to the front sensors, {centred} of them end centred",
+        "cylinder-seek ({} training iterations): {centred} of {STARTS} starts with the cylinder \
+         in view end centred",
         report.iterations
     );
     assert!(
-        seen >= SEEN_FLOOR,
-        "{seen} of {STARTS} seen, floor {SEEN_FLOOR}"
+        centred >= CENTRED_FLOOR,
+        "{centred} of {STARTS} centred, floor {CENTRED_FLOOR}"
     );
     assert!(
-        centred as f64 >= CENTRED_SHARE_FLOOR * seen as f64,
-        "{centred} of {seen} centred, floor {CENTRED_SHARE_FLOOR}"
+        unexpected_misses.is_empty(),
+        "starts not centred although a sensor other than 0 alone saw the cylinder: \
+         {unexpected_misses:?}"
     );
 }
 
 #[test]
-fn the_starts_face_a_cylinder_nearby() {
+fn the_starts_in_view_cover_every_front_sensor_and_side() {
+    let starts = starts_in_view();
+    assert_eq!(starts.len(), STARTS);
+    // Every front sensor sees the cylinder at the start of a few runs.
+    for sensor in 0..6 {
+        let runs = starts.iter().filter(|s| s.inputs[sensor] > 0.0).count();
+        assert!(
+            runs >= 3,
+            "sensor {sensor} sees the cylinder in {runs} starts"
+        );
+    }
+    // The cylinder is on the left, ahead and on the right in comparable shares.
+    let left = starts
+        .iter()
+        .filter(|s| s.inputs[0] + s.inputs[1] > 0.0)
+        .count();
+    let right = starts
+        .iter()
+        .filter(|s| s.inputs[4] + s.inputs[5] > 0.0)
+        .count();
+    let ahead = STARTS - left - right;
+    for (name, n) in [("left", left), ("right", right), ("ahead", ahead)] {
+        assert!((10..=25).contains(&n), "{name}: {n} starts");
+    }
+    // The robot starts on every side of the cylinder.
+    for quadrant in 0..4 {
+        let n = starts
+            .iter()
+            .filter(|s| {
+                let angle = (s.pose.y - CYLINDER[1]).atan2(s.pose.x - CYLINDER[0]);
+                let q = ((angle + PI) / (PI / 2.0)).floor() as usize;
+                q.min(3) == quadrant
+            })
+            .count();
+        assert!(n >= 8, "quadrant {quadrant}: {n} starts");
+    }
+    for s in &starts {
+        let distance = (s.pose.x - CYLINDER[0]).hypot(s.pose.y - CYLINDER[1]);
+        assert!((IN_VIEW_DISTANCE[0]..=IN_VIEW_DISTANCE[1]).contains(&distance));
+    }
+}
+
+#[test]
+fn from_further_away_the_blind_approach_centres_most_cylinders_ahead() {
+    let report = cylinder_seek::train_default();
+    let centred = (0..STARTS)
+        .filter(|&i| centred_at(&report.mlp, blind_start(i), i as u64).is_some())
+        .count();
+    println!("blind starts 80-160 mm away: {centred} of {STARTS} end centred");
+    assert!(
+        centred >= BLIND_CENTRED_FLOOR,
+        "{centred} of {STARTS}, floor {BLIND_CENTRED_FLOOR}"
+    );
     for i in 0..STARTS {
-        let pose = start_pose(i);
+        let pose = blind_start(i);
         let distance = (pose.x - CYLINDER[0]).hypot(pose.y - CYLINDER[1]);
         assert!((0.08..=0.16).contains(&distance), "{i}: {distance}");
     }
