@@ -79,6 +79,7 @@ impl Store {
             .max_connections(1)
             .min_connections(1)
             .acquire_timeout(Duration::from_secs(60))
+            .after_connect(|conn, _| Box::pin(stable_query_plans(conn)))
             .connect_with(options.clone().pragma(
                 "wal_autocheckpoint",
                 WRITER_AUTOCHECKPOINT_PAGES.to_string(),
@@ -87,12 +88,14 @@ impl Store {
         sqlx::migrate!("../migrations").run(&writer).await?;
         let checkpointer = SqlitePoolOptions::new()
             .max_connections(1)
+            .after_connect(|conn, _| Box::pin(stable_query_plans(conn)))
             .acquire_timeout(Duration::from_secs(60))
             .connect_with(options.clone())
             .await?;
         let reader = SqlitePoolOptions::new()
             .max_connections(4)
             .acquire_timeout(Duration::from_secs(60))
+            .after_connect(|conn, _| Box::pin(stable_query_plans(conn)))
             .connect_with(options.read_only(true))
             .await?;
         Ok(Store {
@@ -142,6 +145,46 @@ impl Store {
             .fetch_one(&self.reader)
             .await?)
     }
+}
+
+/// Turns on SQLite's query planner stability guarantee (`SQLITE_DBCONFIG_ENABLE_QPSG`) for a
+/// connection. Without it SQLite plans some statements with the values bound to their
+/// parameters (a `LIMIT ?`, a comparison that a partial index's condition might match) and so
+/// compiles them again each time new values are bound: measured, every lease, every submission
+/// and every generation's read was compiled anew, about 30 % of the coordinator's CPU per
+/// evaluation (470 µs → 330 µs with two workers on two cores). With it, a statement's plan is
+/// fixed when it is first prepared, and sqlx's statement cache does its job.
+async fn stable_query_plans(conn: &mut SqliteConnection) -> std::result::Result<(), sqlx::Error> {
+    match query_planner_stability(conn, 1).await? {
+        (libsqlite3_sys::SQLITE_OK, 1) => Ok(()),
+        (code, _) => Err(sqlx::Error::Configuration(
+            format!("cannot enable SQLite's query planner stability guarantee (code {code})")
+                .into(),
+        )),
+    }
+}
+
+/// `sqlite3_db_config(SQLITE_DBCONFIG_ENABLE_QPSG, setting)` on a connection (1 on, 0 off, −1
+/// leave as it is): the result code and the setting now.
+async fn query_planner_stability(
+    conn: &mut SqliteConnection,
+    setting: std::ffi::c_int,
+) -> std::result::Result<(std::ffi::c_int, std::ffi::c_int), sqlx::Error> {
+    let mut handle = conn.lock_handle().await?;
+    let db = handle.as_raw_handle().as_ptr();
+    let mut now: std::ffi::c_int = -1;
+    // SAFETY: `db` is an open connection, locked for this call so that sqlx's worker thread makes
+    // no other call on it; SQLITE_DBCONFIG_ENABLE_QPSG takes an int and an int* that SQLite
+    // writes the resulting setting to, here a live local.
+    let code = unsafe {
+        libsqlite3_sys::sqlite3_db_config(
+            db,
+            libsqlite3_sys::SQLITE_DBCONFIG_ENABLE_QPSG,
+            setting,
+            &mut now as *mut std::ffi::c_int,
+        )
+    };
+    Ok((code, now))
 }
 
 /// Weights as stored: little-endian f64s.

@@ -163,3 +163,39 @@ async fn every_lease_of_a_previous_process_is_requeued_at_start() {
     assert_eq!(store.requeue_all_leases().await.unwrap(), 3);
     assert_eq!(store.job_counts().await.unwrap(), (4, 0, 0));
 }
+
+#[tokio::test]
+async fn every_connection_plans_its_statements_once() {
+    let (_dir, store, _) = store_with_run(4, 2, 10).await;
+    for pool in [&store.writer, &store.reader, &store.checkpointer] {
+        let mut conn = pool.acquire().await.unwrap();
+        let (code, setting) = super::query_planner_stability(&mut conn, -1).await.unwrap();
+        assert_eq!((code, setting), (libsqlite3_sys::SQLITE_OK, 1));
+    }
+}
+
+#[tokio::test]
+async fn an_empty_lease_writes_nothing() {
+    let (_dir, store, _) = store_with_run(2, 2, 10).await;
+    let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
+    assert_eq!(
+        store.lease_jobs(&worker, 10, T0 + 1).await.unwrap().len(),
+        2
+    );
+    let seen = |store: Store, worker: String| async move {
+        sqlx::query_scalar::<_, i64>("SELECT last_seen_unix_ms FROM workers WHERE worker_id = ?")
+            .bind(worker)
+            .fetch_one(&store.reader)
+            .await
+            .unwrap()
+    };
+    assert_eq!(seen(store.clone(), worker.clone()).await, T0 + 1);
+    assert!(
+        store
+            .lease_jobs(&worker, 10, T0 + 2)
+            .await
+            .unwrap()
+            .is_empty()
+    );
+    assert_eq!(seen(store.clone(), worker.clone()).await, T0 + 1);
+}
