@@ -31,6 +31,7 @@ pub mod bench;
 pub mod robot;
 pub mod scenario;
 pub mod trial;
+pub mod wall_following;
 pub mod world;
 
 pub use robot::{GripperState, Pose};
