@@ -7,7 +7,7 @@
 //!   ([`salience::SalienceInput::DEFAULT`]), so the hand-picked sums stay in the model's range;
 //! - [`selection`]: taken up below y_GPi 0.025, kept until 0.1 (the authors' Simulink values);
 //! - [`backprop`]: batch gradient descent on `Σ (t − y)²`, seeded initial weights;
-//! - [`cylinder_seek`]: the 15 training patterns and the default run (1015 iterations).
+//! - [`cylinder_seek`]: the 15 training patterns and the default run (997 iterations).
 
 pub mod backprop;
 pub mod basal_ganglia;

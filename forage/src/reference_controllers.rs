@@ -80,9 +80,10 @@ pub fn wall_follower_weights() -> [f64; brain::mlp::WEIGHT_COUNT] {
 /// (0, 1, 4, 5: walls, mostly) spins it to the right, always the same way, so in a corner it
 /// turns until it faces open floor instead of dithering between the two walls.
 ///
-/// This is the behaviour `brain::cylinder_seek`'s 15 training patterns teach: the trained
-/// network turns its wheels the same way as this one on all 64 binary inputs (a test checks
-/// it), and it is the one the foraging runs use; this hand-built network stays as the reference
+/// `brain::cylinder_seek`'s 15 training patterns teach the same behaviour except that the
+/// trained network turns left towards a cylinder seen front-left (sensor 1 alone, or 1 and 2)
+/// where this one spins right; on the other inputs it turns the same way (a test checks it). The
+/// trained network is the one the foraging runs use; this hand-built one stays as the reference
 /// it is compared with.
 pub fn cylinder_seeker_weights() -> [f64; brain::mlp::WEIGHT_COUNT] {
     from_detectors(
