@@ -86,7 +86,7 @@ pub struct WorkerConfig {
     pub client: ClientConfig,
     /// Trial threads (at least 1).
     pub threads: usize,
-    /// Jobs to keep in hand; `None`: twice the threads.
+    /// Jobs to keep in hand; `None`: adapted (see `Worker::target_in_hand`).
     pub batch: Option<usize>,
     /// Give up at start if the server has not answered within this time (`None`: keep trying).
     pub connect_timeout: Option<Duration>,
