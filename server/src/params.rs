@@ -196,9 +196,13 @@ pub struct RunOverrides {
 /// The default experiment's genes for wall-seek and corner-seek start uniform in (−4, 4)
 /// (deviation from the paper's (−1, 1), see [`experiment_defaults`]).
 pub const EXPERIMENT_INITIAL_RANGE: f64 = 4.0;
-/// The default experiment's per-gene mutation rate for wall-seek and corner-seek, on top of the
-/// paper's one-gene mutation of 1 % of the individuals.
+/// The default experiment's per-gene mutation rate for wall-seek, on top of the paper's one-gene
+/// mutation of 1 % of the individuals.
 pub const EXPERIMENT_PER_GENE_MUTATION_RATE: f64 = 0.03;
+/// The default experiment's per-gene mutation rate for corner-seek [choice]: each gene of a child
+/// is redrawn with probability 0.2 (about 8 of the 40), on top of the paper's operators. See
+/// [`experiment_defaults`] for the measurements behind it.
+pub const EXPERIMENT_CORNER_SEEK_PER_GENE_MUTATION_RATE: f64 = 0.2;
 /// The default experiment's wall-seek "maximum fitness" criterion: 2000 of eq. 1, what a
 /// hand-designed obstacle avoider scores (2074 over five seeds) — a robot that cruises near top
 /// speed through the whole trial and turns away from walls in time.
@@ -206,14 +210,49 @@ pub const EXPERIMENT_WALL_SEEK_TARGET_FITNESS: f64 = 2000.0;
 
 /// The parameters of a run of the **default experiment** [choice]: [`RunParams::defaults`]
 /// (the paper's GA), except that wall-seek and corner-seek start from genes uniform in (−4, 4)
-/// with a per-gene mutation rate of 0.03, wall-seek stops at
-/// [`EXPERIMENT_WALL_SEEK_TARGET_FITNESS`] and corner-seek gets 25 generations. Why: with the
-/// paper's (−1, 1) a network without biases and with binary inputs cannot turn sharply, the GA
-/// settles on circling in open floor (wall-seek ≈ 1030) and parking against a wall
-/// (corner-seek ≈ 100), and the foraging robot built from them deposits no cylinder; with these
-/// settings wall-seek reaches 2072 in generation 17, corner-seek follows walls (tgh 0.73–0.97)
-/// and the evolved pair forages (2.7 of 4 cylinders over 10 seeds). `paper_ga = true` in the
-/// `[experiment]` table gives the paper's GA unchanged.
+/// with a per-gene mutation rate (0.03 for wall-seek,
+/// [`EXPERIMENT_CORNER_SEEK_PER_GENE_MUTATION_RATE`] = 0.2 for corner-seek), wall-seek stops at
+/// [`EXPERIMENT_WALL_SEEK_TARGET_FITNESS`] and corner-seek gets 25 generations. Why the genes:
+/// with the paper's (−1, 1) a network without biases and with binary inputs cannot turn sharply,
+/// the GA settles on circling in open floor (wall-seek ≈ 1030) and parking against a wall
+/// (corner-seek ≈ 100), and the foraging robot built from them deposits no cylinder; with genes
+/// in (−4, 4) wall-seek reaches 2072 in generation 17. `paper_ga = true` in the `[experiment]`
+/// table gives the paper's GA unchanged.
+///
+/// **Corner-seek's per-gene rate, measured** with `sim::wall_following`'s criterion of coherent
+/// wall following (the best genome of a generation, replayed on 10 held-out seeds, follows walls
+/// in at least 8: an unbroken half of the trial near walls, at least two walls followed over
+/// 0.2 m each, 0.8 m of progress along walls, moving in 80 % of its seconds) by
+/// `corner_seek_convergence` (package evolve-tests), which reproduces the coordinator's run
+/// in-process bit for bit. Eq. 2 pays a network that drives its wheels forward while pressed
+/// against a wall at an angle (f1 counts the commanded speeds, tgh the side sensor that sees
+/// the wall) about as well as one that follows walls: such parkers score 300–450 and stay the
+/// best genome for many generations, because followers appear rarely and their fitness varies
+/// more with the start pose. A higher per-gene rate makes followers appear early. First
+/// generation (0-based) whose best genome meets the criterion, run seeds 1–10, within 9
+/// generations means 0–8:
+///
+/// | per-gene rate | initial range | other | first coherent generation, seeds 1–10 | within 9 |
+/// |---|---|---|---|---|
+/// | 0.03 (before) | 4 | | 2, 18, none, none, none (seeds 1–5, 25 generations) | 1/5 |
+/// | 0.03 | 4 | 4 trials | 8, –, –, 6, – (seeds 1–5) | 2/5 |
+/// | 0.03 | 4 | population 200 | 1, 6, –, –, – (seeds 1–5) | 2/5 |
+/// | 0.03 | 8 | | –, –, –, –, – (seeds 1–5) | 0/5 |
+/// | 0.1 | 4 | | –, 3, 7, –, – (seeds 1–5) | 2/5 |
+/// | 0.1 | 8 | | 4, 2, 2, –, – (seeds 1–5) | 3/5 |
+/// | 0.15 | 4 | | 6, 2, 6, –, – (seeds 1–5) | 3/5 |
+/// | **0.2** | **4** | | **–, 7, 4, 4, 5, 6, –, 8, –, 3** | **7/10** |
+/// | 0.2 | 3 | | –, 7, –, –, –, –, –, –, 3, – | 2/10 |
+/// | 0.2 | 6 | | –, –, 5, 4, 8, –, 3, 5, 6, 2 | 7/10 |
+/// | 0.2 | 4 | 4 trials | –, 6, –, –, –, 7, –, 1, –, – | 3/10 |
+/// | 0.2 | 4 | population 200 | 2, 5, –, 8, –, 1, 3, –, 6, – | 6/10 |
+/// | 0.2 | 4 | tournament 8 | 6, –, 2, 8, –, 6, 4, 7, –, 2 | 7/10 |
+/// | 0.3 | 4 | | 5, –, 4, –, – (seeds 1–5) | 2/5 |
+///
+/// 0.2 with everything else as before is the smallest change that reaches the criterion within
+/// 9 generations for most seeds (7 of 10, the default run seed 2 at generation 7); more trials
+/// per genome, a larger population, wider genes or larger tournaments do not do better, so the
+/// run keeps its cost (25 generations of 100 genomes × 2 trials). Wall-seek keeps 0.03.
 pub fn experiment_defaults(behaviour: Behaviour, paper_ga: bool) -> RunParams {
     let paper = RunParams::defaults(behaviour);
     if paper_ga {
@@ -228,7 +267,7 @@ pub fn experiment_defaults(behaviour: Behaviour, paper_ga: bool) -> RunParams {
         },
         Behaviour::CornerSeek => RunParams {
             initial_range: EXPERIMENT_INITIAL_RANGE,
-            per_gene_mutation_rate: EXPERIMENT_PER_GENE_MUTATION_RATE,
+            per_gene_mutation_rate: EXPERIMENT_CORNER_SEEK_PER_GENE_MUTATION_RATE,
             generations: 25,
             ..paper
         },
@@ -284,10 +323,6 @@ mod tests {
             let ours = experiment_defaults(behaviour, false);
             assert_eq!(ours.initial_range, EXPERIMENT_INITIAL_RANGE);
             assert_eq!(
-                ours.per_gene_mutation_rate,
-                EXPERIMENT_PER_GENE_MUTATION_RATE
-            );
-            assert_eq!(
                 (ours.population, ours.elites, ours.tournament_size),
                 (100, 2, 4)
             );
@@ -301,6 +336,45 @@ mod tests {
         assert_eq!(
             experiment_defaults(Behaviour::Salience, false),
             RunParams::defaults(Behaviour::Salience)
+        );
+    }
+
+    #[test]
+    fn corner_seek_mutates_more_genes_than_wall_seek_and_keeps_its_budget() {
+        let wall = experiment_defaults(Behaviour::WallSeek, false);
+        assert_eq!(
+            wall.per_gene_mutation_rate,
+            EXPERIMENT_PER_GENE_MUTATION_RATE
+        );
+        assert_eq!(wall.per_gene_mutation_rate, 0.03);
+        assert_eq!(
+            wall.target_fitness,
+            Some(EXPERIMENT_WALL_SEEK_TARGET_FITNESS)
+        );
+        let corner = experiment_defaults(Behaviour::CornerSeek, false);
+        assert_eq!(corner.per_gene_mutation_rate, 0.2);
+        assert_eq!(
+            corner.per_gene_mutation_rate,
+            EXPERIMENT_CORNER_SEEK_PER_GENE_MUTATION_RATE
+        );
+        // Everything else as measured: the paper's operators, 2 trials, 25 generations, seed 2.
+        assert_eq!(
+            (
+                corner.population,
+                corner.trials_per_genome,
+                corner.generations,
+                corner.seed
+            ),
+            (100, 2, 25, 2)
+        );
+        assert_eq!(
+            (
+                corner.mutation_probability,
+                corner.crossover_probability,
+                corner.initial_range,
+                corner.target_fitness
+            ),
+            (0.01, 0.5, EXPERIMENT_INITIAL_RANGE, None)
         );
     }
 
