@@ -1,11 +1,12 @@
 //! Throughput benchmark (not a test): evaluations per second of wall-seek trials (a) through the
 //! real server with two single-threaded worker processes, and (b) the very same trials (the
 //! genomes and seeds the run evaluated, read back from its database) run in-process on two
-//! threads; prints both rates, their ratio and the time of one generation.
+//! threads, in interleaved passes; prints both rates, their ratio (overall and per pass) and the
+//! time of one generation.
 //!
 //! ```text
 //! cargo build --release -p evolve-server -p evolve-worker
-//! cargo run --release -p evolve-tests --bin throughput -- [--population 100] [--generations 5]
+//! cargo run --release -p evolve-tests --bin throughput -- [--passes 3] [--population 100] [--generations 5]
 //!     [--trials 1] [--steps 3000] [--workers 2]
 //! ```
 
@@ -26,6 +27,8 @@ use proto::v1::{Behaviour, GetStatusRequest, RunState, WatchProgressRequest};
 use sim::{TrialBehaviour, TrialOptions};
 
 struct Settings {
+    /// Interleaved passes of each side.
+    passes: u32,
     population: u32,
     generations: u32,
     trials: u32,
@@ -35,6 +38,7 @@ struct Settings {
 
 fn parse_args() -> Result<Settings> {
     let mut settings = Settings {
+        passes: 3,
         population: 100,
         generations: 5,
         trials: 1,
@@ -49,6 +53,7 @@ fn parse_args() -> Result<Settings> {
             .parse()
             .with_context(|| format!("{flag} needs a whole number"))?;
         match flag.as_str() {
+            "--passes" => settings.passes = value.max(1),
             "--population" => settings.population = value,
             "--generations" => settings.generations = value,
             "--trials" => settings.trials = value,
@@ -206,60 +211,99 @@ fn rate(count: usize, elapsed: Duration) -> f64 {
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> Result<()> {
     let settings = parse_args()?;
-    // Interleaved (distributed, in-process, distributed, in-process) so that a change in the
-    // machine's other load affects both sides alike.
-    let mut first = distributed(&settings).await?;
-    let count = first.trials.len();
-    let trials = Arc::new(std::mem::take(&mut first.trials));
-    let own_cpu_before = cpu_seconds(std::process::id()).unwrap_or(f64::NAN);
-    let (local_1, match_1) = in_process(Arc::clone(&trials), 2, settings.steps);
-    let own_cpu_1 = cpu_seconds(std::process::id()).unwrap_or(f64::NAN) - own_cpu_before;
-    let second = distributed(&settings).await?;
-    let same_history = second.trials.len() == count
-        && second.trials.iter().zip(trials.iter()).all(|(a, b)| {
-            a.seed == b.seed
-                && a.stored_fitness.to_bits() == b.stored_fitness.to_bits()
-                && a.weights
-                    .iter()
-                    .zip(&b.weights)
-                    .all(|(x, y)| x.to_bits() == y.to_bits())
-        });
-    let (local_2, match_2) = in_process(Arc::clone(&trials), 2, settings.steps);
-
-    let distributed_rate = rate(2 * count, first.elapsed + second.elapsed);
-    let local_rate = rate(2 * count, local_1 + local_2);
+    // Interleaved passes (distributed, in-process, distributed, in-process, ...) so that a
+    // change in the machine's other load affects both sides alike.
+    let mut runs: Vec<Distributed> = Vec::new();
+    let mut local: Vec<Duration> = Vec::new();
+    let mut all_match = true;
+    let mut same_history = true;
+    let mut trials: Option<Arc<Vec<Trial>>> = None;
+    let mut own_cpu_1 = f64::NAN;
+    for pass in 0..settings.passes {
+        let mut run = distributed(&settings).await?;
+        let pass_trials = std::mem::take(&mut run.trials);
+        let reference = match &trials {
+            None => trials.insert(Arc::new(pass_trials)).clone(),
+            Some(first) => {
+                same_history &= pass_trials.len() == first.len()
+                    && pass_trials.iter().zip(first.iter()).all(|(a, b)| {
+                        a.seed == b.seed
+                            && a.stored_fitness.to_bits() == b.stored_fitness.to_bits()
+                            && a.weights
+                                .iter()
+                                .zip(&b.weights)
+                                .all(|(x, y)| x.to_bits() == y.to_bits())
+                    });
+                first.clone()
+            }
+        };
+        runs.push(run);
+        let own_cpu_before = cpu_seconds(std::process::id()).unwrap_or(f64::NAN);
+        let (elapsed, matched) = in_process(reference, 2, settings.steps);
+        if pass == 0 {
+            own_cpu_1 = cpu_seconds(std::process::id()).unwrap_or(f64::NAN) - own_cpu_before;
+        }
+        all_match &= matched;
+        local.push(elapsed);
+    }
+    let count = trials.as_ref().map_or(0, |t| t.len());
+    let passes = runs.len();
+    let distributed_total: Duration = runs.iter().map(|r| r.elapsed).sum();
+    let local_total: Duration = local.iter().sum();
+    let distributed_rate = rate(passes * count, distributed_total);
+    let local_rate = rate(passes * count, local_total);
+    let seconds = |times: &mut dyn Iterator<Item = Duration>| {
+        times
+            .map(|t| format!("{:.2} s", t.as_secs_f64()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut pass_ratios: Vec<f64> = runs
+        .iter()
+        .zip(&local)
+        .map(|(run, local)| local.as_secs_f64() / run.elapsed.as_secs_f64())
+        .collect();
     println!(
-        "{} wall-seek trials of {} steps ({} genomes x {} generations x {} trials), each side run twice",
-        count, settings.steps, settings.population, settings.generations, settings.trials
+        "{} wall-seek trials of {} steps ({} genomes x {} generations x {} trials), each side run {} times",
+        count, settings.steps, settings.population, settings.generations, settings.trials, passes
     );
     println!(
-        "server + {} worker processes: {:>8.1} evaluations/s ({:.2} s, {:.2} s)",
+        "server + {} worker processes: {:>8.1} evaluations/s ({})",
         settings.workers,
         distributed_rate,
-        first.elapsed.as_secs_f64(),
-        second.elapsed.as_secs_f64()
+        seconds(&mut runs.iter().map(|r| r.elapsed))
     );
     println!(
-        "in-process, 2 threads:         {:>8.1} evaluations/s ({:.2} s, {:.2} s)",
+        "in-process, 2 threads:         {:>8.1} evaluations/s ({})",
         local_rate,
-        local_1.as_secs_f64(),
-        local_2.as_secs_f64()
+        seconds(&mut local.iter().copied())
     );
     println!(
-        "ratio distributed / in-process: {:.3}",
-        distributed_rate / local_rate
+        "ratio distributed / in-process: {:.3} (per pass: {})",
+        distributed_rate / local_rate,
+        pass_ratios
+            .iter()
+            .map(|r| format!("{r:.3}"))
+            .collect::<Vec<_>>()
+            .join(", ")
     );
+    pass_ratios.sort_by(f64::total_cmp);
+    if let Some(median) = pass_ratios.get(pass_ratios.len() / 2) {
+        println!("median pass ratio: {median:.3}");
+    }
     println!(
-        "one {}-genome generation through the server: {:.3} s (run time / generations); \
-         per generation from the store: {} | {}",
+        "one {}-genome generation through the server: {:.3} s (run time / generations); per generation from the store: {}",
         settings.population,
-        (first.elapsed + second.elapsed).as_secs_f64() / f64::from(2 * settings.generations),
-        first.generation_times,
-        second.generation_times
+        distributed_total.as_secs_f64() / (passes as f64 * f64::from(settings.generations)),
+        runs.iter()
+            .map(|r| r.generation_times.clone())
+            .collect::<Vec<_>>()
+            .join(" | ")
     );
-    for (name, run) in [("first", &first), ("second", &second)] {
+    for (pass, run) in runs.iter().enumerate() {
         println!(
-            "{name} run: CPU seconds server {:.2}, workers {}; GetStatus round trip {:.2} ms",
+            "pass {}: CPU seconds server {:.2}, workers {}; GetStatus round trip {:.2} ms",
+            pass + 1,
             run.server_cpu,
             run.worker_cpu
                 .iter()
@@ -271,8 +315,7 @@ async fn main() -> Result<()> {
     }
     println!("first in-process pass: CPU seconds {own_cpu_1:.2}");
     println!(
-        "in-process fitness identical to the stored fitness: {}; the two runs' histories identical: {same_history}",
-        match_1 && match_2
+        "in-process fitness identical to the stored fitness: {all_match}; every run's history identical: {same_history}"
     );
     Ok(())
 }
