@@ -210,49 +210,56 @@ pub const EXPERIMENT_WALL_SEEK_TARGET_FITNESS: f64 = 2000.0;
 
 /// The parameters of a run of the **default experiment** [choice]: [`RunParams::defaults`]
 /// (the paper's GA), except that wall-seek and corner-seek start from genes uniform in (−4, 4)
-/// with a per-gene mutation rate (0.03 for wall-seek,
-/// [`EXPERIMENT_CORNER_SEEK_PER_GENE_MUTATION_RATE`] = 0.2 for corner-seek), wall-seek stops at
-/// [`EXPERIMENT_WALL_SEEK_TARGET_FITNESS`] and corner-seek gets 25 generations. Why the genes:
-/// with the paper's (−1, 1) a network without biases and with binary inputs cannot turn sharply,
-/// the GA settles on circling in open floor (wall-seek ≈ 1030) and parking against a wall
-/// (corner-seek ≈ 100), and the foraging robot built from them deposits no cylinder; with genes
-/// in (−4, 4) wall-seek reaches 2072 in generation 17. `paper_ga = true` in the `[experiment]`
-/// table gives the paper's GA unchanged.
+/// with a per-gene mutation rate (0.03 for wall-seek, 0.2 for corner-seek:
+/// [`EXPERIMENT_CORNER_SEEK_PER_GENE_MUTATION_RATE`]), wall-seek stops at
+/// [`EXPERIMENT_WALL_SEEK_TARGET_FITNESS`] and corner-seek gets 25 generations (100 genomes × 2
+/// trials, run seed 2).
+///
+/// Why wider genes: with the paper's (−1, 1) a network without biases and with binary inputs
+/// cannot turn sharply, the GA settles on circling in open floor (wall-seek ≈ 1030) and parking
+/// against a wall (corner-seek ≈ 100), and the foraging robot built from them deposits no
+/// cylinder; with genes in (−4, 4) wall-seek reaches 2072 in generation 17. `paper_ga = true`
+/// in the `[experiment]` table gives the paper's GA unchanged.
 ///
 /// **Corner-seek's per-gene rate, measured** with `sim::wall_following`'s criterion of coherent
 /// wall following (the best genome of a generation, replayed on 10 held-out seeds, follows walls
-/// in at least 8: an unbroken half of the trial near walls, at least two walls followed over
-/// 0.2 m each, 0.8 m of progress along walls, moving in 80 % of its seconds) by
-/// `corner_seek_convergence` (package evolve-tests), which reproduces the coordinator's run
-/// in-process bit for bit. Eq. 2 pays a network that drives its wheels forward while pressed
-/// against a wall at an angle (f1 counts the commanded speeds, tgh the side sensor that sees
-/// the wall) about as well as one that follows walls: such parkers score 300–450 and stay the
-/// best genome for many generations, because followers appear rarely and their fitness varies
-/// more with the start pose. A higher per-gene rate makes followers appear early. First
-/// generation (0-based) whose best genome meets the criterion, run seeds 1–10, within 9
-/// generations means 0–8:
+/// in at least 8: an unbroken half of the trial near walls, two walls followed over 0.2 m each,
+/// 0.8 m of progress along walls, moving in 80 % of its seconds) by `corner_seek_convergence`
+/// (package evolve-tests), which reproduces the coordinator's run in-process bit for bit
+/// (checked against a pipeline's database: 25 of 25 generations identical). Eq. 2 pays a
+/// network that dithers at a wall (f1 counts the commanded wheel speeds, tgh the side sensor
+/// that sees the wall) about as well as one that follows walls: such parkers score 300–450 and
+/// stay the best genome for many generations, because followers appear rarely and their
+/// fitness varies more with the start pose. Seeds whose first coherent generation (0-based) is
+/// 0–8, i.e. within 9 generations:
 ///
-/// | per-gene rate | initial range | other | first coherent generation, seeds 1–10 | within 9 |
-/// |---|---|---|---|---|
-/// | 0.03 (before) | 4 | | 2, 18, none, none, none (seeds 1–5, 25 generations) | 1/5 |
-/// | 0.03 | 4 | 4 trials | 8, –, –, 6, – (seeds 1–5) | 2/5 |
-/// | 0.03 | 4 | population 200 | 1, 6, –, –, – (seeds 1–5) | 2/5 |
-/// | 0.03 | 8 | | –, –, –, –, – (seeds 1–5) | 0/5 |
-/// | 0.1 | 4 | | –, 3, 7, –, – (seeds 1–5) | 2/5 |
-/// | 0.1 | 8 | | 4, 2, 2, –, – (seeds 1–5) | 3/5 |
-/// | 0.15 | 4 | | 6, 2, 6, –, – (seeds 1–5) | 3/5 |
-/// | **0.2** | **4** | | **–, 7, 4, 4, 5, 6, –, 8, –, 3** | **7/10** |
-/// | 0.2 | 3 | | –, 7, –, –, –, –, –, –, 3, – | 2/10 |
-/// | 0.2 | 6 | | –, –, 5, 4, 8, –, 3, 5, 6, 2 | 7/10 |
-/// | 0.2 | 4 | 4 trials | –, 6, –, –, –, 7, –, 1, –, – | 3/10 |
-/// | 0.2 | 4 | population 200 | 2, 5, –, 8, –, 1, 3, –, 6, – | 6/10 |
-/// | 0.2 | 4 | tournament 8 | 6, –, 2, 8, –, 6, 4, 7, –, 2 | 7/10 |
-/// | 0.3 | 4 | | 5, –, 4, –, – (seeds 1–5) | 2/5 |
+/// | genes | per-gene rate | other | seeds 1–10 | 11–20 | 21–30 | all |
+/// |---|---|---|---|---|---|---|
+/// | (−4, 4) | 0.03 (before) | | 4 | 6 | 4 | 14/30 |
+/// | **(−4, 4)** | **0.2** | | **7** | **4** | **8** | **19/30** |
+/// | (−6, 6) | 0.2 | | 7 | 9 | 5 | 21/30, but see below |
+/// | (−5, 5) | 0.2 | | 4 | 8 | | 12/20 |
+/// | (−8, 8) | 0.1 | | 3 | 5 | | 8/20 |
+/// | (−3, 3) | 0.2 | | 2 | | | |
+/// | (−4, 4) | 0.2 | 4 trials / population 200 / tournament 8 | 3 / 6 / 7 | | | |
+/// | (−4, 4) | 0.2 | 10 elites / no elites / crossover 1 | 5 / 7 / 6 | | | |
+/// | (−4, 4) | 0.25 | | 7 | | | |
+/// | (−4, 4) | 0.03 | 4 trials / population 200 (seeds 1–5) | 2 / 2 of 5 | | | |
+/// | (−4, 4) | 0.03 | population 200, 1 trial | 4 | | | |
+/// | (−4, 4) | 0.1 / 0.15 / 0.3 (seeds 1–5) | | 2 / 3 / 2 of 5 | | | |
 ///
-/// 0.2 with everything else as before is the smallest change that reaches the criterion within
-/// 9 generations for most seeds (7 of 10, the default run seed 2 at generation 7); more trials
-/// per genome, a larger population, wider genes or larger tournaments do not do better, so the
-/// run keeps its cost (25 generations of 100 genomes × 2 trials). Wall-seek keeps 0.03.
+/// Per seed (– = not within 9 generations), the chosen settings: seeds 1–10 → –, 7, 4, 4, 5,
+/// 6, –, 8, –, 3; 11–20 → –, –, 2, –, –, 0, –, 4, 3, –; 21–30 → 1, 4, 1, 3, 5, 4, 7, –, 4, –.
+/// Before (0.03): 2, 18, –, –, –, 10, 3, 5, 6, – (seeds 1–10 over 25 generations; 3, 4, 5
+/// and 10 never); –, 4, 5, –, –, 0, –, 2, 8, 3; 5, –, –, –, –, –, 8, 2, 8, –. The default run
+/// (seed 2) now shows coherent wall following from generation 7, and 17 of its 25 generations'
+/// bests do, the last one too; before, from generation 18. More trials per genome, a larger
+/// population or larger tournaments do not help (a parker's fitness is as steady as a
+/// follower's, so less noise does not rank followers higher); a higher per-gene rate makes
+/// followers appear earlier. Genes in (−6, 6) reach the criterion a little more often, but the
+/// followers they evolve (run seeds 4, 7 and 10) make the foraging robot deposit 0.05–0.1
+/// cylinders with the hand-picked weights and 0.5 tuned (against 1.45 and 2.6 with (−4, 4)
+/// and 0.2), so the genes stay in (−4, 4). Wall-seek keeps 0.03.
 pub fn experiment_defaults(behaviour: Behaviour, paper_ga: bool) -> RunParams {
     let paper = RunParams::defaults(behaviour);
     if paper_ga {
@@ -346,7 +353,10 @@ mod tests {
             wall.per_gene_mutation_rate,
             EXPERIMENT_PER_GENE_MUTATION_RATE
         );
-        assert_eq!(wall.per_gene_mutation_rate, 0.03);
+        assert_eq!(
+            (wall.per_gene_mutation_rate, wall.initial_range, wall.seed),
+            (0.03, 4.0, 1)
+        );
         assert_eq!(
             wall.target_fitness,
             Some(EXPERIMENT_WALL_SEEK_TARGET_FITNESS)
