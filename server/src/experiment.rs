@@ -5,8 +5,8 @@
 //! 1. **wall-seek**, evolved ([`crate::params::experiment_defaults`]: 100 genomes, 2 trials
 //!    each, genes from (−4, 4), per-gene mutation 0.03, at most 30 generations, finished early
 //!    when the best fitness reaches 2000);
-//! 2. **corner-seek**, evolved (100 genomes, 2 trials, the same genes and mutation, 25
-//!    generations), at the same time as 1;
+//! 2. **corner-seek**, evolved (100 genomes, 2 trials, genes from (−4, 4), per-gene mutation
+//!    0.2, 25 generations), at the same time as 1;
 //! 3. **cylinder-seek**, trained by backpropagation on the server when the experiment is created
 //!    and stored as a finished run holding one genome (its fitness is left empty: it was never
 //!    evaluated in a trial);
