@@ -15,7 +15,7 @@ use anyhow::{Context, anyhow, bail};
 use brain::{Mlp, SalienceWeights};
 use clap::{Args, Subcommand};
 use evo::{Behaviour, GenomeFile};
-use evolve_worker::connect::{ClientArgs, ClientConfig};
+use evolve_worker::connect::{AccessArgs, ClientConfig};
 use forage::{ForagingConfig, ForagingEvent, ForagingReport, ForagingTermination};
 
 use crate::{
@@ -127,23 +127,9 @@ pub struct ControllerArgs {
     /// given above take precedence).
     #[arg(long, value_name = "URL")]
     pub server: Option<String>,
-    /// Bearer token for --server.
-    #[arg(
-        long,
-        env = "EVOLVE_TOKEN",
-        hide_env_values = true,
-        conflicts_with = "token_file"
-    )]
-    pub token: Option<String>,
-    /// File holding the bearer token for --server.
-    #[arg(long, value_name = "PATH")]
-    pub token_file: Option<PathBuf>,
-    /// PEM file of the CA that signed the server's TLS certificate.
-    #[arg(long, value_name = "PEM")]
-    pub tls_ca: Option<PathBuf>,
-    /// Name to verify the server's certificate against (default: the URL's host).
-    #[arg(long, value_name = "NAME")]
-    pub tls_domain: Option<String>,
+    /// Token and TLS settings for --server.
+    #[command(flatten)]
+    pub access: AccessArgs,
     /// Simulated seconds per run.
     #[arg(long, default_value_t = forage::DEFAULT_DURATION_SECONDS)]
     pub duration: f64,
@@ -180,14 +166,7 @@ pub struct Controllers {
 }
 
 fn client_config(args: &ControllerArgs, server: &str) -> anyhow::Result<ClientConfig> {
-    let client = ClientArgs {
-        server: server.to_owned(),
-        token: args.token.clone(),
-        token_file: args.token_file.clone(),
-        tls_ca: args.tls_ca.clone(),
-        tls_domain: args.tls_domain.clone(),
-    };
-    Ok(client.to_config()?)
+    Ok(args.access.to_config(server)?)
 }
 
 fn describe(file: &GenomeFile) -> String {

@@ -92,6 +92,14 @@ pub struct ClientArgs {
     /// The coordinator's address (https:// uses TLS).
     #[arg(long, env = "EVOLVE_SERVER", default_value = DEFAULT_SERVER, value_name = "URL")]
     pub server: String,
+    #[command(flatten)]
+    pub access: AccessArgs,
+}
+
+/// How a client proves who it is and checks the server: the token and TLS flags, for
+/// `#[command(flatten)]` (in [`ClientArgs`], and in commands whose server is optional).
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct AccessArgs {
     /// Bearer token the server expects.
     #[arg(
         long,
@@ -114,15 +122,14 @@ pub struct ClientArgs {
 impl ClientArgs {
     /// Resolves the flags into a configuration (reads the token file).
     pub fn to_config(&self) -> Result<ClientConfig, ConnectError> {
-        ClientConfig::try_from(self)
+        self.access.to_config(&self.server)
     }
 }
 
-impl TryFrom<&ClientArgs> for ClientConfig {
-    type Error = ConnectError;
-
-    fn try_from(args: &ClientArgs) -> Result<ClientConfig, ConnectError> {
-        let token = match (&args.token, &args.token_file) {
+impl AccessArgs {
+    /// The configuration for `server` with these flags (reads the token file).
+    pub fn to_config(&self, server: &str) -> Result<ClientConfig, ConnectError> {
+        let token = match (&self.token, &self.token_file) {
             (Some(token), _) => Some(token.clone()),
             (None, Some(path)) => {
                 let text =
@@ -136,13 +143,21 @@ impl TryFrom<&ClientArgs> for ClientConfig {
             (None, None) => None,
         };
         let config = ClientConfig {
-            server: args.server.clone(),
+            server: server.to_owned(),
             token,
-            tls_ca: args.tls_ca.clone(),
-            tls_domain: args.tls_domain.clone(),
+            tls_ca: self.tls_ca.clone(),
+            tls_domain: self.tls_domain.clone(),
         };
         config.validate()?;
         Ok(config)
+    }
+}
+
+impl TryFrom<&ClientArgs> for ClientConfig {
+    type Error = ConnectError;
+
+    fn try_from(args: &ClientArgs) -> Result<ClientConfig, ConnectError> {
+        args.to_config()
     }
 }
 
@@ -356,8 +371,10 @@ mod tests {
         std::fs::write(&path, "abc\n").expect("write token");
         let args = ClientArgs {
             server: DEFAULT_SERVER.into(),
-            token_file: Some(path),
-            ..Default::default()
+            access: AccessArgs {
+                token_file: Some(path),
+                ..Default::default()
+            },
         };
         assert_eq!(
             args.to_config().expect("config").token.as_deref(),
@@ -365,8 +382,10 @@ mod tests {
         );
         let missing = ClientArgs {
             server: DEFAULT_SERVER.into(),
-            token_file: Some(dir.join("missing")),
-            ..Default::default()
+            access: AccessArgs {
+                token_file: Some(dir.join("missing")),
+                ..Default::default()
+            },
         };
         assert!(matches!(
             missing.to_config(),
