@@ -42,9 +42,10 @@ async fn a_stalled_workers_jobs_are_reaped_and_its_late_results_refused() {
         .into_inner();
 
     let stalled = register(&mut workers).await;
-    let healthy = register(&mut workers).await;
+    // Alone, it gets every job it asks for (see the guided shares in `server/src/store`).
     let held = lease(&mut workers, &stalled, 10).await;
     assert_eq!(held.len(), 4);
+    let healthy = register(&mut workers).await;
     assert!(lease(&mut workers, &healthy, 10).await.is_empty());
 
     // The stalled worker stops heartbeating; the healthy one keeps going.

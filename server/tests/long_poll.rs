@@ -59,9 +59,9 @@ async fn a_held_lease_gets_the_next_generation_the_moment_it_exists() {
     let mut workers = server.workers().await;
     users.create_run(tiny_run(4, 3, 1, 5)).await.unwrap();
     let busy = register(&mut workers).await;
-    let idle = register(&mut workers).await;
     let generation_0 = lease(&mut workers, &busy, 10).await;
     assert_eq!(generation_0.len(), 4);
+    let idle = register(&mut workers).await;
 
     // Nothing is pending: a short wait ends empty, with the usual advice to ask again later.
     let empty = workers
@@ -86,15 +86,12 @@ async fn a_held_lease_gets_the_next_generation_the_moment_it_exists() {
     submit(&mut workers, &busy, results_for(&generation_0), 0)
         .await
         .unwrap();
-    // ... and then gets generation 1, all of it.
+    // ... and then gets generation 1's first job: with two workers live, its guided share of
+    // the 4 new jobs is a quarter.
     let generation_1 = held.await.unwrap().unwrap().jobs;
-    assert_eq!(generation_1.len(), 4);
+    assert_eq!(generation_1.len(), 1);
     let newest_of_0 = generation_0.iter().map(|j| j.job_id).max().unwrap();
     assert!(generation_1.iter().all(|job| job.job_id > newest_of_0));
-    assert!(
-        lease(&mut workers, &busy, 10).await.is_empty(),
-        "generation 1 went to the waiting worker"
-    );
 }
 
 #[tokio::test]
@@ -143,8 +140,8 @@ async fn a_refused_submission_leases_nothing_and_an_unknown_worker_is_not_found(
     let mut workers = server.workers().await;
     users.create_run(tiny_run(8, 2, 1, 7)).await.unwrap();
     let worker = register(&mut workers).await;
-    let other = register(&mut workers).await;
     let jobs = lease(&mut workers, &worker, 4).await;
+    assert_eq!(jobs.len(), 4);
     let mut results = results_for(&jobs);
     results[2].lease_token = "not-the-token".into();
     let error = workers
@@ -157,9 +154,16 @@ async fn a_refused_submission_leases_nothing_and_an_unknown_worker_is_not_found(
         .unwrap_err();
     assert_eq!(error.code(), Code::FailedPrecondition, "{error:?}");
     assert!(error.message().contains(&format!("job {}", jobs[2].job_id)));
-    // The 4 jobs still pending were not leased by the refused call.
-    let rest = lease(&mut workers, &other, 10).await;
-    assert_eq!(rest.len(), 4);
+    // The 4 jobs still pending were not leased by the refused call: the worker holds its 4.
+    let held = workers
+        .heartbeat(pb::HeartbeatRequest {
+            worker_id: worker.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .held_job_ids;
+    assert_eq!(held.len(), 4);
     // The good results of the refused batch were not stored either: they are accepted now.
     let response = submit(&mut workers, &worker, results_for(&jobs), 0)
         .await

@@ -68,6 +68,7 @@ pub struct Changes {
 impl Store {
     /// Opens (creating it if needed) the database at `path` and applies the migrations.
     pub async fn open(path: &Path, lease_seconds: u32) -> Result<Store> {
+        no_bulk_page_cache();
         let options = SqliteConnectOptions::new()
             .filename(path)
             .create_if_missing(true)
@@ -79,6 +80,7 @@ impl Store {
             .max_connections(1)
             .min_connections(1)
             .acquire_timeout(Duration::from_secs(60))
+            .test_before_acquire(false)
             .after_connect(|conn, _| Box::pin(stable_query_plans(conn)))
             .connect_with(options.clone().pragma(
                 "wal_autocheckpoint",
@@ -90,11 +92,13 @@ impl Store {
             .max_connections(1)
             .after_connect(|conn, _| Box::pin(stable_query_plans(conn)))
             .acquire_timeout(Duration::from_secs(60))
+            .test_before_acquire(false)
             .connect_with(options.clone())
             .await?;
         let reader = SqlitePoolOptions::new()
             .max_connections(4)
             .acquire_timeout(Duration::from_secs(60))
+            .test_before_acquire(false)
             .after_connect(|conn, _| Box::pin(stable_query_plans(conn)))
             .connect_with(options.read_only(true))
             .await?;
@@ -162,6 +166,35 @@ async fn stable_query_plans(conn: &mut SqliteConnection) -> std::result::Result<
                 .into(),
         )),
     }
+}
+
+/// Turns off SQLite's initial bulk allocation of page-cache memory, once per process and before
+/// its first connection (`sqlite3_config(SQLITE_CONFIG_PAGECACHE, NULL, 0, 0)`; afterwards
+/// SQLite refuses it and nothing changes). Every page cache, and so every temporary b-tree a
+/// statement builds (an `IN (SELECT …)`, a materialised `VALUES`, the rows of a `RETURNING`),
+/// otherwise starts with a ~90 kB allocation that is given back when the statement ends: on
+/// glibc that memory goes back to the kernel and is faulted in again for the next statement.
+/// Measured, with two workers on two cores, these page faults were a quarter of the SQLite
+/// thread's time. Without the bulk allocation, pages are allocated one by one as used.
+pub fn no_bulk_page_cache() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // SAFETY: SQLITE_CONFIG_PAGECACHE takes a pointer and two ints; a null pointer with a
+        // count of 0 asks for no bulk allocation. sqlite3_config is not thread-safe with other
+        // SQLite calls, but runs before this process opens any connection (or returns
+        // SQLITE_MISUSE, changing nothing, if SQLite is already initialised).
+        let code = unsafe {
+            libsqlite3_sys::sqlite3_config(
+                libsqlite3_sys::SQLITE_CONFIG_PAGECACHE,
+                std::ptr::null_mut::<std::ffi::c_void>(),
+                0 as std::ffi::c_int,
+                0 as std::ffi::c_int,
+            )
+        };
+        if code != libsqlite3_sys::SQLITE_OK {
+            tracing::debug!("SQLite's page-cache configuration left as it is (code {code})");
+        }
+    });
 }
 
 /// `sqlite3_db_config(SQLITE_DBCONFIG_ENABLE_QPSG, setting)` on a connection (1 on, 0 off, −1

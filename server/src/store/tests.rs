@@ -135,13 +135,14 @@ async fn leases_never_hand_a_job_out_twice() {
     let (_dir, store, _) = store_with_run(10, 1, 10).await;
     let a = store.register_worker("a", 1, "v", T0).await.unwrap();
     let b = store.register_worker("b", 1, "v", T0).await.unwrap();
+    // Each gets its guided share (a quarter of the 10 open jobs, rounded up), none twice.
     let (x, y) = tokio::join!(store.lease_jobs(&a, 7, T0), store.lease_jobs(&b, 7, T0));
     let (x, y) = (x.unwrap(), y.unwrap());
-    assert_eq!(x.len() + y.len(), 10);
+    assert_eq!((x.len(), y.len()), (3, 3));
     let mut ids: Vec<i64> = x.iter().chain(&y).map(|j| j.job_id).collect();
     ids.sort_unstable();
     ids.dedup();
-    assert_eq!(ids.len(), 10);
+    assert_eq!(ids.len(), 6);
     // b cannot submit a's job even with a's token.
     let stolen = store.submit_results(&b, &[result(&x[0], 1.0)], T0).await;
     assert!(matches!(stolen, Err(Error::FailedPrecondition(_))));
@@ -152,7 +153,34 @@ async fn leases_never_hand_a_job_out_twice() {
             .unwrap(),
         1
     );
-    assert_eq!(store.job_counts().await.unwrap().0, 1);
+    assert_eq!(store.job_counts().await.unwrap().0, 5);
+}
+
+#[tokio::test]
+async fn leases_deal_a_generation_in_guided_shares_while_other_workers_are_live() {
+    let (_dir, store, _) = store_with_run(20, 2, 10).await;
+    let a = store.register_worker("a", 1, "v", T0).await.unwrap();
+    // Alone, a worker gets what it asks for.
+    assert_eq!(store.lease_jobs(&a, 6, T0).await.unwrap().len(), 6);
+    // With b live (one thread each): half of a's half of the 20 open jobs, less the 6 it holds.
+    let b = store.register_worker("b", 1, "v", T0).await.unwrap();
+    assert_eq!(store.lease_jobs(&a, 16, T0).await.unwrap().len(), 0);
+    let b_jobs = store.lease_jobs(&b, 16, T0).await.unwrap();
+    assert_eq!(b_jobs.len(), 5);
+    // b hands in its 5: 15 jobs open, a holds 6 and gets none, b holds none and gets 4.
+    let results: Vec<pb::JobResult> = b_jobs.iter().map(|j| result(j, 1.0)).collect();
+    let outcome = store.submit_and_lease(&b, &results, 16, T0).await.unwrap();
+    assert_eq!(outcome.jobs.len(), 4);
+    assert_eq!(store.lease_jobs(&a, 16, T0).await.unwrap().len(), 0);
+    // A third worker, holding nothing: its part of the 15 open jobs is a third, half of it 3.
+    let d = store.register_worker("d", 1, "v", T0).await.unwrap();
+    assert_eq!(store.lease_jobs(&d, 100, T0).await.unwrap().len(), 3);
+    // Workers not seen for a lease's time (10 s) no longer count: a, alone again, gets the rest.
+    let later = T0 + 10_001;
+    let rest = store.lease_jobs(&a, 100, later).await.unwrap();
+    assert_eq!(rest.len(), 20 - 6 - 5 - 4 - 3);
+    // An unknown worker gets nothing (and an error).
+    assert!(store.lease_jobs("w-unknown", 1, later).await.is_err());
 }
 
 #[tokio::test]

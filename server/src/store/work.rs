@@ -217,43 +217,40 @@ impl Store {
         max_jobs: u32,
         now: i64,
     ) -> Result<Vec<pb::Job>> {
-        let limit = max_jobs.min(MAX_JOBS_PER_LEASE);
         let token = random_token();
-        let rows = sqlx::query(
-            "UPDATE jobs SET state = 'leased', lease_token = ?, worker_id = ?, \
-             deadline_unix_ms = ? WHERE job_id IN (SELECT job_id FROM jobs \
-             WHERE state = 'pending' ORDER BY job_id LIMIT ?) \
-             RETURNING job_id, seed, run_id, genome_id, \
-             (SELECT weights FROM genomes g WHERE g.genome_id = jobs.genome_id) AS weights",
-        )
-        .bind(&token)
-        .bind(worker_id)
-        .bind(now + self.lease_ms)
-        .bind(i64::from(limit))
-        .fetch_all(&mut *conn)
-        .await?;
-        let mut leased = Vec::with_capacity(rows.len());
-        for row in &rows {
-            let job_id: i64 = row.try_get("job_id")?;
-            let seed = row.try_get::<i64, _>("seed")? as u64;
-            let run_id: i64 = row.try_get("run_id")?;
-            let weights: Option<Vec<u8>> = row.try_get("weights")?;
-            let weights =
-                weights.ok_or_else(|| Error::Corrupt(format!("job {job_id} has no genome")))?;
-            leased.push((job_id, seed, run_id, weights_from_blob(&weights)?));
-        }
-        leased.sort_unstable_by_key(|l| l.0);
+        let mut query = QueryBuilder::<Sqlite>::new("");
+        push_lease(
+            &mut query,
+            worker_id,
+            max_jobs,
+            &token,
+            now + self.lease_ms,
+            now - self.lease_ms,
+        );
+        let rows = query.build().fetch_all(&mut *conn).await?;
+        let leased = rows.iter().map(leased_job).collect::<Result<Vec<_>>>()?;
+        self.jobs_of_lease(conn, leased, &token).await
+    }
+
+    /// The jobs of a lease from its rows: each run's cached task with the job's genome.
+    async fn jobs_of_lease(
+        &self,
+        conn: &mut sqlx::SqliteConnection,
+        mut leased: Vec<LeasedJob>,
+        token: &str,
+    ) -> Result<Vec<pb::Job>> {
+        leased.sort_unstable_by_key(|l| l.job_id);
         let mut jobs = Vec::with_capacity(leased.len());
-        for (job_id, seed, run_id, genes) in leased {
-            let mut task = self.task_template(conn, run_id).await?;
+        for job in leased {
+            let mut task = self.task_template(conn, job.run_id).await?;
             match &mut task {
-                pb::job::Task::FitnessTrial(trial) => trial.weights = genes,
-                pb::job::Task::ForagingTrial(trial) => trial.salience_weights = genes,
+                pb::job::Task::FitnessTrial(trial) => trial.weights = job.genes,
+                pb::job::Task::ForagingTrial(trial) => trial.salience_weights = job.genes,
             }
             jobs.push(pb::Job {
-                job_id,
-                lease_token: token.clone(),
-                seed,
+                job_id: job.job_id,
+                lease_token: token.to_owned(),
+                seed: job.seed,
                 task: Some(task),
             });
         }
@@ -395,73 +392,21 @@ impl Store {
                 )));
             }
         }
-        let mut tx = self.writer.begin().await?;
-        let known = sqlx::query(
-            "UPDATE workers SET last_seen_unix_ms = ?, jobs_done = jobs_done + ? \
-             WHERE worker_id = ?",
-        )
-        .bind(now)
-        .bind(results.len() as i64)
-        .bind(worker_id)
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
-        if known == 0 {
-            return Err(Error::NotFound(format!(
-                "unknown worker {worker_id:?}; register first"
-            )));
-        }
         if !problems.is_empty() {
+            // An unknown worker is the first thing to say, before the results' own faults.
+            let mut conn = self.writer.acquire().await?;
+            Self::check_worker_known(&mut conn, worker_id).await?;
             return Err(batch_error(problems));
         }
-        // (run, generation) → results of the batch in it.
-        let mut touched: BTreeMap<(i64, u32), i64> = BTreeMap::new();
-        let mut stored = 0;
-        // One multi-row UPDATE per chunk; every value is bound, so floats are stored exactly.
-        for chunk in results.chunks(UPDATE_CHUNK) {
-            let mut update = QueryBuilder::<Sqlite>::new(
-                "WITH r(id, token, fitness, steps, termination, cylinders, last_deposit, \
-                 switches, none_fraction) AS (",
-            );
-            update.push_values(chunk, |mut row, result| {
-                let summary = result.foraging.as_ref();
-                row.push_bind(result.job_id)
-                    .push_bind(result.lease_token.clone())
-                    .push_bind(result.fitness)
-                    .push_bind(i64::from(result.steps))
-                    .push_bind(result.termination.clone())
-                    .push_bind(summary.map(|s| i64::from(s.cylinders_deposited)))
-                    .push_bind(summary.map(|s| s.last_deposit_seconds))
-                    .push_bind(summary.map(|s| i64::from(s.behaviour_switches)))
-                    .push_bind(summary.map(|s| s.none_fraction));
-            });
-            update.push(
-                ") UPDATE jobs SET state = 'done', fitness = r.fitness, steps = r.steps, \
-                 termination = r.termination, cylinders_deposited = r.cylinders, \
-                 last_deposit_seconds = r.last_deposit, behaviour_switches = r.switches, \
-                 none_fraction = r.none_fraction, deadline_unix_ms = NULL, done_unix_ms = ",
-            );
-            update.push_bind(now);
-            update.push(
-                " FROM r WHERE jobs.job_id = r.id AND jobs.state = 'leased' \
-                 AND jobs.lease_token = r.token AND jobs.worker_id = ",
-            );
-            update.push_bind(worker_id);
-            update.push(" AND jobs.deadline_unix_ms >= ");
-            update.push_bind(now);
-            update.push(
-                " AND (r.cylinders IS NOT NULL OR jobs.run_id NOT IN \
-                 (SELECT run_id FROM runs WHERE behaviour = 'salience')) \
-                 RETURNING jobs.run_id, jobs.generation",
-            );
-            for row in update.build().fetch_all(&mut *tx).await? {
-                let run_id: i64 = row.try_get(0)?;
-                let generation = row.try_get::<i64, _>(1)? as u32;
-                *touched.entry((run_id, generation)).or_default() += 1;
-                stored += 1;
-            }
+        let mut tx = self.writer.begin().await?;
+        let token = random_token();
+        let round_trip = self
+            .submission_round_trip(&mut tx, worker_id, results, lease_max_jobs, &token, now)
+            .await?;
+        if !round_trip.worker_known {
+            return Err(unknown_worker(worker_id));
         }
-        if stored != results.len() {
+        if round_trip.stored != results.len() {
             tx.rollback().await?;
             let mut conn = self.writer.acquire().await?;
             let problems = diagnose_batch(&mut conn, worker_id, results, now).await?;
@@ -475,34 +420,20 @@ impl Store {
             return Err(batch_error(problems));
         }
         let mut changes = Changes::default();
-        for (&(run_id, generation), &count) in &touched {
-            sqlx::query("UPDATE runs SET jobs_done = jobs_done + ? WHERE run_id = ?")
-                .bind(count)
-                .bind(run_id)
-                .execute(&mut *tx)
-                .await?;
-            let row = sqlx::query(
-                "UPDATE generations SET jobs_done = jobs_done + ? WHERE run_id = ? AND \
-                 generation = ? RETURNING jobs_done, jobs_total",
-            )
-            .bind(count)
-            .bind(run_id)
-            .bind(i64::from(generation))
-            .fetch_one(&mut *tx)
-            .await?;
-            let (done, total): (i64, i64) = (row.try_get(0)?, row.try_get(1)?);
-            if done == total {
-                changes
-                    .runs
-                    .extend(complete_generation(&mut tx, run_id, generation, now).await?);
-            }
+        for &(run_id, generation) in &round_trip.completed {
+            changes
+                .runs
+                .extend(complete_generation(&mut tx, run_id, generation, now).await?);
         }
-        let jobs = if lease_max_jobs > 0 {
-            self.lease_in(&mut tx, worker_id, lease_max_jobs, now)
-                .await?
-        } else {
-            Vec::new()
-        };
+        let mut jobs = self
+            .jobs_of_lease(&mut tx, round_trip.leased, &token)
+            .await?;
+        let wanted = lease_max_jobs.min(MAX_JOBS_PER_LEASE) as usize;
+        if !round_trip.completed.is_empty() && jobs.len() < wanted {
+            // The generations this batch completed have new jobs now.
+            let more = (wanted - jobs.len()) as u32;
+            jobs.extend(self.lease_in(&mut tx, worker_id, more, now).await?);
+        }
         tx.commit().await?;
         changes.runs.sort_unstable();
         changes.runs.dedup();
@@ -511,6 +442,128 @@ impl Store {
             changes,
             jobs,
         })
+    }
+
+    /// NOT_FOUND unless the worker is registered.
+    async fn check_worker_known(conn: &mut sqlx::SqliteConnection, worker_id: &str) -> Result<()> {
+        let known: Option<i64> = sqlx::query_scalar("SELECT 1 FROM workers WHERE worker_id = ?")
+            .bind(worker_id)
+            .fetch_optional(&mut *conn)
+            .await?;
+        match known {
+            Some(_) => Ok(()),
+            None => Err(unknown_worker(worker_id)),
+        }
+    }
+
+    /// The whole common case of a submission in one call to SQLite's thread (each call is two
+    /// thread wake-ups, which cost more than the statements): the worker's counters, the
+    /// results (one multi-row UPDATE per chunk, every value bound so floats are stored
+    /// exactly), the counters of their generations and runs, and the lease of up to
+    /// `lease_max_jobs` pending jobs under `token`. The caller rolls it all back unless every
+    /// result was stored.
+    async fn submission_round_trip(
+        &self,
+        conn: &mut sqlx::SqliteConnection,
+        worker_id: &str,
+        results: &[pb::JobResult],
+        lease_max_jobs: u32,
+        token: &str,
+        now: i64,
+    ) -> Result<RoundTrip> {
+        let mut query = QueryBuilder::<Sqlite>::new("UPDATE workers SET last_seen_unix_ms = ");
+        query.push_bind(now);
+        query.push(", jobs_done = jobs_done + ");
+        query.push_bind(results.len() as i64);
+        query.push(" WHERE worker_id = ");
+        query.push_bind(worker_id);
+        query.push(" RETURNING 'worker';");
+        for chunk in results.chunks(UPDATE_CHUNK) {
+            query.push(
+                "WITH r(id, token, fitness, steps, termination, cylinders, last_deposit, \
+                 switches, none_fraction) AS (",
+            );
+            query.push_values(chunk, |mut row, result| {
+                let summary = result.foraging.as_ref();
+                row.push_bind(result.job_id)
+                    .push_bind(result.lease_token.clone())
+                    .push_bind(result.fitness)
+                    .push_bind(i64::from(result.steps))
+                    .push_bind(result.termination.clone())
+                    .push_bind(summary.map(|s| i64::from(s.cylinders_deposited)))
+                    .push_bind(summary.map(|s| s.last_deposit_seconds))
+                    .push_bind(summary.map(|s| i64::from(s.behaviour_switches)))
+                    .push_bind(summary.map(|s| s.none_fraction));
+            });
+            query.push(
+                ") UPDATE jobs SET state = 'done', fitness = r.fitness, steps = r.steps, \
+                 termination = r.termination, cylinders_deposited = r.cylinders, \
+                 last_deposit_seconds = r.last_deposit, behaviour_switches = r.switches, \
+                 none_fraction = r.none_fraction, deadline_unix_ms = NULL, done_unix_ms = ",
+            );
+            query.push_bind(now);
+            query.push(
+                " FROM r WHERE jobs.job_id = r.id AND jobs.state = 'leased' \
+                 AND jobs.lease_token = r.token AND jobs.worker_id = ",
+            );
+            query.push_bind(worker_id);
+            query.push(" AND jobs.deadline_unix_ms >= ");
+            query.push_bind(now);
+            query.push(
+                " AND (r.cylinders IS NOT NULL OR jobs.run_id NOT IN \
+                 (SELECT run_id FROM runs WHERE behaviour = 'salience')) \
+                 RETURNING 'stored';",
+            );
+        }
+        if !results.is_empty() {
+            // The counters count the batch's jobs; were any of them not stored, the caller
+            // rolls everything back.
+            let ids = json_ids(results);
+            query.push(
+                "UPDATE generations SET jobs_done = jobs_done + b.n FROM (SELECT run_id, \
+                 generation, COUNT(*) AS n FROM jobs WHERE job_id IN \
+                 (SELECT value FROM json_each(",
+            );
+            query.push_bind(ids.clone());
+            query.push(
+                ")) GROUP BY run_id, generation) AS b WHERE generations.run_id = b.run_id \
+                 AND generations.generation = b.generation RETURNING 'generation', \
+                 generations.run_id, generations.generation, \
+                 generations.jobs_done = generations.jobs_total;\
+                 UPDATE runs SET jobs_done = jobs_done + b.n FROM (SELECT run_id, COUNT(*) AS n \
+                 FROM jobs WHERE job_id IN (SELECT value FROM json_each(",
+            );
+            query.push_bind(ids);
+            query.push(")) GROUP BY run_id) AS b WHERE runs.run_id = b.run_id;");
+        }
+        if lease_max_jobs > 0 {
+            push_lease(
+                &mut query,
+                worker_id,
+                lease_max_jobs,
+                token,
+                now + self.lease_ms,
+                now - self.lease_ms,
+            );
+        }
+        let mut round_trip = RoundTrip::default();
+        for row in query.build().fetch_all(&mut *conn).await? {
+            let part: &str = row.try_get(0)?;
+            match part {
+                "worker" => round_trip.worker_known = true,
+                "stored" => round_trip.stored += 1,
+                "generation" => {
+                    if row.try_get::<bool, _>(3)? {
+                        let generation = row.try_get::<i64, _>(2)? as u32;
+                        round_trip.completed.push((row.try_get(1)?, generation));
+                    }
+                }
+                "job" => round_trip.leased.push(leased_job(&row)?),
+                other => return Err(Error::Corrupt(format!("unexpected row {other:?}"))),
+            }
+        }
+        round_trip.completed.sort_unstable();
+        Ok(round_trip)
     }
 
     /// Workers seen since `since` (Unix ms), with the jobs they hold now.
@@ -556,6 +609,99 @@ impl Store {
         }
         Ok(counts)
     }
+}
+
+/// What [`Store::submission_round_trip`] found.
+#[derive(Default)]
+struct RoundTrip {
+    worker_known: bool,
+    /// Results stored.
+    stored: usize,
+    /// (run, generation) whose last job the batch was, in order.
+    completed: Vec<(i64, u32)>,
+    leased: Vec<LeasedJob>,
+}
+
+/// One job a lease marked, as its UPDATE returned it.
+struct LeasedJob {
+    job_id: i64,
+    seed: u64,
+    run_id: i64,
+    genes: Vec<f64>,
+}
+
+fn unknown_worker(worker_id: &str) -> Error {
+    Error::NotFound(format!("unknown worker {worker_id:?}; register first"))
+}
+
+/// The batch's job ids as a JSON array (for `json_each`).
+fn json_ids(results: &[pb::JobResult]) -> String {
+    let ids: Vec<String> = results.iter().map(|r| r.job_id.to_string()).collect();
+    format!("[{}]", ids.join(","))
+}
+
+/// Appends the statement that leases pending jobs (oldest first) to a registered worker under
+/// `token` until `deadline`, returning them tagged `'job'` with their genomes' weights.
+///
+/// It leases up to `max_jobs`, but while other workers are live (seen since `live_since`) no
+/// more than the worker's guided share [choice]: half of its part (by threads) of the jobs not
+/// yet done in the open generations, minus what it holds, rounded up. While a generation has
+/// plenty of jobs left the share is larger than any batch; towards its end it halves with
+/// every lease, so the last jobs go out one or two at a time to whichever worker is free, and
+/// the workers finish the generation together although each keeps a large batch in hand (few
+/// calls) and although they run at different speeds (guided self-scheduling, Polychronopoulos
+/// and Kuck 1987). A worker holding nothing always gets a job if one is pending; an unknown
+/// worker gets none; a lone worker gets what it asks for.
+fn push_lease(
+    query: &mut QueryBuilder<Sqlite>,
+    worker_id: &str,
+    max_jobs: u32,
+    token: &str,
+    deadline: i64,
+    live_since: i64,
+) {
+    query.push("UPDATE jobs SET state = 'leased', lease_token = ");
+    query.push_bind(token.to_owned());
+    query.push(", worker_id = ");
+    query.push_bind(worker_id.to_owned());
+    query.push(", deadline_unix_ms = ");
+    query.push_bind(deadline);
+    query.push(
+        " WHERE job_id IN (SELECT job_id FROM jobs WHERE state = 'pending' ORDER BY job_id \
+         LIMIT (SELECT CASE WHEN s.live <= s.mine THEN s.asked ELSE min(s.asked, \
+         max(0, (s.open * s.mine + 2 * s.live - 1) / (2 * s.live) - s.held)) END FROM (SELECT ",
+    );
+    query.push_bind(i64::from(max_jobs.min(MAX_JOBS_PER_LEASE)));
+    query.push(" AS asked, coalesce((SELECT threads FROM workers WHERE worker_id = ");
+    query.push_bind(worker_id.to_owned());
+    query.push(
+        "), 0) AS mine, max(1, coalesce((SELECT sum(threads) FROM workers \
+         WHERE last_seen_unix_ms >= ",
+    );
+    query.push_bind(live_since);
+    query.push(
+        "), 0)) AS live, (SELECT coalesce(sum(jobs_total - jobs_done), 0) FROM generations \
+         WHERE completed_unix_ms IS NULL) AS open, (SELECT count(*) FROM jobs \
+         WHERE state = 'leased' AND worker_id = ",
+    );
+    query.push_bind(worker_id.to_owned());
+    query.push(
+        ") AS held) AS s)) RETURNING 'job', job_id, seed, run_id, \
+         (SELECT weights FROM genomes g WHERE g.genome_id = jobs.genome_id);",
+    );
+}
+
+/// A leased job from its `'job'` row.
+fn leased_job(row: &sqlx::sqlite::SqliteRow) -> Result<LeasedJob> {
+    let job_id: i64 = row.try_get(1)?;
+    let weights: Option<Vec<u8>> = row.try_get(4)?;
+    let weights = weights.ok_or_else(|| Error::Corrupt(format!("job {job_id} has no genome")))?;
+    Ok(LeasedJob {
+        job_id,
+        seed: row.try_get::<i64, _>(2)? as u64,
+        run_id: row.try_get(3)?,
+        genes: weights_from_blob(&weights)?,
+    })
 }
 
 /// Why a batch that was not stored in full is at fault: each result checked against its job
