@@ -13,19 +13,25 @@
 //!   worker leases again as soon as they fall to half of it, and right after each submission
 //!   (which may have completed a generation), so the threads always have the next job queued
 //!   while the network is in flight. The target is `--batch` when given; otherwise it adapts
-//!   [choice] to the measured lease round trip and trial time (see `target_in_hand`), from
-//!   `2 × threads` when the server answers well within a trial, up to `16 × threads` when a
-//!   lease takes many trials' time. Few jobs in hand keep a generation's tail short (a worker
-//!   holding many of its last jobs makes the others wait); enough of them keep the cores busy.
+//!   [choice] to the measured lease round trip and trial time (see `target_in_hand`): enough for
+//!   the round trip plus [`BATCH_WORK`] of trials per thread, from `2 × threads` (long trials)
+//!   to `16 × threads` (trials of a few milliseconds, where each call would otherwise cost the
+//!   coordinator a noticeable share of the cores). Large batches do not lengthen a generation's
+//!   tail: towards its end the server deals jobs in shrinking guided shares.
+//! - A lease that brings fewer jobs than asked means the server has none to spare (the rest of
+//!   the generation is in the workers' hands): the worker is *drained* and asks for no more
+//!   until it submits, which it then does once nothing is left queued (its threads run the last
+//!   jobs meanwhile), instead of one call per finished job.
 //! - A worker that holds no job asks with a long poll ([`LONG_POLL`]): the server holds the call
 //!   until a job is pending (typically the next generation, the moment the other workers finish
 //!   the last trials of this one) or the wait is over, and the worker asks again at once. Against
 //!   a server that answers at once, the worker asks again every 10 ms for 20 empty answers, then
 //!   after 20, 40, ... ms, never longer than the server's `retry_after_ms` nor 1 s [choice].
-//! - Results are submitted once the jobs running or queued are down to half the target in hand,
-//!   with a lease for the jobs that top it up in the same call (the server stores the results and
-//!   leases in one transaction), or at most [`MAX_RESULT_HOLD`] after they finish; see
-//!   `should_submit`. One call per half-target of jobs instead of two per job.
+//! - Results are submitted once the jobs running or queued are down to half the target in hand
+//!   (drained: down to what the threads are running), with a lease for the jobs that top it up
+//!   in the same call (the server stores the results and leases in one transaction), or at most
+//!   [`MAX_RESULT_HOLD`] after they finish; see `should_submit`. One call per half-target of
+//!   jobs instead of two per job.
 //!   If the server rejects a batch because one of its jobs is no longer ours (lease expired,
 //!   already done, unknown), the others are resubmitted one by one and the stale ones dropped.
 //! - When the server is away (unavailable, timeouts) every call backs off exponentially (100 ms
@@ -77,6 +83,10 @@ pub const IDLE_POLLS_BEFORE_BACKOFF: u32 = 20;
 /// How long a lease asked for while holding no job lets the server hold the call open until a
 /// job is pending (a long poll: the next generation reaches the worker the moment it exists).
 pub const LONG_POLL: Duration = Duration::from_secs(1);
+/// The trial time a batch of jobs in hand covers per thread beyond a lease's round trip
+/// [choice]: with trials of a few milliseconds a call every ~25 ms per thread, so the
+/// coordinator's share of the cores stays small (see `Worker::target_in_hand`).
+pub const BATCH_WORK: Duration = Duration::from_millis(50);
 /// The longest a finished result waits to be submitted with others.
 pub const MAX_RESULT_HOLD: Duration = Duration::from_millis(500);
 
@@ -219,6 +229,7 @@ pub async fn run_with(
         to_release: Vec::new(),
         backoff: Backoff::default(),
         idle_polls: 0,
+        drained: false,
         unsubmitted_since: None,
         lease_time: Average::default(),
         trial_time: Average::default(),
@@ -323,6 +334,9 @@ struct Worker {
     /// Empty lease answers in a row.
     idle_polls: u32,
     /// How long a lease call takes, and a trial.
+    /// The last lease brought fewer jobs than asked: the server has none to spare until one of
+    /// its generations ends, so the worker does not ask again before it submits.
+    drained: bool,
     lease_time: Average,
     trial_time: Average,
     summary: WorkerSummary,
@@ -334,14 +348,20 @@ impl Worker {
     }
 
     /// Results are submitted [choice] once the jobs still running or queued are down to half the
-    /// target in hand (the same moment the worker leases again, so one call does both), or when
-    /// the oldest has waited [`MAX_RESULT_HOLD`]. Holding them meanwhile delays no generation:
-    /// the worker still has more than that many of the same jobs to finish first. Near the end
-    /// of a generation the queue is short and every result goes at once.
+    /// target in hand (the same moment the worker leases again, so one call does both), or, when
+    /// drained, to what the threads are running; or when the oldest has waited
+    /// [`MAX_RESULT_HOLD`]. Holding them meanwhile delays no generation: the worker still has
+    /// jobs of its own to finish first.
     fn should_submit(&self) -> bool {
+        let ready = if self.drained {
+            // Nothing queued any more: the server has none to spare, so nothing is gained by
+            // holding the results, and the call asks again while the last trials run.
+            self.running.len() <= self.config.threads
+        } else {
+            self.running.len() <= self.target_in_hand() / 2
+        };
         !self.unsubmitted.is_empty()
-            && (self.running.len() <= self.target_in_hand() / 2
-                || self.hold_deadline().is_some_and(|at| at <= Instant::now()))
+            && (ready || self.hold_deadline().is_some_and(|at| at <= Instant::now()))
     }
 
     /// When the oldest unsubmitted result must be submitted.
@@ -367,25 +387,25 @@ impl Worker {
         self.unsubmitted_since = None;
     }
 
-    /// How many jobs to keep in hand: `--batch` when given; otherwise enough that, when the
-    /// worker leases again at half of it, the jobs left cover a lease call's round trip with a
-    /// job to spare per thread: `threads × (2 + ⌈lease time / trial time⌉) × 2`, between
-    /// `2 × threads` and `16 × threads`.
+    /// How many jobs to keep in hand: `--batch` when given; otherwise twice what keeps every
+    /// thread busy for a lease call's round trip plus [`BATCH_WORK`] (the worker submits and
+    /// leases again at half of it): `threads × 2 × ⌈(lease time + BATCH_WORK) / trial time⌉`,
+    /// between `2 × threads` and `16 × threads`. Short trials go in large batches (few calls per
+    /// trial; the server's fair share keeps a generation's tail short), long ones two at a time.
     fn target_in_hand(&self) -> usize {
         if let Some(batch) = self.config.batch {
             return batch.max(1);
         }
         let threads = self.config.threads;
-        let cover = match (self.lease_time.seconds, self.trial_time.seconds) {
-            (Some(lease), Some(trial)) if trial > 0.0 => (lease / trial).ceil().min(64.0) as usize,
-            _ => 0,
+        let per_thread = match (self.lease_time.seconds, self.trial_time.seconds) {
+            (Some(lease), Some(trial)) if trial > 0.0 => {
+                2 * ((lease + BATCH_WORK.as_secs_f64()) / trial)
+                    .ceil()
+                    .min(64.0) as usize
+            }
+            _ => 2,
         };
-        let target = if cover == 0 {
-            2 * threads
-        } else {
-            2 * threads * (1 + cover)
-        };
-        target.clamp(self.config.min_in_hand(), self.config.max_in_hand())
+        (threads * per_thread).clamp(self.config.min_in_hand(), self.config.max_in_hand())
     }
 
     async fn main_loop(&mut self, shutdown: impl Future<Output = ()>) -> Result<(), WorkerError> {
@@ -431,8 +451,9 @@ impl Worker {
         loop {
             let hold_deadline = self.hold_deadline();
             // With results to submit, the submission leases (one call instead of two).
-            let want_lease =
-                self.unsubmitted.is_empty() && self.in_hand() <= self.target_in_hand() / 2;
+            let want_lease = self.unsubmitted.is_empty()
+                && self.in_hand() <= self.target_in_hand() / 2
+                && !(self.drained && self.in_hand() > 0);
             tokio::select! {
                 () = &mut shutdown => break,
                 done = self.done_rx.recv() => {
@@ -583,6 +604,7 @@ impl Worker {
             .await
             .map_err(|status| classify(status, true))?;
         self.backoff.reset();
+        self.drained = response.jobs.len() < wanted;
         if response.jobs.is_empty() && !wait.is_zero() && sent.elapsed() >= wait / 2 {
             // The server held the call: ask again at once (it holds the next one too).
             self.idle_polls = 0;
@@ -705,6 +727,9 @@ impl Worker {
                 self.summary.submitted += u64::from(response.accepted);
                 self.clear_unsubmitted();
                 self.backoff.reset();
+                if lease_max_jobs > 0 {
+                    self.drained = response.jobs.len() < lease_max_jobs;
+                }
                 if !response.jobs.is_empty() {
                     self.idle_polls = 0;
                     self.lease_time.add(sent.elapsed());

@@ -41,6 +41,10 @@ struct State {
     /// Answer NOT_FOUND to the first worker id's next lease/heartbeat.
     forget_first_worker: bool,
     forgotten: BTreeSet<String>,
+    /// Most jobs one lease hands out (like a server dealing the end of a generation).
+    lease_cap: Option<usize>,
+    /// Lease calls from a worker that still held leased jobs.
+    leases_while_holding: usize,
 }
 
 #[derive(Clone)]
@@ -113,8 +117,16 @@ impl WorkerService for Mock {
         let request = request.into_inner();
         self.known(&request.worker_id)?;
         let mut state = self.state.lock().unwrap();
+        if state
+            .leased
+            .values()
+            .any(|holder| *holder == request.worker_id)
+        {
+            state.leases_while_holding += 1;
+        }
+        let wanted = (request.max_jobs as usize).min(state.lease_cap.unwrap_or(usize::MAX));
         let mut jobs = Vec::new();
-        while jobs.len() < request.max_jobs as usize {
+        while jobs.len() < wanted {
             let Some(job) = state.pending.pop_front() else {
                 break;
             };
@@ -301,6 +313,34 @@ async fn stale_jobs_are_dropped_and_the_rest_of_their_batch_resubmitted() {
         );
     }
     assert!(summary.dropped >= 4, "{summary:?}");
+}
+
+#[tokio::test]
+async fn a_drained_worker_asks_for_no_more_jobs_until_it_has_submitted_what_it_holds() {
+    // Every lease brings fewer jobs than asked: the server has none to spare.
+    let mock = Mock::new(24);
+    mock.state.lock().unwrap().lease_cap = Some(3);
+    let url = serve(mock.clone()).await;
+    let (stop, stopped) = oneshot::channel::<()>();
+    let mut config = config(&url, 1);
+    config.batch = Some(8);
+    let worker = tokio::spawn(run_with(
+        config,
+        seed_executor(Duration::from_millis(20)),
+        async {
+            let _ = stopped.await;
+        },
+    ));
+    wait_until("every job done", || {
+        mock.state.lock().unwrap().done.len() == 24
+    })
+    .await;
+    stop.send(()).unwrap();
+    let summary = worker.await.unwrap().expect("clean exit");
+    let state = mock.state.lock().unwrap();
+    assert_eq!(summary.submitted, 24);
+    // Not drained, the worker would ask every 10 ms while its three jobs run.
+    assert_eq!(state.leases_while_holding, 0);
 }
 
 #[tokio::test]
