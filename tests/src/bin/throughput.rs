@@ -7,7 +7,7 @@
 //! ```text
 //! cargo build --release -p evolve-server -p evolve-worker
 //! cargo run --release -p evolve-tests --bin throughput -- [--passes 3] [--population 100] [--generations 5]
-//!     [--trials 1] [--steps 3000] [--workers 2]
+//!     [--trials 1] [--steps 3000] [--workers 2] [--batch N (jobs in hand per worker; default adaptive)]
 //! ```
 
 use std::{
@@ -34,6 +34,8 @@ struct Settings {
     trials: u32,
     steps: u32,
     workers: u32,
+    /// Jobs each worker keeps in hand (`--batch`); 0: the worker's adaptive target.
+    batch: u32,
 }
 
 fn parse_args() -> Result<Settings> {
@@ -44,6 +46,7 @@ fn parse_args() -> Result<Settings> {
         trials: 1,
         steps: 3000,
         workers: 2,
+        batch: 0,
     };
     let mut args = std::env::args().skip(1);
     while let Some(flag) = args.next() {
@@ -59,6 +62,7 @@ fn parse_args() -> Result<Settings> {
             "--trials" => settings.trials = value,
             "--steps" => settings.steps = value,
             "--workers" => settings.workers = value,
+            "--batch" => settings.batch = value,
             other => bail!("unknown flag {other}"),
         }
     }
@@ -127,10 +131,17 @@ async fn distributed(settings: &Settings) -> Result<Distributed> {
     let mut client = server.user_client().await?;
     let mut workers = Vec::new();
     for i in 0..settings.workers {
-        workers.push(WorkerProcess::start(
+        let batch = settings.batch.to_string();
+        let extra: &[&str] = if settings.batch > 0 {
+            &["--batch", &batch]
+        } else {
+            &[]
+        };
+        workers.push(WorkerProcess::start_with(
             &server,
             1,
             dir.path().join(format!("worker{i}.log")),
+            extra,
         )?);
     }
     // Let the workers register before the clock starts; meanwhile time a small call.
@@ -154,6 +165,7 @@ async fn distributed(settings: &Settings) -> Result<Distributed> {
         .watch_progress(WatchProgressRequest {})
         .await?
         .into_inner();
+    let server_cpu_at_start = server.pid().and_then(cpu_seconds).unwrap_or(f64::NAN);
     let start = Instant::now();
     let run = create_run(&mut client, "throughput", parameters).await?;
     loop {
@@ -169,7 +181,7 @@ async fn distributed(settings: &Settings) -> Result<Distributed> {
         }
     }
     let elapsed = start.elapsed();
-    let server_cpu = server.pid().and_then(cpu_seconds).unwrap_or(f64::NAN);
+    let server_cpu = server.pid().and_then(cpu_seconds).unwrap_or(f64::NAN) - server_cpu_at_start;
     let worker_cpu = workers
         .iter()
         .map(|w| cpu_seconds(w.pid()).unwrap_or(f64::NAN))
@@ -335,8 +347,11 @@ async fn sqlx_generation_times(server: &ServerProcess) -> Result<String> {
     )
     .fetch_all(&pool)
     .await?;
+    let leases: i64 = sqlx::query_scalar("SELECT COUNT(DISTINCT lease_token) FROM jobs")
+        .fetch_one(&pool)
+        .await?;
     pool.close().await;
-    Ok(rows
+    let times: String = rows
         .iter()
         .map(|row| {
             let created: i64 = row.get(0);
@@ -347,5 +362,6 @@ async fn sqlx_generation_times(server: &ServerProcess) -> Result<String> {
             }
         })
         .collect::<Vec<_>>()
-        .join(", "))
+        .join(", ");
+    Ok(format!("{leases} leases: {times}"))
 }
