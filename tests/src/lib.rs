@@ -13,6 +13,7 @@
 //! told otherwise, a token ([`TEST_TOKEN`]) and short leases, on a port picked free just before.
 
 use std::{
+    collections::BTreeMap,
     fs::File,
     future::Future,
     net::TcpListener,
@@ -525,6 +526,37 @@ pub fn cpu_seconds(pid: u32) -> Option<f64> {
     // SAFETY: sysconf has no memory effects.
     let per_second = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
     Some(ticks / per_second)
+}
+
+/// CPU time (user + system, seconds) of each thread of process `pid`, summed by thread name
+/// (`tokio-runtime-w`, `sqlx-sqlite-wor`, ...), from `/proc/<pid>/task/*/stat`.
+pub fn thread_cpu_seconds(pid: u32) -> BTreeMap<String, f64> {
+    // SAFETY: sysconf has no memory effects.
+    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    let mut by_name = BTreeMap::new();
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return by_name;
+    };
+    for task in tasks.flatten() {
+        let Ok(stat) = std::fs::read_to_string(task.path().join("stat")) else {
+            continue;
+        };
+        // "tid (name) state ppid ... utime stime ...": fields 14 and 15, counting from 1.
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        let name = stat[open + 1..close].to_owned();
+        let fields: Vec<&str> = stat[close + 1..].split_whitespace().collect();
+        let field = |i: usize| {
+            fields
+                .get(i)
+                .and_then(|v| v.parse::<u64>().ok())
+                .unwrap_or(0)
+        };
+        // After the name, field 3 (state) is index 0, so utime (14) is index 11, stime index 12.
+        *by_name.entry(name).or_insert(0.0) += (field(11) + field(12)) as f64 / ticks;
+    }
+    by_name
 }
 
 /// Small but real run parameters: `population` genomes, `generations` generations, one

@@ -15,7 +15,7 @@
 //!   while the network is in flight. The target is `--batch` when given; otherwise it adapts
 //!   [choice] to the measured lease round trip and trial time (see `target_in_hand`): enough for
 //!   the round trip plus [`BATCH_WORK`] of trials per thread, from `2 × threads` (long trials)
-//!   to `16 × threads` (trials of a few milliseconds, where each call would otherwise cost the
+//!   to `32 × threads` (trials of a few milliseconds, where each call would otherwise cost the
 //!   coordinator a noticeable share of the cores). Large batches do not lengthen a generation's
 //!   tail: towards its end the server deals jobs in shrinking guided shares.
 //! - A lease that brings fewer jobs than asked means the server has none to spare (the rest of
@@ -84,9 +84,10 @@ pub const IDLE_POLLS_BEFORE_BACKOFF: u32 = 20;
 /// job is pending (a long poll: the next generation reaches the worker the moment it exists).
 pub const LONG_POLL: Duration = Duration::from_secs(1);
 /// The trial time a batch of jobs in hand covers per thread beyond a lease's round trip
-/// [choice]: with trials of a few milliseconds a call every ~25 ms per thread, so the
-/// coordinator's share of the cores stays small (see `Worker::target_in_hand`).
-pub const BATCH_WORK: Duration = Duration::from_millis(50);
+/// [choice]: with trials of a few milliseconds a call every ~50 ms per thread, so the
+/// coordinator's share of the cores stays small (measured with two workers on two cores: its
+/// CPU per 500 wall-seek trials 0.09 s at 50 ms, 0.07 s at 100 ms; see `Worker::target_in_hand`).
+pub const BATCH_WORK: Duration = Duration::from_millis(100);
 /// The longest a finished result waits to be submitted with others.
 pub const MAX_RESULT_HOLD: Duration = Duration::from_millis(500);
 
@@ -126,7 +127,7 @@ impl WorkerConfig {
 
     /// The largest adaptive target of jobs in hand.
     fn max_in_hand(&self) -> usize {
-        16 * self.threads
+        32 * self.threads
     }
 }
 
@@ -390,8 +391,8 @@ impl Worker {
     /// How many jobs to keep in hand: `--batch` when given; otherwise twice what keeps every
     /// thread busy for a lease call's round trip plus [`BATCH_WORK`] (the worker submits and
     /// leases again at half of it): `threads × 2 × ⌈(lease time + BATCH_WORK) / trial time⌉`,
-    /// between `2 × threads` and `16 × threads`. Short trials go in large batches (few calls per
-    /// trial; the server's fair share keeps a generation's tail short), long ones two at a time.
+    /// between `2 × threads` and `32 × threads`. Short trials go in large batches (few calls per
+    /// trial; the server's guided shares keep a generation's tail short), long ones two at a time.
     fn target_in_hand(&self) -> usize {
         if let Some(batch) = self.config.batch {
             return batch.max(1);
@@ -999,6 +1000,7 @@ fn trial_thread(
     done: &mpsc::UnboundedSender<Done>,
 ) {
     loop {
+        let mut waited_since = None;
         let job = {
             let mut state = queue.lock();
             loop {
@@ -1008,12 +1010,19 @@ fn trial_thread(
                 if state.closed {
                     return;
                 }
+                waited_since.get_or_insert_with(std::time::Instant::now);
                 state = queue
                     .ready
                     .wait(state)
                     .unwrap_or_else(PoisonError::into_inner);
             }
         };
+        if let Some(since) = waited_since {
+            tracing::debug!(
+                ms = since.elapsed().as_secs_f64() * 1000.0,
+                "trial thread waited for a job"
+            );
+        }
         let started = std::time::Instant::now();
         let outcome = executor(&job);
         tracing::trace!(

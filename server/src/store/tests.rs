@@ -184,6 +184,19 @@ async fn leases_deal_a_generation_in_guided_shares_while_other_workers_are_live(
 }
 
 #[tokio::test]
+async fn a_guided_share_is_at_least_a_job_per_thread() {
+    let (_dir, store, _) = store_with_run(20, 2, 10).await;
+    let a = store.register_worker("a", 1, "v", T0).await.unwrap();
+    assert_eq!(store.lease_jobs(&a, 4, T0).await.unwrap().len(), 4);
+    let b = store.register_worker("b", 8, "v", T0).await.unwrap();
+    let c = store.register_worker("c", 8, "v", T0).await.unwrap();
+    // Half of b's part of the 20 open jobs is 5, but b has 8 threads to keep busy.
+    assert_eq!(store.lease_jobs(&b, 16, T0).await.unwrap().len(), 8);
+    assert_eq!(store.lease_jobs(&c, 16, T0).await.unwrap().len(), 8);
+    assert_eq!(store.job_counts().await.unwrap(), (0, 20, 0));
+}
+
+#[tokio::test]
 async fn every_lease_of_a_previous_process_is_requeued_at_start() {
     let (_dir, store, _) = store_with_run(4, 1, 3600).await;
     let worker = store.register_worker("h", 1, "v", T0).await.unwrap();

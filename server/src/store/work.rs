@@ -183,10 +183,11 @@ impl Store {
         Ok(())
     }
 
-    /// Leases up to `max_jobs` pending jobs, oldest first, to a worker. The jobs of one lease
-    /// share its random token; a result is accepted only with the token and worker of the job's
-    /// current lease. When nothing is pending the transaction is rolled back, so an empty lease
-    /// writes nothing (nor refreshes the worker's last-seen time: heartbeats and results do).
+    /// Leases up to `max_jobs` pending jobs, oldest first, to a worker (within its guided share,
+    /// see [`push_lease`]). The jobs of one lease share its random token; a result is accepted
+    /// only with the token and worker of the job's current lease. One call to SQLite's thread
+    /// (a long poll makes one per wake-up): the lease, the worker's last-seen time refreshed only
+    /// if it got jobs (so an empty lease writes nothing), and whether the worker is known.
     pub async fn lease_jobs(
         &self,
         worker_id: &str,
@@ -196,15 +197,43 @@ impl Store {
         if max_jobs == 0 {
             return Err(Error::InvalidArgument("max_jobs must be at least 1".into()));
         }
-        let mut tx = self.writer.begin().await?;
-        Self::touch_worker(&mut tx, worker_id, now).await?;
-        let jobs = self.lease_in(&mut tx, worker_id, max_jobs, now).await?;
-        if jobs.is_empty() {
-            tx.rollback().await?;
-        } else {
-            tx.commit().await?;
+        check_worker_id(worker_id)?;
+        let token = random_token();
+        let mut query = QueryBuilder::<Sqlite>::new("");
+        push_lease(
+            &mut query,
+            worker_id,
+            max_jobs,
+            &token,
+            now + self.lease_ms,
+            now - self.lease_ms,
+        );
+        query.push("UPDATE workers SET last_seen_unix_ms = ");
+        query.push_bind(now);
+        query.push(" WHERE worker_id = ");
+        query.push_bind(worker_id.to_owned());
+        query.push(
+            " AND EXISTS (SELECT 1 FROM jobs WHERE state = 'leased' AND worker_id = \
+             workers.worker_id AND lease_token = ",
+        );
+        query.push_bind(token.clone());
+        query.push("); SELECT 'worker' FROM workers WHERE worker_id = ");
+        query.push_bind(worker_id.to_owned());
+        query.push(";");
+        let mut conn = self.writer.acquire().await?;
+        let mut known = false;
+        let mut leased = Vec::new();
+        for row in query.build().fetch_all(&mut *conn).await? {
+            match row.try_get::<&str, _>(0)? {
+                "job" => leased.push(leased_job(&row)?),
+                "worker" => known = true,
+                other => return Err(Error::Corrupt(format!("unexpected row {other:?}"))),
+            }
         }
-        Ok(jobs)
+        if !known {
+            return Err(unknown_worker(worker_id));
+        }
+        self.jobs_of_lease(&mut conn, leased, &token).await
     }
 
     /// Leases up to `max_jobs` pending jobs inside a transaction (the caller has checked the worker):
@@ -462,6 +491,12 @@ impl Store {
     /// exactly), the counters of their generations and runs, and the lease of up to
     /// `lease_max_jobs` pending jobs under `token`. The caller rolls it all back unless every
     /// result was stored.
+    ///
+    /// The statements go as one query string whose rows are told apart by a tag in their first
+    /// column; sqlx's SQLite driver runs the statements of one query in order, binding the
+    /// parameters across them (the store's tests exercise it on every submission, so a driver
+    /// that stopped doing so would fail them, not corrupt data: the transaction is rolled back
+    /// on any error).
     async fn submission_round_trip(
         &self,
         conn: &mut sqlx::SqliteConnection,
@@ -645,7 +680,8 @@ fn json_ids(results: &[pb::JobResult]) -> String {
 ///
 /// It leases up to `max_jobs`, but while other workers are live (seen since `live_since`) no
 /// more than the worker's guided share [choice]: half of its part (by threads) of the jobs not
-/// yet done in the open generations, minus what it holds, rounded up. While a generation has
+/// yet done in the open generations, rounded up, and at least a job per thread, minus what it
+/// holds. While a generation has
 /// plenty of jobs left the share is larger than any batch; towards its end it halves with
 /// every lease, so the last jobs go out one or two at a time to whichever worker is free, and
 /// the workers finish the generation together although each keeps a large batch in hand (few
@@ -669,15 +705,18 @@ fn push_lease(
     query.push(
         " WHERE job_id IN (SELECT job_id FROM jobs WHERE state = 'pending' ORDER BY job_id \
          LIMIT (SELECT CASE WHEN s.live <= s.mine THEN s.asked ELSE min(s.asked, \
-         max(0, (s.open * s.mine + 2 * s.live - 1) / (2 * s.live) - s.held)) END FROM (SELECT ",
+         max(0, max((s.open * s.mine + 2 * s.live - 1) / (2 * s.live), s.mine) - s.held)) \
+         END FROM (SELECT ",
     );
     query.push_bind(i64::from(max_jobs.min(MAX_JOBS_PER_LEASE)));
     query.push(" AS asked, coalesce((SELECT threads FROM workers WHERE worker_id = ");
     query.push_bind(worker_id.to_owned());
     query.push(
         "), 0) AS mine, max(1, coalesce((SELECT sum(threads) FROM workers \
-         WHERE last_seen_unix_ms >= ",
+         WHERE worker_id = ",
     );
+    query.push_bind(worker_id.to_owned());
+    query.push(" OR last_seen_unix_ms >= ");
     query.push_bind(live_since);
     query.push(
         "), 0)) AS live, (SELECT coalesce(sum(jobs_total - jobs_done), 0) FROM generations \

@@ -1,8 +1,10 @@
 //! Throughput benchmark (not a test): evaluations per second of wall-seek trials (a) through the
-//! real server with two single-threaded worker processes, and (b) the very same trials (the
-//! genomes and seeds the run evaluated, read back from its database) run in-process on two
-//! threads, in interleaved passes; prints both rates, their ratio (overall and per pass) and the
-//! time of one generation.
+//! real server with two single-threaded worker processes, and the very same trials (the genomes
+//! and seeds the run evaluated, read back from its database) run in-process on two threads,
+//! (b) all at once (no generation boundary: the strictest baseline) and (c) generation by
+//! generation (what an in-process GA does: each generation's trials, then the next), in
+//! interleaved passes; prints the rates, the ratios (overall, median and per pass), the time of
+//! one generation and where the CPU went.
 //!
 //! ```text
 //! cargo build --release -p evolve-server -p evolve-worker
@@ -22,6 +24,7 @@ use anyhow::{Context, Result, bail};
 use brain::mlp::Mlp;
 use evolve_tests::{
     ServerOptions, ServerProcess, Store, WorkerProcess, cpu_seconds, create_run, small_run,
+    thread_cpu_seconds,
 };
 use proto::v1::{Behaviour, GetStatusRequest, RunState, WatchProgressRequest};
 use sim::{TrialBehaviour, TrialOptions};
@@ -71,43 +74,74 @@ fn parse_args() -> Result<Settings> {
 
 /// One trial to run in-process: weights, seed, and the fitness the run stored for it.
 struct Trial {
+    generation: i64,
     weights: Vec<f64>,
     seed: u64,
     stored_fitness: f64,
 }
 
-/// Runs `trials` on `threads` threads; returns the elapsed time and whether every fitness matched
-/// the stored one bit for bit.
-fn in_process(trials: Arc<Vec<Trial>>, threads: usize, steps: u32) -> (Duration, bool) {
-    let next = Arc::new(AtomicUsize::new(0));
+/// Runs `trials` on `threads` threads, one group after the other (each group's trials shared
+/// out as the threads free up, the next group started when the last trial of this one ends);
+/// returns the elapsed time and whether every fitness matched the stored one bit for bit.
+fn in_process(
+    trials: &Arc<Vec<Trial>>,
+    groups: &[std::ops::Range<usize>],
+    threads: usize,
+    steps: u32,
+) -> (Duration, bool) {
+    let options = TrialOptions {
+        control_steps: steps,
+        ..TrialOptions::default()
+    };
     let start = Instant::now();
-    let handles: Vec<_> = (0..threads)
-        .map(|_| {
-            let trials = Arc::clone(&trials);
-            let next = Arc::clone(&next);
-            std::thread::spawn(move || {
-                let options = TrialOptions {
-                    control_steps: steps,
-                    ..TrialOptions::default()
-                };
-                let mut all_match = true;
-                loop {
-                    let index = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(trial) = trials.get(index) else {
-                        break;
-                    };
-                    let controller = Mlp::from_weights(&trial.weights).expect("40 weights");
-                    let report =
-                        sim::run_trial(TrialBehaviour::WallSeek, &controller, trial.seed, &options)
+    let mut all_match = true;
+    for group in groups {
+        let next = AtomicUsize::new(group.start);
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..threads)
+                .map(|_| {
+                    scope.spawn(|| {
+                        let mut all_match = true;
+                        loop {
+                            let index = next.fetch_add(1, Ordering::Relaxed);
+                            if index >= group.end {
+                                break;
+                            }
+                            let trial = &trials[index];
+                            let controller = Mlp::from_weights(&trial.weights).expect("40 weights");
+                            let report = sim::run_trial(
+                                TrialBehaviour::WallSeek,
+                                &controller,
+                                trial.seed,
+                                &options,
+                            )
                             .expect("trial runs");
-                    all_match &= report.fitness.to_bits() == trial.stored_fitness.to_bits();
-                }
-                all_match
-            })
-        })
-        .collect();
-    let all_match = handles.into_iter().all(|h| h.join().expect("trial thread"));
+                            all_match &= report.fitness.to_bits() == trial.stored_fitness.to_bits();
+                        }
+                        all_match
+                    })
+                })
+                .collect();
+            for handle in handles {
+                all_match &= handle.join().expect("trial thread");
+            }
+        });
+    }
     (start.elapsed(), all_match)
+}
+
+/// The trials' index ranges, one per generation (the trials are in job order).
+fn generation_groups(trials: &[Trial]) -> Vec<std::ops::Range<usize>> {
+    let mut groups: Vec<std::ops::Range<usize>> = Vec::new();
+    for (index, trial) in trials.iter().enumerate() {
+        match groups.last_mut() {
+            Some(group) if trials[group.start].generation == trial.generation => {
+                group.end = index + 1
+            }
+            _ => groups.push(index..index + 1),
+        }
+    }
+    groups
 }
 
 /// What one distributed run measured.
@@ -117,6 +151,8 @@ struct Distributed {
     generation_times: String,
     server_cpu: f64,
     worker_cpu: Vec<f64>,
+    /// The workers' CPU seconds outside their trial threads (network, bookkeeping).
+    worker_overhead_cpu: f64,
     round_trip: Duration,
 }
 
@@ -186,6 +222,12 @@ async fn distributed(settings: &Settings) -> Result<Distributed> {
         .iter()
         .map(|w| cpu_seconds(w.pid()).unwrap_or(f64::NAN))
         .collect();
+    let worker_overhead_cpu = workers
+        .iter()
+        .flat_map(|w| thread_cpu_seconds(w.pid()))
+        .filter(|(name, _)| !name.starts_with("trial-"))
+        .map(|(_, seconds)| seconds)
+        .sum();
     for worker in &mut workers {
         worker.terminate(Duration::from_secs(20)).await?;
     }
@@ -201,6 +243,7 @@ async fn distributed(settings: &Settings) -> Result<Distributed> {
     let trials = jobs
         .iter()
         .map(|job| Trial {
+            generation: job.generation,
             weights: weights[&job.genome_id].clone(),
             seed: job.seed,
             stored_fitness: job.fitness.unwrap_or(f64::NAN),
@@ -212,6 +255,7 @@ async fn distributed(settings: &Settings) -> Result<Distributed> {
         generation_times,
         server_cpu,
         worker_cpu,
+        worker_overhead_cpu,
         round_trip,
     })
 }
@@ -220,13 +264,28 @@ fn rate(count: usize, elapsed: Duration) -> f64 {
     count as f64 / elapsed.as_secs_f64()
 }
 
+/// Each in-process baseline's times, one per pass.
+struct Baseline {
+    name: &'static str,
+    times: Vec<Duration>,
+}
+
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> Result<()> {
     let settings = parse_args()?;
-    // Interleaved passes (distributed, in-process, distributed, in-process, ...) so that a
-    // change in the machine's other load affects both sides alike.
+    // Interleaved passes (distributed, in-process flat, in-process by generation, distributed,
+    // ...) so that a change in the machine's other load affects every side alike.
     let mut runs: Vec<Distributed> = Vec::new();
-    let mut local: Vec<Duration> = Vec::new();
+    let mut baselines = [
+        Baseline {
+            name: "in-process, 2 threads, all trials at once:     ",
+            times: Vec::new(),
+        },
+        Baseline {
+            name: "in-process, 2 threads, generation by generation:",
+            times: Vec::new(),
+        },
+    ];
     let mut all_match = true;
     let mut same_history = true;
     let mut trials: Option<Arc<Vec<Trial>>> = None;
@@ -250,58 +309,66 @@ async fn main() -> Result<()> {
             }
         };
         runs.push(run);
-        let own_cpu_before = cpu_seconds(std::process::id()).unwrap_or(f64::NAN);
-        let (elapsed, matched) = in_process(reference, 2, settings.steps);
-        if pass == 0 {
-            own_cpu_1 = cpu_seconds(std::process::id()).unwrap_or(f64::NAN) - own_cpu_before;
+        let all_at_once = std::iter::once(0..reference.len()).collect::<Vec<_>>();
+        let groups = [all_at_once, generation_groups(&reference)];
+        for (baseline, groups) in baselines.iter_mut().zip(&groups) {
+            let own_cpu_before = cpu_seconds(std::process::id()).unwrap_or(f64::NAN);
+            let (elapsed, matched) = in_process(&reference, groups, 2, settings.steps);
+            if pass == 0 && own_cpu_1.is_nan() {
+                own_cpu_1 = cpu_seconds(std::process::id()).unwrap_or(f64::NAN) - own_cpu_before;
+            }
+            all_match &= matched;
+            baseline.times.push(elapsed);
         }
-        all_match &= matched;
-        local.push(elapsed);
     }
     let count = trials.as_ref().map_or(0, |t| t.len());
     let passes = runs.len();
     let distributed_total: Duration = runs.iter().map(|r| r.elapsed).sum();
-    let local_total: Duration = local.iter().sum();
     let distributed_rate = rate(passes * count, distributed_total);
-    let local_rate = rate(passes * count, local_total);
     let seconds = |times: &mut dyn Iterator<Item = Duration>| {
         times
             .map(|t| format!("{:.2} s", t.as_secs_f64()))
             .collect::<Vec<_>>()
             .join(", ")
     };
-    let mut pass_ratios: Vec<f64> = runs
-        .iter()
-        .zip(&local)
-        .map(|(run, local)| local.as_secs_f64() / run.elapsed.as_secs_f64())
-        .collect();
     println!(
         "{} wall-seek trials of {} steps ({} genomes x {} generations x {} trials), each side run {} times",
         count, settings.steps, settings.population, settings.generations, settings.trials, passes
     );
     println!(
-        "server + {} worker processes: {:>8.1} evaluations/s ({})",
+        "server + {} worker processes:                    {:>8.1} evaluations/s ({})",
         settings.workers,
         distributed_rate,
         seconds(&mut runs.iter().map(|r| r.elapsed))
     );
-    println!(
-        "in-process, 2 threads:         {:>8.1} evaluations/s ({})",
-        local_rate,
-        seconds(&mut local.iter().copied())
-    );
-    println!(
-        "ratio distributed / in-process: {:.3} (per pass: {})",
-        distributed_rate / local_rate,
-        pass_ratios
+    for baseline in &baselines {
+        let total: Duration = baseline.times.iter().sum();
+        println!(
+            "{} {:>8.1} evaluations/s ({})",
+            baseline.name,
+            rate(passes * count, total),
+            seconds(&mut baseline.times.iter().copied())
+        );
+    }
+    for baseline in &baselines {
+        let total: Duration = baseline.times.iter().sum();
+        let mut pass_ratios: Vec<f64> = runs
+            .iter()
+            .zip(&baseline.times)
+            .map(|(run, local)| local.as_secs_f64() / run.elapsed.as_secs_f64())
+            .collect();
+        let listed = pass_ratios
             .iter()
             .map(|r| format!("{r:.3}"))
             .collect::<Vec<_>>()
-            .join(", ")
-    );
-    pass_ratios.sort_by(f64::total_cmp);
-    if let Some(median) = pass_ratios.get(pass_ratios.len() / 2) {
-        println!("median pass ratio: {median:.3}");
+            .join(", ");
+        pass_ratios.sort_by(f64::total_cmp);
+        println!(
+            "ratio distributed / {}: {:.3}, median pass {:.3} (per pass: {listed})",
+            baseline.name.trim_end().trim_end_matches(':'),
+            distributed_rate / rate(passes * count, total),
+            pass_ratios[pass_ratios.len() / 2],
+        );
     }
     println!(
         "one {}-genome generation through the server: {:.3} s (run time / generations); per generation from the store: {}",
@@ -314,7 +381,7 @@ async fn main() -> Result<()> {
     );
     for (pass, run) in runs.iter().enumerate() {
         println!(
-            "pass {}: CPU seconds server {:.2}, workers {}; GetStatus round trip {:.2} ms",
+            "pass {}: CPU seconds server {:.2}, workers {} (outside trial threads {:.2}); GetStatus round trip {:.2} ms",
             pass + 1,
             run.server_cpu,
             run.worker_cpu
@@ -322,10 +389,11 @@ async fn main() -> Result<()> {
                 .map(|c| format!("{c:.2}"))
                 .collect::<Vec<_>>()
                 .join(", "),
+            run.worker_overhead_cpu,
             run.round_trip.as_secs_f64() * 1000.0
         );
     }
-    println!("first in-process pass: CPU seconds {own_cpu_1:.2}");
+    println!("first in-process pass (all trials at once): CPU seconds {own_cpu_1:.2}");
     println!(
         "in-process fitness identical to the stored fitness: {all_match}; every run's history identical: {same_history}"
     );
@@ -350,6 +418,10 @@ async fn sqlx_generation_times(server: &ServerProcess) -> Result<String> {
     let leases: i64 = sqlx::query_scalar("SELECT COUNT(DISTINCT lease_token) FROM jobs")
         .fetch_one(&pool)
         .await?;
+    let span: Option<i64> =
+        sqlx::query_scalar("SELECT MAX(completed_unix_ms) - MIN(created_unix_ms) FROM generations")
+            .fetch_one(&pool)
+            .await?;
     pool.close().await;
     let times: String = rows
         .iter()
@@ -363,5 +435,8 @@ async fn sqlx_generation_times(server: &ServerProcess) -> Result<String> {
         })
         .collect::<Vec<_>>()
         .join(", ");
-    Ok(format!("{leases} leases: {times}"))
+    Ok(format!(
+        "{leases} leases, first generation created to last completed {:.3} s: {times}",
+        span.unwrap_or(0) as f64 / 1000.0
+    ))
 }
