@@ -362,12 +362,14 @@ async fn main() -> Result<()> {
             .map(|r| format!("{r:.3}"))
             .collect::<Vec<_>>()
             .join(", ");
+        let (low, high) = mean_interval(&pass_ratios);
         pass_ratios.sort_by(f64::total_cmp);
         println!(
-            "ratio distributed / {}: {:.3}, median pass {:.3} (per pass: {listed})",
+            "ratio distributed / {}: {:.3}, median pass {:.3}, mean pass {:.3} (95 % interval {low:.3}–{high:.3}) (per pass: {listed})",
             baseline.name.trim_end().trim_end_matches(':'),
             distributed_rate / rate(passes * count, total),
             pass_ratios[pass_ratios.len() / 2],
+            pass_ratios.iter().sum::<f64>() / pass_ratios.len() as f64,
         );
     }
     println!(
@@ -398,6 +400,19 @@ async fn main() -> Result<()> {
         "in-process fitness identical to the stored fitness: {all_match}; every run's history identical: {same_history}"
     );
     Ok(())
+}
+
+/// An approximate 95 % interval for the mean of `values` (mean ± 2 standard errors; NaN for
+/// fewer than two values): how far the machine's noise leaves the mean pass ratio uncertain.
+fn mean_interval(values: &[f64]) -> (f64, f64) {
+    let n = values.len() as f64;
+    if values.len() < 2 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = values.iter().sum::<f64>() / n;
+    let variance = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    let half = 2.0 * (variance / n).sqrt();
+    (mean - half, mean + half)
 }
 
 /// The generations' wall times from the store, "a s, b s, ...".
