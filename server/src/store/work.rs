@@ -200,14 +200,7 @@ impl Store {
         check_worker_id(worker_id)?;
         let token = random_token();
         let mut query = QueryBuilder::<Sqlite>::new("");
-        push_lease(
-            &mut query,
-            worker_id,
-            max_jobs,
-            &token,
-            now + self.lease_ms,
-            now - self.lease_ms,
-        );
+        push_lease(&mut query, worker_id, max_jobs, &token, now, self.lease_ms);
         query.push("UPDATE workers SET last_seen_unix_ms = ");
         query.push_bind(now);
         query.push(" WHERE worker_id = ");
@@ -248,14 +241,7 @@ impl Store {
     ) -> Result<Vec<pb::Job>> {
         let token = random_token();
         let mut query = QueryBuilder::<Sqlite>::new("");
-        push_lease(
-            &mut query,
-            worker_id,
-            max_jobs,
-            &token,
-            now + self.lease_ms,
-            now - self.lease_ms,
-        );
+        push_lease(&mut query, worker_id, max_jobs, &token, now, self.lease_ms);
         let rows = query.build().fetch_all(&mut *conn).await?;
         let leased = rows.iter().map(leased_job).collect::<Result<Vec<_>>>()?;
         self.jobs_of_lease(conn, leased, &token).await
@@ -577,8 +563,8 @@ impl Store {
                 worker_id,
                 lease_max_jobs,
                 token,
-                now + self.lease_ms,
-                now - self.lease_ms,
+                now,
+                self.lease_ms,
             );
         }
         let mut round_trip = RoundTrip::default();
@@ -676,9 +662,9 @@ fn json_ids(results: &[pb::JobResult]) -> String {
 }
 
 /// Appends the statement that leases pending jobs (oldest first) to a registered worker under
-/// `token` until `deadline`, returning them tagged `'job'` with their genomes' weights.
+/// `token` for `lease_ms` from `now`, returning them tagged `'job'` with their genomes' weights.
 ///
-/// It leases up to `max_jobs`, but while other workers are live (seen since `live_since`) no
+/// It leases up to `max_jobs`, but while other workers are live (seen within `lease_ms`) no
 /// more than the worker's guided share [choice]: half of its part (by threads) of the jobs not
 /// yet done in the open generations, rounded up, and at least a job per thread, minus what it
 /// holds. While a generation has
@@ -693,9 +679,10 @@ fn push_lease(
     worker_id: &str,
     max_jobs: u32,
     token: &str,
-    deadline: i64,
-    live_since: i64,
+    now: i64,
+    lease_ms: i64,
 ) {
+    let (deadline, live_since) = (now + lease_ms, now - lease_ms);
     query.push("UPDATE jobs SET state = 'leased', lease_token = ");
     query.push_bind(token.to_owned());
     query.push(", worker_id = ");
