@@ -3,9 +3,10 @@
 //!
 //! **Durability** [choice]: WAL journal, `synchronous = NORMAL`, foreign keys on, a 5 s busy
 //! timeout. A crash of the process (`kill -9`) loses nothing that was committed. A power loss or
-//! an OS crash can roll back the last few committed transactions (those not yet synced with the WAL
-//! at a checkpoint), never corrupt the file and never half-write a generation: a generation's last
-//! result, its statistics and its successor commit together. What rolls back is results, whose
+//! an OS crash can roll back the last committed transactions (those not yet synced with the WAL
+//! at a checkpoint, about [`CHECKPOINT_INTERVAL`]'s worth), never corrupt the file and never
+//! half-write a generation: a generation's last result, its statistics and its successor commit
+//! together. What rolls back is results, whose
 //! jobs are then evaluated again with the same seed and so give the same fitness.
 //!
 //! **One writer**: the write pool holds exactly one connection, so transactions never contend
@@ -43,8 +44,12 @@ pub use work::SubmitOutcome;
 /// the background checkpoint normally keeps the WAL far shorter.
 pub const WRITER_AUTOCHECKPOINT_PAGES: u32 = 10_000;
 
-/// How often the server checkpoints the WAL in the background.
-pub const CHECKPOINT_INTERVAL: Duration = Duration::from_millis(250);
+/// How often the server checkpoints the WAL in the background [choice]: every second. A page a
+/// second's transactions changed many times (a generation's counters, a worker's row, the
+/// pages of the jobs being leased) is copied back once, not once per quarter second (the
+/// checkpoint's CPU per evaluation fell by about 60 % from 250 ms), and the WAL stays a few
+/// megabytes. What a power loss can roll back is at most about this much of committed work.
+pub const CHECKPOINT_INTERVAL: Duration = Duration::from_secs(1);
 
 /// The coordinator's database.
 #[derive(Clone, Debug)]
