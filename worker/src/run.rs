@@ -7,8 +7,12 @@
 //! - One async task talks to the server, strictly one call at a time, so a heartbeat's answer and
 //!   a lease never race. Every call has a deadline ([`RPC_TIMEOUT`]).
 //! - `threads` std threads take jobs from a shared queue (a mutex and a condition variable, held
-//!   only while pushing or popping, never across an `.await`) and send results back on a tokio
-//!   channel.
+//!   only while pushing or popping, never across an `.await`) and leave their results in it. A
+//!   thread wakes the network task (a signal on a tokio channel) only when the jobs left fall
+//!   to the submission threshold the task set (so the last job always wakes it); otherwise the
+//!   task collects the results every [`COLLECT_INTERVAL`] while it has jobs out, and holds them
+//!   from the moment the first finished. A batch of results costs the task a wake-up or two
+//!   instead of one each (each is a context switch on the cores the trials need).
 //! - Jobs in hand (queued + running + results not yet submitted) are kept near a target: the
 //!   worker leases again as soon as they fall to half of it, and right after each submission
 //!   (which may have completed a generation), so the threads always have the next job queued
@@ -88,8 +92,12 @@ pub const LONG_POLL: Duration = Duration::from_secs(1);
 /// coordinator's share of the cores stays small (measured with two workers on two cores: its
 /// CPU per 500 wall-seek trials 0.09 s at 50 ms, 0.07 s at 100 ms; see `Worker::target_in_hand`).
 pub const BATCH_WORK: Duration = Duration::from_millis(100);
-/// The longest a finished result waits to be submitted with others.
+/// The longest a finished result waits to be submitted with others (up to a
+/// [`COLLECT_INTERVAL`] more before the network task sees it).
 pub const MAX_RESULT_HOLD: Duration = Duration::from_millis(500);
+/// How often the network task collects the results the trial threads left, while it has jobs
+/// out and no thread has woken it [choice]: a tenth of [`MAX_RESULT_HOLD`].
+pub const COLLECT_INTERVAL: Duration = Duration::from_millis(50);
 
 /// How a worker runs.
 #[derive(Clone, Debug)]
@@ -216,13 +224,13 @@ pub async fn run_with(
     }
     let channel = config.client.lazy_channel()?;
     let client = config.client.worker_client_on(channel)?;
-    let (done_tx, done_rx) = mpsc::unbounded_channel();
-    let pool = Pool::start(config.threads, executor, done_tx)?;
+    let (wake_tx, wake_rx) = mpsc::unbounded_channel();
+    let pool = Pool::start(config.threads, executor, wake_tx)?;
     let mut worker = Worker {
         client,
         config,
         pool,
-        done_rx,
+        wake_rx,
         session: None,
         unsubmitted: Vec::new(),
         running: BTreeSet::new(),
@@ -319,7 +327,8 @@ struct Worker {
     client: WorkerClient,
     config: WorkerConfig,
     pool: Pool,
-    done_rx: mpsc::UnboundedReceiver<Done>,
+    /// A trial thread has left results for the task to collect (see [`Pool::take_finished`]).
+    wake_rx: mpsc::UnboundedReceiver<()>,
     session: Option<Session>,
     /// Finished results not yet accepted by the server.
     unsubmitted: Vec<JobResult>,
@@ -354,15 +363,33 @@ impl Worker {
     /// [`MAX_RESULT_HOLD`]. Holding them meanwhile delays no generation: the worker still has
     /// jobs of its own to finish first.
     fn should_submit(&self) -> bool {
-        let ready = if self.drained {
-            // Nothing queued any more: the server has none to spare, so nothing is gained by
-            // holding the results, and the call asks again while the last trials run.
-            self.running.len() <= self.config.threads
-        } else {
-            self.running.len() <= self.target_in_hand() / 2
-        };
+        let ready = self.running.len() <= self.submit_threshold();
         !self.unsubmitted.is_empty()
             && (ready || self.hold_deadline().is_some_and(|at| at <= Instant::now()))
+    }
+
+    /// The jobs still running or queued at or below which the results are submitted: half the
+    /// target in hand, or, drained, what the threads are running (nothing queued any more: the
+    /// server has none to spare, so nothing is gained by holding the results, and the call asks
+    /// again while the last trials run).
+    fn submit_threshold(&self) -> usize {
+        if self.drained {
+            self.config.threads
+        } else {
+            self.target_in_hand() / 2
+        }
+    }
+
+    /// Takes the results the threads have left in the queue; they count as held since the first
+    /// of them finished.
+    fn collect(&mut self) {
+        let (finished, first_at) = self.pool.take_finished();
+        for done in finished {
+            self.finished(done);
+        }
+        if let (Some(first_at), Some(since)) = (first_at, self.unsubmitted_since.as_mut()) {
+            *since = (*since).min(Instant::from_std(first_at));
+        }
     }
 
     /// When the oldest unsubmitted result must be submitted.
@@ -455,16 +482,14 @@ impl Worker {
             let want_lease = self.unsubmitted.is_empty()
                 && self.in_hand() <= self.target_in_hand() / 2
                 && !(self.drained && self.in_hand() > 0);
+            self.pool.wake_at(self.submit_threshold());
+            let collect_at = (!self.running.is_empty()).then(|| Instant::now() + COLLECT_INTERVAL);
             tokio::select! {
                 () = &mut shutdown => break,
-                done = self.done_rx.recv() => {
-                    if let Some(done) = done {
-                        self.finished(done);
-                    }
-                    while let Ok(done) = self.done_rx.try_recv() {
-                        self.finished(done);
-                    }
+                _ = self.wake_rx.recv() => {
+                    while self.wake_rx.try_recv().is_ok() {}
                 }
+                () = sleep_until_option(collect_at) => {}
                 _ = heartbeat.tick(), if retry_at.is_none() => {
                     match self.heartbeat().await {
                         Ok(()) => self.backoff.reset(),
@@ -484,6 +509,7 @@ impl Worker {
                 }
                 () = sleep_until_option(hold_deadline), if retry_at.is_none() => {}
             }
+            self.collect();
             if retry_at.is_none() && self.should_submit() {
                 match self.submit(true).await {
                     Ok(()) => next_lease = Instant::now(),
@@ -648,6 +674,7 @@ impl Worker {
             .await
             .map_err(|status| classify(status, true))?;
         let held: BTreeSet<i64> = response.held_job_ids.into_iter().collect();
+        self.collect();
         let dropped_queued = self.pool.retain(|job| held.contains(&job.job_id));
         for job in &dropped_queued {
             self.running.remove(&job.job_id);
@@ -855,9 +882,15 @@ impl Worker {
             warn!(error = %failure_message(&failure), "could not release jobs; their leases will expire");
         }
         let deadline = Instant::now() + self.config.drain_timeout;
-        while !self.running.is_empty() {
-            match tokio::time::timeout_at(deadline, self.done_rx.recv()).await {
-                Ok(Some(done)) => self.finished(done),
+        // Every result wakes the task now.
+        self.pool.wake_at(usize::MAX);
+        loop {
+            self.collect();
+            if self.running.is_empty() {
+                break;
+            }
+            match tokio::time::timeout_at(deadline, self.wake_rx.recv()).await {
+                Ok(Some(())) => {}
                 Ok(None) => break,
                 Err(_) => {
                     warn!(
@@ -930,6 +963,14 @@ struct Queue {
 struct QueueState {
     jobs: VecDeque<Job>,
     closed: bool,
+    /// Results the network task has not collected yet.
+    finished: Vec<Done>,
+    /// When the first of `finished` was left.
+    first_finished_at: Option<std::time::Instant>,
+    /// Jobs pushed and neither finished nor taken back (queued or running).
+    unfinished: usize,
+    /// A thread wakes the network task when `unfinished` falls to this or below.
+    wake_at: usize,
 }
 
 impl Queue {
@@ -942,17 +983,17 @@ impl Pool {
     fn start(
         threads: usize,
         executor: Executor,
-        done: mpsc::UnboundedSender<Done>,
+        wake: mpsc::UnboundedSender<()>,
     ) -> Result<Pool, WorkerError> {
         let queue = Arc::new(Queue::default());
         let mut handles = Vec::with_capacity(threads);
         for index in 0..threads {
             let queue = Arc::clone(&queue);
             let executor = Arc::clone(&executor);
-            let done = done.clone();
+            let wake = wake.clone();
             let handle = std::thread::Builder::new()
                 .name(format!("trial-{index}"))
-                .spawn(move || trial_thread(&queue, &*executor, &done))
+                .spawn(move || trial_thread(&queue, &*executor, &wake))
                 .map_err(WorkerError::Spawn)?;
             handles.push(handle);
         }
@@ -963,23 +1004,45 @@ impl Pool {
     }
 
     fn push(&self, jobs: Vec<Job>) {
-        self.queue.lock().jobs.extend(jobs);
+        let mut state = self.queue.lock();
+        state.unfinished += jobs.len();
+        state.jobs.extend(jobs);
+        drop(state);
         self.queue.ready.notify_all();
     }
 
     /// Keeps the queued jobs for which `keep` holds; returns the others.
     fn retain(&self, keep: impl Fn(&Job) -> bool) -> Vec<Job> {
         let mut state = self.queue.lock();
-        let (kept, dropped) = std::mem::take(&mut state.jobs)
+        let (kept, dropped): (VecDeque<Job>, VecDeque<Job>) = std::mem::take(&mut state.jobs)
             .into_iter()
             .partition(|job| keep(job));
         state.jobs = kept;
+        state.unfinished -= dropped.len();
         dropped.into()
     }
 
     /// Takes every queued job out.
     fn drain(&self) -> Vec<Job> {
-        self.queue.lock().jobs.drain(..).collect()
+        let mut state = self.queue.lock();
+        let jobs: Vec<Job> = state.jobs.drain(..).collect();
+        state.unfinished -= jobs.len();
+        jobs
+    }
+
+    /// Takes the results the threads have left since the last call, and when the first of
+    /// them was left.
+    fn take_finished(&self) -> (Vec<Done>, Option<std::time::Instant>) {
+        let mut state = self.queue.lock();
+        (
+            std::mem::take(&mut state.finished),
+            state.first_finished_at.take(),
+        )
+    }
+
+    /// Sets how few unfinished jobs (queued or running) make a thread wake the network task.
+    fn wake_at(&self, unfinished: usize) {
+        self.queue.lock().wake_at = unfinished;
     }
 
     /// Lets the threads finish the queue and exit (the process does not wait for them).
@@ -997,7 +1060,7 @@ impl Pool {
 fn trial_thread(
     queue: &Queue,
     executor: &(dyn Fn(&Job) -> Result<JobResult, ExecuteError> + Send + Sync),
-    done: &mpsc::UnboundedSender<Done>,
+    wake: &mpsc::UnboundedSender<()>,
 ) {
     loop {
         let mut waited_since = None;
@@ -1031,15 +1094,91 @@ fn trial_thread(
             "ran job"
         );
         let elapsed = started.elapsed();
-        if done
-            .send(Done {
+        let wake_task = {
+            let mut state = queue.lock();
+            state.finished.push(Done {
                 job,
                 outcome,
                 elapsed,
-            })
-            .is_err()
-        {
+            });
+            state
+                .first_finished_at
+                .get_or_insert_with(std::time::Instant::now);
+            state.unfinished = state.unfinished.saturating_sub(1);
+            state.unfinished <= state.wake_at
+        };
+        if wake_task && wake.send(()).is_err() {
             return;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn jobs(count: i64) -> Vec<Job> {
+        (1..=count)
+            .map(|job_id| Job {
+                job_id,
+                ..Job::default()
+            })
+            .collect()
+    }
+
+    /// Runs `count` instant jobs on one thread with the wake threshold at `wake_at`; returns
+    /// the wake-ups and the results left in the queue.
+    async fn wakes_for(count: i64, wake_at: usize) -> (usize, Vec<Done>, bool) {
+        let executor: Executor = Arc::new(|job: &Job| {
+            Ok(JobResult {
+                job_id: job.job_id,
+                ..JobResult::default()
+            })
+        });
+        let (wake_tx, mut wake_rx) = mpsc::unbounded_channel();
+        let mut pool = Pool::start(1, executor, wake_tx).expect("a thread");
+        pool.wake_at(wake_at);
+        pool.push(jobs(count));
+        // Closed: the thread runs the queue out, then exits and drops its end of the channel.
+        pool.close();
+        let mut wakes = 0;
+        while tokio::time::timeout(Duration::from_secs(10), wake_rx.recv())
+            .await
+            .expect("the thread runs the queue out")
+            .is_some()
+        {
+            wakes += 1;
+        }
+        let (finished, first_at) = pool.take_finished();
+        (wakes, finished, first_at.is_some())
+    }
+
+    #[tokio::test]
+    async fn trial_threads_wake_the_network_task_only_at_the_threshold() {
+        // Ten results, threshold 3: the jobs left after each are 9, 8, ..., 0, so exactly the
+        // last four wake the task (one wake-up per result would be ten).
+        let (wakes, finished, stamped) = wakes_for(10, 3).await;
+        assert_eq!(wakes, 4);
+        let ids: Vec<i64> = finished.iter().map(|done| done.job.job_id).collect();
+        assert_eq!(ids, (1..=10).collect::<Vec<_>>());
+        assert!(stamped, "the queue records when the first result was left");
+        // Threshold 0: only the last job wakes it, and every result is still collected.
+        let (wakes, finished, _) = wakes_for(25, 0).await;
+        assert_eq!(wakes, 1);
+        assert_eq!(finished.len(), 25);
+    }
+
+    #[test]
+    fn jobs_taken_back_no_longer_count_as_unfinished() {
+        // A pool without threads: nothing runs, so only pushes and take-backs count.
+        let pool = Pool {
+            queue: Arc::new(Queue::default()),
+            threads: Vec::new(),
+        };
+        pool.push(jobs(6));
+        assert_eq!(pool.retain(|job| job.job_id % 2 == 0).len(), 3);
+        assert_eq!(pool.queue.lock().unfinished, 3);
+        assert_eq!(pool.drain().len(), 3);
+        assert_eq!(pool.queue.lock().unfinished, 0);
     }
 }
