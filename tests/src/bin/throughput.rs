@@ -1,15 +1,20 @@
-//! Throughput benchmark (not a test): evaluations per second of wall-seek trials (a) through the
-//! real server with two single-threaded worker processes, and the very same trials (the genomes
-//! and seeds the run evaluated, read back from its database) run in-process on two threads,
-//! (b) all at once (no generation boundary: the strictest baseline) and (c) generation by
-//! generation (what an in-process GA does: each generation's trials, then the next), in
-//! interleaved passes; prints the rates, the ratios (overall, median and per pass), the time of
-//! one generation and where the CPU went.
+//! Throughput benchmark (not a test): evaluations per second of trials (a) through the real
+//! server with two single-threaded worker processes, and the very same trials (the genomes and
+//! seeds the runs evaluated, read back from the database) run in-process on two threads, (b) all
+//! at once (no generation boundary: the strictest baseline) and (c) generation by generation
+//! (what an in-process GA does: each generation's trials, then the next), in interleaved passes;
+//! prints the rates, the ratios (overall, median and per pass), the time of one generation and
+//! where the CPU went.
+//!
+//! By default one wall-seek run is evolved, so every generation boundary is a barrier for both
+//! workers (the hardest case). `--runs 2` evolves a wall-seek and a corner-seek run at the same
+//! time, as the default experiment does; the in-process GA then breeds both runs' generation g
+//! before either's g + 1.
 //!
 //! ```text
 //! cargo build --release -p evolve-server -p evolve-worker
 //! cargo run --release -p evolve-tests --bin throughput -- [--passes 3] [--population 100] [--generations 5]
-//!     [--trials 1] [--steps 3000] [--workers 2] [--batch N (jobs in hand per worker; default adaptive)]
+//!     [--trials 1] [--steps 3000] [--workers 2] [--runs 1|2] [--batch N (jobs in hand per worker; default adaptive)]
 //! ```
 
 use std::{
@@ -39,6 +44,8 @@ struct Settings {
     workers: u32,
     /// Jobs each worker keeps in hand (`--batch`); 0: the worker's adaptive target.
     batch: u32,
+    /// Runs evolved at the same time: wall-seek, then corner-seek.
+    runs: u32,
 }
 
 fn parse_args() -> Result<Settings> {
@@ -50,6 +57,7 @@ fn parse_args() -> Result<Settings> {
         steps: 3000,
         workers: 2,
         batch: 0,
+        runs: 1,
     };
     let mut args = std::env::args().skip(1);
     while let Some(flag) = args.next() {
@@ -66,6 +74,8 @@ fn parse_args() -> Result<Settings> {
             "--steps" => settings.steps = value,
             "--workers" => settings.workers = value,
             "--batch" => settings.batch = value,
+            "--runs" if (1..=2).contains(&value) => settings.runs = value,
+            "--runs" => bail!("--runs is 1 (wall-seek) or 2 (wall-seek and corner-seek)"),
             other => bail!("unknown flag {other}"),
         }
     }
@@ -74,6 +84,7 @@ fn parse_args() -> Result<Settings> {
 
 /// One trial to run in-process: weights, seed, and the fitness the run stored for it.
 struct Trial {
+    behaviour: TrialBehaviour,
     generation: i64,
     weights: Vec<f64>,
     seed: u64,
@@ -109,13 +120,9 @@ fn in_process(
                             }
                             let trial = &trials[index];
                             let controller = Mlp::from_weights(&trial.weights).expect("40 weights");
-                            let report = sim::run_trial(
-                                TrialBehaviour::WallSeek,
-                                &controller,
-                                trial.seed,
-                                &options,
-                            )
-                            .expect("trial runs");
+                            let report =
+                                sim::run_trial(trial.behaviour, &controller, trial.seed, &options)
+                                    .expect("trial runs");
                             all_match &= report.fitness.to_bits() == trial.stored_fitness.to_bits();
                         }
                         all_match
@@ -130,7 +137,7 @@ fn in_process(
     (start.elapsed(), all_match)
 }
 
-/// The trials' index ranges, one per generation (the trials are in job order).
+/// The trials' index ranges, one per generation (the trials are ordered by generation).
 fn generation_groups(trials: &[Trial]) -> Vec<std::ops::Range<usize>> {
     let mut groups: Vec<std::ops::Range<usize>> = Vec::new();
     for (index, trial) in trials.iter().enumerate() {
@@ -188,32 +195,38 @@ async fn distributed(settings: &Settings) -> Result<Distributed> {
     }
     let round_trip = probe.elapsed() / calls;
     tokio::time::sleep(Duration::from_millis(300)).await;
-    let parameters = small_run(
-        Behaviour::WallSeek,
-        settings.population,
-        settings.generations,
-        settings.trials,
-        settings.steps,
-        2026,
-    );
-    // The end of the run is taken from the server's progress stream (no polling load).
+    let behaviours = [Behaviour::WallSeek, Behaviour::CornerSeek];
+    let behaviours = &behaviours[..settings.runs as usize];
+    // The end of the runs is taken from the server's progress stream (no polling load).
     let mut progress = client
         .watch_progress(WatchProgressRequest {})
         .await?
         .into_inner();
     let server_cpu_at_start = server.pid().and_then(cpu_seconds).unwrap_or(f64::NAN);
     let start = Instant::now();
-    let run = create_run(&mut client, "throughput", parameters).await?;
-    loop {
+    let mut unfinished = std::collections::BTreeSet::new();
+    for (index, &behaviour) in behaviours.iter().enumerate() {
+        let parameters = small_run(
+            behaviour,
+            settings.population,
+            settings.generations,
+            settings.trials,
+            settings.steps,
+            2026 + index as u64,
+        );
+        let run = create_run(&mut client, behaviour.as_str_name(), parameters).await?;
+        unfinished.insert(run.run_id);
+    }
+    let run_ids: Vec<i64> = unfinished.iter().copied().collect();
+    while !unfinished.is_empty() {
         let event = tokio::time::timeout(Duration::from_secs(600), progress.message())
             .await
-            .context("the run did not finish in 10 minutes")??
+            .context("the runs did not finish in 10 minutes")??
             .context("the progress stream ended")?;
-        if event
-            .run
-            .is_some_and(|r| r.run_id == run.run_id && r.state == RunState::Finished as i32)
+        if let Some(run) = event.run
+            && run.state == RunState::Finished as i32
         {
-            break;
+            unfinished.remove(&run.run_id);
         }
     }
     let elapsed = start.elapsed();
@@ -232,23 +245,33 @@ async fn distributed(settings: &Settings) -> Result<Distributed> {
         worker.terminate(Duration::from_secs(20)).await?;
     }
     let store = Store::open(&server.db_path).await?;
-    let genomes = store.genomes(run.run_id).await?;
-    let jobs = store.jobs(run.run_id).await?;
+    let mut trials = Vec::new();
+    for (&run_id, &behaviour) in run_ids.iter().zip(behaviours) {
+        let weights: std::collections::BTreeMap<i64, Vec<f64>> = store
+            .genomes(run_id)
+            .await?
+            .into_iter()
+            .map(|g| (g.genome_id, g.weights))
+            .collect();
+        let behaviour = match behaviour {
+            Behaviour::CornerSeek => TrialBehaviour::CornerSeek,
+            _ => TrialBehaviour::WallSeek,
+        };
+        for job in store.jobs(run_id).await? {
+            trials.push(Trial {
+                behaviour,
+                generation: job.generation,
+                weights: weights[&job.genome_id].clone(),
+                seed: job.seed,
+                stored_fitness: job.fitness.unwrap_or(f64::NAN),
+            });
+        }
+    }
+    // By generation (stable: each run's trials stay in job order), so that the in-process GA
+    // breeds every run's generation g before any run's g + 1.
+    trials.sort_by_key(|trial| trial.generation);
     let generation_times = sqlx_generation_times(&server).await?;
     store.close().await;
-    let weights: std::collections::BTreeMap<i64, Vec<f64>> = genomes
-        .into_iter()
-        .map(|g| (g.genome_id, g.weights))
-        .collect();
-    let trials = jobs
-        .iter()
-        .map(|job| Trial {
-            generation: job.generation,
-            weights: weights[&job.genome_id].clone(),
-            seed: job.seed,
-            stored_fitness: job.fitness.unwrap_or(f64::NAN),
-        })
-        .collect();
     Ok(Distributed {
         elapsed,
         trials,
@@ -332,8 +355,19 @@ async fn main() -> Result<()> {
             .join(", ")
     };
     println!(
-        "{} wall-seek trials of {} steps ({} genomes x {} generations x {} trials), each side run {} times",
-        count, settings.steps, settings.population, settings.generations, settings.trials, passes
+        "{} trials of {} steps ({} run(s): wall-seek{}; {} genomes x {} generations x {} trials each), each side run {} times",
+        count,
+        settings.steps,
+        settings.runs,
+        if settings.runs > 1 {
+            ", corner-seek at the same time"
+        } else {
+            ""
+        },
+        settings.population,
+        settings.generations,
+        settings.trials,
+        passes
     );
     println!(
         "server + {} worker processes:                    {:>8.1} evaluations/s ({})",
@@ -373,9 +407,10 @@ async fn main() -> Result<()> {
         );
     }
     println!(
-        "one {}-genome generation through the server: {:.3} s (run time / generations); per generation from the store: {}",
+        "one {}-genome generation through the server: {:.3} s (run time / generations / runs); per generation from the store: {}",
         settings.population,
-        distributed_total.as_secs_f64() / (passes as f64 * f64::from(settings.generations)),
+        distributed_total.as_secs_f64()
+            / (passes as f64 * f64::from(settings.generations) * f64::from(settings.runs)),
         runs.iter()
             .map(|r| r.generation_times.clone())
             .collect::<Vec<_>>()
