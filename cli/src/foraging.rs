@@ -147,6 +147,9 @@ pub struct ForageRunArgs {
     /// The run's seed (start pose, sensor noise).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// What heads the figures' titles (default: "hand-picked weights" or "weights FILE").
+    #[arg(long)]
+    pub label: Option<String>,
     /// The folder to write the figures, tables and trace into (created if missing).
     #[arg(long, required = true)]
     pub out: Option<PathBuf>,
@@ -455,13 +458,14 @@ fn run_once(args: ForageRunArgs) -> anyhow::Result<()> {
     let mut config = config_for(&controllers, weights, args.seed, args.controllers.duration);
     config.record_trace = true;
     let report = forage::try_run_foraging(&config)?;
-    let label = match &args.weights {
-        Some(path) => format!(
+    let label = match (&args.label, &args.weights) {
+        (Some(label), _) => label.clone(),
+        (None, Some(path)) => format!(
             "weights {}",
             path.file_name()
                 .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
         ),
-        None => "hand-picked weights".to_owned(),
+        (None, None) => "hand-picked weights".to_owned(),
     };
     write_outputs(&out, &label, &config, &report)?;
     println!("controllers:");

@@ -64,6 +64,9 @@ pub struct ReplayArgs {
     /// Draw the arena and the robot's path to this PNG file.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// The figure's title (default: what was replayed, its seed, fitness and collisions).
+    #[arg(long, requires = "plot")]
+    pub title: Option<String>,
 }
 
 /// The replay's printed report.
@@ -197,16 +200,18 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
 }
 
 fn draw(path: &std::path::Path, args: &ReplayArgs, report: &TrialReport) -> anyhow::Result<()> {
-    let title = format!(
-        "{} replay of {} (seed {}): fitness {:.2}, {} collision(s)",
-        args.behaviour.behaviour(),
-        args.genome
-            .file_name()
-            .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
-        args.seed,
-        report.fitness,
-        report.collisions
-    );
+    let title = args.title.clone().unwrap_or_else(|| {
+        format!(
+            "{} replay of {} (seed {}): fitness {:.2}, {} collision(s)",
+            args.behaviour.behaviour(),
+            args.genome
+                .file_name()
+                .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
+            args.seed,
+            report.fitness,
+            report.collisions
+        )
+    });
     draw_trial(path, title, report)
 }
 

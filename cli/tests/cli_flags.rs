@@ -159,6 +159,24 @@ fn replay_twice_gives_identical_output_and_a_plot() {
     assert_eq!(report["steps"], 3000);
     assert!(report["fitness"].as_f64().expect("fitness") > 0.0);
     assert!(std::fs::metadata(&plot).expect("plot written").len() > 1000);
+    // A title of one's own draws the same trial under it; without a plot it is a usage error.
+    let titled = dir.path().join("titled.png");
+    let mut with_title = args.to_vec();
+    with_title.extend([
+        "--plot",
+        titled.to_str().expect("utf-8"),
+        "--title",
+        "the avoider, seed 11",
+    ]);
+    let third = cli(&with_title);
+    assert!(third.status.success(), "{}", stderr(&third));
+    assert_eq!(stdout(&first), stdout(&third));
+    let default_png = std::fs::read(&plot).expect("plot");
+    let titled_png = std::fs::read(&titled).expect("titled plot");
+    assert!(titled_png.len() > 1000 && titled_png != default_png);
+    let mut title_only = args.to_vec();
+    title_only.extend(["--title", "no plot"]);
+    assert_eq!(cli(&title_only).status.code(), Some(2));
 }
 
 #[test]

@@ -85,16 +85,24 @@ fn runs(labels: &[Option<usize>], points: usize) -> Vec<(Option<usize>, usize, u
     runs
 }
 
+/// The strip right of the arena that holds the legend, as a fraction of the arena's span
+/// [choice]: outside the arena, the legend never hides a corner (where the cylinders go).
+const LEGEND_STRIP: f64 = 0.3;
+
 fn trajectory(path: &Path, data: &TrajectoryData) -> DrawResult {
-    let root = BitMapBackend::new(path, (900, 960)).into_drawing_area();
+    // Wide enough that a metre is as long across as up (the arena stays square).
+    let root = BitMapBackend::new(path, (1150, 960)).into_drawing_area();
     root.fill(&WHITE)?;
     let arena = &data.arena;
     let span = (arena.max.0 - arena.min.0)
         .max(arena.max.1 - arena.min.1)
         .max(1e-3);
     let pad = span * 0.03;
-    let x_range = arena.min.0 - pad..arena.min.0 + span + pad;
-    let y_range = arena.min.1 - pad..arena.min.1 + span + pad;
+    let arena_right = arena.min.0 + span + pad;
+    let x_max = arena_right + span * LEGEND_STRIP;
+    let x_range = arena.min.0 - pad..x_max;
+    let (y_min, y_max) = (arena.min.1 - pad, arena.min.1 + span + pad);
+    let y_range = y_min..y_max;
     let mut chart = ChartBuilder::on(&root)
         .caption(&data.title, (FONT, 24))
         .margin(15)
@@ -107,7 +115,19 @@ fn trajectory(path: &Path, data: &TrajectoryData) -> DrawResult {
         .y_desc("y (m)")
         .axis_desc_style((FONT, 18))
         .light_line_style(WHITE)
+        .x_label_formatter(&|x: &f64| {
+            if *x <= arena_right {
+                format!("{x:.1}")
+            } else {
+                String::new()
+            }
+        })
         .draw()?;
+    // The legend's strip is blank paper, not more floor.
+    chart.draw_series([Rectangle::new(
+        [(arena_right, y_min), (x_max, y_max)],
+        WHITE.filled(),
+    )])?;
 
     let wall = RGBColor(70, 70, 70);
     chart
