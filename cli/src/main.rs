@@ -11,6 +11,7 @@ mod pipeline;
 mod plot;
 mod remote;
 mod replay;
+mod robust;
 
 use std::process::ExitCode;
 

@@ -66,6 +66,16 @@ fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }
 
+/// The command failed (exit 1) with a message that says `what`.
+fn fails_with(output: &Output, what: &str) {
+    assert_eq!(output.status.code(), Some(1), "{}", text(&output.stderr));
+    assert!(
+        text(&output.stderr).contains(what),
+        "{}",
+        text(&output.stderr)
+    );
+}
+
 #[test]
 fn the_server_commands_work_and_fail_clearly() {
     let server = start_server();
@@ -95,12 +105,7 @@ fn the_server_commands_work_and_fail_clearly() {
         Some(TOKEN),
         &["fetch-best", "--behaviour", "corner-seek"],
     );
-    assert_eq!(output.status.code(), Some(1));
-    assert!(
-        text(&output.stderr).contains("no corner-seek genome"),
-        "{}",
-        text(&output.stderr)
-    );
+    fails_with(&output, "no corner-seek genome");
 
     // The server trains cylinder-seek itself: its genome is there at once.
     let dir = tempfile::tempdir().expect("temp dir");
@@ -119,6 +124,35 @@ fn the_server_commands_work_and_fail_clearly() {
     assert!(output.status.success(), "{}", text(&output.stderr));
     let file = evo::GenomeFile::read(&genome).expect("a valid genome file");
     assert_eq!(file.behaviour, evo::Behaviour::CylinderSeek);
+    // It was trained, not evolved in fitness trials: there is nothing to re-evaluate it in.
+    let output = cli(
+        &server,
+        Some(TOKEN),
+        &[
+            "fetch-best",
+            "--behaviour",
+            "cylinder-seek",
+            "--reevaluate",
+            "2",
+        ],
+    );
+    fails_with(&output, "wall-seek and corner-seek");
+    let output = cli(
+        &server,
+        Some(TOKEN),
+        &[
+            "fetch-best",
+            "--behaviour",
+            "wall-seek",
+            "--candidates",
+            "3",
+        ],
+    );
+    assert_eq!(
+        output.status.code(),
+        Some(2),
+        "--candidates needs --reevaluate"
+    );
 
     let output = cli(
         &server,
@@ -165,12 +199,7 @@ fn the_server_commands_work_and_fail_clearly() {
             png.to_str().expect("utf-8"),
         ],
     );
-    assert_eq!(output.status.code(), Some(1));
-    assert!(
-        text(&output.stderr).contains("no completed generation"),
-        "{}",
-        text(&output.stderr)
-    );
+    fails_with(&output, "no completed generation");
 
     let output = cli(
         &server,
@@ -184,8 +213,7 @@ fn the_server_commands_work_and_fail_clearly() {
             "2",
         ],
     );
-    assert_eq!(output.status.code(), Some(1));
-    assert!(text(&output.stderr).contains("--mutation-rate"));
+    fails_with(&output, "--mutation-rate");
 
     // `watch` prints one line per run (no terminal here) and ends cleanly on Ctrl-C.
     let mut watch = Command::new(env!("CARGO_BIN_EXE_evolve-cli"))

@@ -38,6 +38,35 @@ fn replayed_fitness(genome: &Genome, parameters: &RunParameters) -> f64 {
     sum / f64::from(parameters.trials_per_genome)
 }
 
+/// `evolve-cli fetch-best --behaviour wall-seek --run RUN [extra] --out OUT`: the genome file it
+/// wrote and what it printed on standard error.
+async fn fetch_best_with_log(
+    server: &ServerProcess,
+    run: &str,
+    extra: &[&str],
+    out: &std::path::Path,
+) -> (evo::GenomeFile, String) {
+    let mut args = vec!["fetch-best", "--behaviour", "wall-seek", "--run", run];
+    args.extend_from_slice(extra);
+    args.extend(["--out", out.to_str().unwrap()]);
+    let output = cli(Some(server), &args).await.expect("evolve-cli runs");
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert!(
+        output.status.success(),
+        "fetch-best {extra:?} failed: {stderr}"
+    );
+    (evo::GenomeFile::read(out).expect("a genome file"), stderr)
+}
+
+async fn fetch_best(
+    server: &ServerProcess,
+    run: &str,
+    extra: &[&str],
+    out: &std::path::Path,
+) -> evo::GenomeFile {
+    fetch_best_with_log(server, run, extra, out).await.0
+}
+
 async fn check_store(server: &ServerProcess, run_id: i64, trials: i64, expected_jobs: usize) {
     let store = Store::open(&server.db_path).await.expect("open store");
     let jobs = store.jobs(run_id).await.expect("jobs");
@@ -93,26 +122,7 @@ async fn two_workers_evolve_wall_seek_and_the_best_genome_replays_bit_for_bit() 
     // The same genome through the command line's genome file.
     let out = dir.path().join("best.json");
     let run_flag = run.run_id.to_string();
-    let output = cli(
-        Some(&server),
-        &[
-            "fetch-best",
-            "--behaviour",
-            "wall-seek",
-            "--run",
-            &run_flag,
-            "--out",
-            out.to_str().unwrap(),
-        ],
-    )
-    .await
-    .expect("evolve-cli runs");
-    assert!(
-        output.status.success(),
-        "fetch-best failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let file = evo::GenomeFile::read(&out).expect("a genome file");
+    let file = fetch_best(&server, &run_flag, &[], &out).await;
     let file_bits: Vec<u64> = file.weights.iter().map(|w| w.to_bits()).collect();
     let best_bits: Vec<u64> = best.weights.iter().map(|w| w.to_bits()).collect();
     assert_eq!(
@@ -126,6 +136,77 @@ async fn two_workers_evolve_wall_seek_and_the_best_genome_replays_bit_for_bit() 
     assert_eq!(
         replayed_fitness(&from_file, &parameters).to_bits(),
         stored.to_bits()
+    );
+
+    // `--reevaluate`: of the 3 best distinct genomes by stored fitness, the one with the best
+    // mean on held-out seeds 500 and 501, as computed here from the store.
+    let robust_out = dir.path().join("robust.json");
+    let extra = [
+        "--reevaluate",
+        "2",
+        "--candidates",
+        "3",
+        "--first-seed",
+        "500",
+    ];
+    let (robust, stderr) = fetch_best_with_log(&server, &run_flag, &extra, &robust_out).await;
+    let store = Store::open(&server.db_path).await.expect("open store");
+    let mut genomes = store.genomes(run.run_id).await.expect("genomes");
+    store.close().await;
+    genomes.retain(|g| g.fitness.is_some());
+    genomes.sort_by(|a, b| {
+        b.fitness
+            .unwrap()
+            .total_cmp(&a.fitness.unwrap())
+            .then(a.generation.cmp(&b.generation))
+            .then(a.genome_id.cmp(&b.genome_id))
+    });
+    let mut seen = std::collections::BTreeSet::new();
+    genomes.retain(|g| seen.insert(g.weights.iter().map(|w| w.to_bits()).collect::<Vec<_>>()));
+    let options = TrialOptions {
+        control_steps: parameters.control_steps,
+        ..TrialOptions::default()
+    };
+    let held_out_mean = |weights: &[f64]| {
+        let controller = Mlp::from_weights(weights).expect("40 weights");
+        [500, 501]
+            .iter()
+            .map(|&seed| {
+                sim::run_trial(TrialBehaviour::WallSeek, &controller, seed, &options)
+                    .expect("trial")
+                    .fitness
+            })
+            .sum::<f64>()
+            / 2.0
+    };
+    // Best held-out mean; ties go to the higher stored fitness, then to the earlier candidate.
+    let computed: Vec<(i64, f64, f64)> = genomes
+        .iter()
+        .take(3)
+        .map(|g| (g.genome_id, held_out_mean(&g.weights), g.fitness.unwrap()))
+        .collect();
+    let expected = computed
+        .iter()
+        .copied()
+        .reduce(|best, next| {
+            if next.1 > best.1 || (next.1 == best.1 && next.2 > best.2) {
+                next
+            } else {
+                best
+            }
+        })
+        .expect("three candidates");
+    assert_eq!(robust.genome_id, Some(expected.0), "{computed:?}\n{stderr}");
+    let chosen = genomes.iter().find(|g| g.genome_id == expected.0).unwrap();
+    assert_eq!(robust.weights, chosen.weights);
+    assert_eq!(robust.fitness, chosen.fitness);
+    assert!(
+        robust
+            .note
+            .as_deref()
+            .is_some_and(|note| note.contains(&format!("mean fitness {:.4}", expected.1))),
+        "{:?}",
+        robust.note
     );
 
     check_store(&server, run.run_id, 2, 12 * 3 * 2).await;
