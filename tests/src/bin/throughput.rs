@@ -398,8 +398,15 @@ async fn main() -> Result<()> {
             .join(", ");
         let (low, high) = mean_interval(&pass_ratios);
         pass_ratios.sort_by(f64::total_cmp);
+        // The machine's other load only ever adds time: the fastest pass of each side is the
+        // least disturbed one.
+        let fastest = |times: &mut dyn Iterator<Item = Duration>| {
+            times.min().unwrap_or_default().as_secs_f64()
+        };
+        let best_of_best = fastest(&mut baseline.times.iter().copied())
+            / fastest(&mut runs.iter().map(|r| r.elapsed));
         println!(
-            "ratio distributed / {}: {:.3}, median pass {:.3}, mean pass {:.3} (95 % interval {low:.3}–{high:.3}) (per pass: {listed})",
+            "ratio distributed / {}: {:.3}, median pass {:.3}, mean pass {:.3} (95 % interval {low:.3}–{high:.3}), fastest pass against fastest pass {best_of_best:.3} (per pass: {listed})",
             baseline.name.trim_end().trim_end_matches(':'),
             distributed_rate / rate(passes * count, total),
             pass_ratios[pass_ratios.len() / 2],
