@@ -316,15 +316,7 @@ async fn most_robust(
         ),
     };
     let run_id = best.run_id.unwrap_or_default();
-    let mut client = connect(config).await?;
-    let history = client
-        .get_run_history(pb::GetRunHistoryRequest {
-            run_id,
-            include_genomes: true,
-        })
-        .await
-        .map_err(|status| status_error(&config.server, "GetRunHistory", status))?
-        .into_inner();
+    let history = run_history(config, run_id, true).await?;
     let control_steps = history
         .run
         .and_then(|run| run.parameters)
@@ -682,23 +674,33 @@ fn run_list(args: ConnectionArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Best and mean fitness per generation of run `run_id`, with the run itself.
-pub async fn fitness_history(
+/// Run `run_id`'s history (with every genome it evaluated when `include_genomes`); an unknown
+/// run is a message naming the server.
+async fn run_history(
     config: &ClientConfig,
     run_id: i64,
-) -> anyhow::Result<(pb::Run, Vec<GenerationPoint>)> {
+    include_genomes: bool,
+) -> anyhow::Result<pb::RunHistory> {
     let mut client = connect(config).await?;
-    let history = client
+    Ok(client
         .get_run_history(pb::GetRunHistoryRequest {
             run_id,
-            include_genomes: false,
+            include_genomes,
         })
         .await
         .map_err(|status| match status.code() {
             Code::NotFound => anyhow!("no run {run_id} on {}", config.server),
             _ => status_error(&config.server, "GetRunHistory", status),
         })?
-        .into_inner();
+        .into_inner())
+}
+
+/// Best and mean fitness per generation of run `run_id`, with the run itself.
+pub async fn fitness_history(
+    config: &ClientConfig,
+    run_id: i64,
+) -> anyhow::Result<(pb::Run, Vec<GenerationPoint>)> {
+    let history = run_history(config, run_id, false).await?;
     let points = history
         .generations
         .iter()
