@@ -3,7 +3,7 @@
 //! `forage::try_run_foraging` for salience foraging trials) and back to a [`JobResult`]. Stateless (everything comes from the job), no I/O, no
 //! clock: the same job gives the same bits on any worker of the same build.
 //!
-//! Not the place for scheduling or networking ([`crate::run`] does that). A job that cannot be
+//! Not the place for scheduling or networking ([`mod@crate::run`] does that). A job that cannot be
 //! run (wrong genome length, a behaviour that has no fitness trial) is an [`ExecuteError`], never
 //! a panic. A trial whose physics diverged is a result like any other: the fitness `sim` reports
 //! and the termination `"diverged at step N"`.

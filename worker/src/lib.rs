@@ -5,9 +5,14 @@
 //! - [`connect`]: server URL, bearer token, TLS trust → channel and typed clients.
 //! - [`execute()`]: one job → one result, a pure call into `sim` / `forage`.
 //! - [`run()`]: the worker loop (register, lease, heartbeat, submit, release at shutdown).
+//! - `pool` (private): the trial threads and their queue.
+//! - `policy` (private): the pure batching and backoff decisions the loop follows (its
+//!   constants are public as `run::BATCH_WORK` and the like).
 
 pub mod connect;
 pub mod execute;
+mod policy;
+mod pool;
 pub mod run;
 
 pub use connect::{

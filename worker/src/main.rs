@@ -18,7 +18,7 @@ struct Cli {
     /// Trial threads (default: the number of cores).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
     threads: Option<u32>,
-    /// Jobs to keep in hand (default: adapted to the trial and network times, 2 to 16 per thread).
+    /// Jobs to keep in hand (default: adapted to the trial and network times, 2 to 32 per thread).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     batch: Option<u32>,
     /// Give up if the server has not answered within this many seconds at start (default:
