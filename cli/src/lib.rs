@@ -1,0 +1,65 @@
+//! The evolve command line as a library: one module per command, the [`Command`] they form and
+//! [`run`], which dispatches to them. `main.rs` only parses the command line, sets up logging and
+//! turns the outcome into an exit code.
+
+mod arena;
+mod bench;
+mod bg;
+mod compare;
+mod foraging;
+mod pipeline;
+mod plot;
+mod remote;
+mod replay;
+mod robust;
+
+use clap::Subcommand;
+
+/// The commands of `evolve-cli`.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Replay one fitness trial of a genome file; print the report, optionally draw the path.
+    Replay(replay::ReplayArgs),
+    /// Time fitness trials against a bare rapier2d loop (use a release build).
+    Bench(bench::BenchArgs),
+    /// Run the basal ganglia model alone on fixed saliences (or `bg sweep` for the selection map).
+    Bg(bg::BgArgs),
+    /// Run a foraging trial through the basal ganglia loop and write its figures and tables
+    /// (or `forage compare` two salience weight sets on held-out seeds).
+    Forage(Box<foraging::ForageArgs>),
+    /// Fetch the best genome of a behaviour from the server, as a genome file.
+    FetchBest(remote::FetchBestArgs),
+    /// Show the server's runs, live workers and evaluation rate.
+    Status(remote::ConnectionArgs),
+    /// Follow every run's progress live until all have finished (or Ctrl-C).
+    Watch(remote::ConnectionArgs),
+    /// Create or list runs on the server.
+    #[command(subcommand)]
+    Runs(remote::RunsAction),
+    /// Draw figures from the server's data.
+    #[command(subcommand)]
+    Plot(remote::PlotAction),
+    /// Run the whole pipeline on this machine: an embedded coordinator, local workers, every
+    /// stage, every figure and table. Started again on the same folder, it continues.
+    Pipeline(pipeline::PipelineArgs),
+    /// A worker process of the pipeline (started by `pipeline`; stops when its stdin closes).
+    #[command(hide = true)]
+    LocalWorker(pipeline::LocalWorkerArgs),
+}
+
+/// Runs one command to its end.
+pub fn run(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Replay(args) => replay::run(args),
+        Command::Bench(args) => bench::run(args),
+        Command::Bg(args) => bg::run(args),
+        Command::Forage(args) => foraging::run(*args),
+        Command::FetchBest(args) => remote::fetch_best_command(args),
+        Command::Status(args) => remote::status_command(args),
+        Command::Watch(args) => remote::watch_command(args),
+        Command::Runs(action) => remote::runs_command(action),
+        Command::Plot(action) => remote::plot_command(action),
+        Command::Pipeline(args) => pipeline::run(args),
+        Command::LocalWorker(args) => pipeline::run_local_worker(args),
+    }
+}
