@@ -3,14 +3,11 @@
 //! turns the outcome into an exit code.
 
 mod arena;
-mod bench;
-mod bg;
+mod commands;
 mod compare;
 mod foraging;
-mod pipeline;
 mod plot;
 mod remote;
-mod replay;
 mod robust;
 
 use clap::Subcommand;
@@ -19,11 +16,11 @@ use clap::Subcommand;
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Replay one fitness trial of a genome file; print the report, optionally draw the path.
-    Replay(replay::ReplayArgs),
+    Replay(commands::replay::ReplayArgs),
     /// Time fitness trials against a bare rapier2d loop (use a release build).
-    Bench(bench::BenchArgs),
+    Bench(commands::bench::BenchArgs),
     /// Run the basal ganglia model alone on fixed saliences (or `bg sweep` for the selection map).
-    Bg(bg::BgArgs),
+    Bg(commands::bg::BgArgs),
     /// Run a foraging trial through the basal ganglia loop and write its figures and tables
     /// (or `forage compare` two salience weight sets on held-out seeds).
     Forage(Box<foraging::ForageArgs>),
@@ -41,25 +38,25 @@ pub enum Command {
     Plot(remote::PlotAction),
     /// Run the whole pipeline on this machine: an embedded coordinator, local workers, every
     /// stage, every figure and table. Started again on the same folder, it continues.
-    Pipeline(pipeline::PipelineArgs),
+    Pipeline(commands::pipeline::PipelineArgs),
     /// A worker process of the pipeline (started by `pipeline`; stops when its stdin closes).
     #[command(hide = true)]
-    LocalWorker(pipeline::LocalWorkerArgs),
+    LocalWorker(commands::local_worker::LocalWorkerArgs),
 }
 
 /// Runs one command to its end.
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
-        Command::Replay(args) => replay::run(args),
-        Command::Bench(args) => bench::run(args),
-        Command::Bg(args) => bg::run(args),
+        Command::Replay(args) => commands::replay::run(args),
+        Command::Bench(args) => commands::bench::run(args),
+        Command::Bg(args) => commands::bg::run(args),
         Command::Forage(args) => foraging::run(*args),
         Command::FetchBest(args) => remote::fetch_best_command(args),
         Command::Status(args) => remote::status_command(args),
         Command::Watch(args) => remote::watch_command(args),
         Command::Runs(action) => remote::runs_command(action),
         Command::Plot(action) => remote::plot_command(action),
-        Command::Pipeline(args) => pipeline::run(args),
-        Command::LocalWorker(args) => pipeline::run_local_worker(args),
+        Command::Pipeline(args) => commands::pipeline::run(args),
+        Command::LocalWorker(args) => commands::local_worker::run(args),
     }
 }

@@ -22,7 +22,7 @@ use brain::{Mlp, salience::SalienceWeights};
 use clap::Args;
 use evo::{Behaviour, GenomeFile};
 use evolve_server::{FileConfig, ServerConfig};
-use evolve_worker::{ClientConfig, WorkerConfig};
+use evolve_worker::ClientConfig;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use proto::v1 as pb;
 use tokio::net::TcpListener;
@@ -54,43 +54,6 @@ pub struct PipelineArgs {
     /// seeds are derived from its run seed, so they do not coincide).
     #[arg(long, default_value_t = 1_000_000)]
     pub first_held_out_seed: u64,
-}
-
-/// A worker process of the pipeline (started by the pipeline itself, not by people).
-#[derive(Debug, Args)]
-pub struct LocalWorkerArgs {
-    #[arg(long)]
-    pub server: String,
-    #[arg(long, env = "EVOLVE_TOKEN", hide_env_values = true)]
-    pub token: Option<String>,
-    #[arg(long, default_value_t = 1)]
-    pub threads: u32,
-}
-
-/// Runs a local worker until its standard input closes (the pipeline stopped or died).
-pub fn run_local_worker(args: LocalWorkerArgs) -> anyhow::Result<()> {
-    let mut client = ClientConfig::new(args.server);
-    if let Some(token) = args.token {
-        client = client.with_token(token);
-    }
-    let mut config = WorkerConfig::new(client);
-    config.threads = args.threads as usize;
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .context("cannot start the async runtime")?;
-    let stdin_closed = async {
-        // A blocking read of stdin returns when the parent closes the pipe or dies.
-        let _ = tokio::task::spawn_blocking(|| {
-            let mut sink = [0u8; 64];
-            let mut stdin = std::io::stdin();
-            while matches!(stdin.read(&mut sink), Ok(n) if n > 0) {}
-        })
-        .await;
-    };
-    runtime.block_on(evolve_worker::run(config, stdin_closed))?;
-    Ok(())
 }
 
 /// The local worker processes; each stops when its stdin closes, which dropping does.
@@ -429,7 +392,7 @@ fn draw_replay(
         report.fitness,
         report.collisions
     );
-    crate::replay::draw_trial(path, title, &report)
+    crate::commands::replay::draw_trial(path, title, &report)
 }
 
 fn network(genome: &GenomeFile) -> anyhow::Result<Mlp> {

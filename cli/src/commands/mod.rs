@@ -1,0 +1,8 @@
+//! One module per command of `evolve-cli`: its flags (clap `Args`) and its `run`. What several
+//! commands share lives beside this folder, in the crate's other modules.
+
+pub mod bench;
+pub mod bg;
+pub mod local_worker;
+pub mod pipeline;
+pub mod replay;
