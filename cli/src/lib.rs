@@ -9,6 +9,8 @@ mod foraging;
 mod plot;
 mod remote;
 mod robust;
+mod run_table;
+mod wire;
 
 use clap::Subcommand;
 
@@ -25,17 +27,17 @@ pub enum Command {
     /// (or `forage compare` two salience weight sets on held-out seeds).
     Forage(Box<foraging::ForageArgs>),
     /// Fetch the best genome of a behaviour from the server, as a genome file.
-    FetchBest(remote::FetchBestArgs),
+    FetchBest(commands::fetch_best::FetchBestArgs),
     /// Show the server's runs, live workers and evaluation rate.
     Status(remote::ConnectionArgs),
     /// Follow every run's progress live until all have finished (or Ctrl-C).
     Watch(remote::ConnectionArgs),
     /// Create or list runs on the server.
     #[command(subcommand)]
-    Runs(remote::RunsAction),
+    Runs(commands::runs::RunsAction),
     /// Draw figures from the server's data.
     #[command(subcommand)]
-    Plot(remote::PlotAction),
+    Plot(commands::plot::PlotAction),
     /// Run the whole pipeline on this machine: an embedded coordinator, local workers, every
     /// stage, every figure and table. Started again on the same folder, it continues.
     Pipeline(commands::pipeline::PipelineArgs),
@@ -51,11 +53,11 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Bench(args) => commands::bench::run(args),
         Command::Bg(args) => commands::bg::run(args),
         Command::Forage(args) => foraging::run(*args),
-        Command::FetchBest(args) => remote::fetch_best_command(args),
-        Command::Status(args) => remote::status_command(args),
-        Command::Watch(args) => remote::watch_command(args),
-        Command::Runs(action) => remote::runs_command(action),
-        Command::Plot(action) => remote::plot_command(action),
+        Command::FetchBest(args) => commands::fetch_best::run(args),
+        Command::Status(args) => commands::status::run(args),
+        Command::Watch(args) => commands::watch::run(args),
+        Command::Runs(action) => commands::runs::run(action),
+        Command::Plot(action) => commands::plot::run(action),
         Command::Pipeline(args) => commands::pipeline::run(args),
         Command::LocalWorker(args) => commands::local_worker::run(args),
     }

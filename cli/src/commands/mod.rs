@@ -3,6 +3,11 @@
 
 pub mod bench;
 pub mod bg;
+pub mod fetch_best;
 pub mod local_worker;
 pub mod pipeline;
+pub mod plot;
 pub mod replay;
+pub mod runs;
+pub mod status;
+pub mod watch;

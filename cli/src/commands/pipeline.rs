@@ -32,6 +32,7 @@ use crate::{
     foraging::{self, Controllers},
     plot::{self, GenerationPoint},
     remote,
+    wire::behaviour_from_proto,
 };
 
 /// Runs every stage of the experiment on this machine and writes the results.
@@ -127,7 +128,7 @@ fn random_token() -> anyhow::Result<String> {
 
 fn stage_name(run: &pb::Run) -> String {
     let behaviour = run.parameters.as_ref().map_or(0, |p| p.behaviour);
-    remote::from_proto(behaviour).map_or_else(|| format!("run {}", run.run_id), |b| b.to_string())
+    behaviour_from_proto(behaviour).map_or_else(|| format!("run {}", run.run_id), |b| b.to_string())
 }
 
 fn finished(run: &pb::Run) -> bool {
@@ -283,7 +284,7 @@ async fn evolve_everything(args: &PipelineArgs, out: &Path) -> anyhow::Result<St
         let Some(behaviour) = run
             .parameters
             .as_ref()
-            .and_then(|p| remote::from_proto(p.behaviour))
+            .and_then(|p| behaviour_from_proto(p.behaviour))
         else {
             continue;
         };
@@ -428,7 +429,7 @@ fn final_foraging(
         .runs
         .iter()
         .filter_map(|run| run.parameters.as_ref())
-        .find(|p| remote::from_proto(p.behaviour) == Some(Behaviour::Salience))
+        .find(|p| behaviour_from_proto(p.behaviour) == Some(Behaviour::Salience))
         .map(|p| p.foraging_duration_seconds)
         .filter(|d| *d > 0.0)
         .unwrap_or(forage::DEFAULT_DURATION_SECONDS);
