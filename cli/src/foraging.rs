@@ -1,113 +1,28 @@
-//! `evolve-cli forage`: one foraging run through the basal ganglia loop, with the paper's
-//! figures (ethogram with fear and hunger, salience and GPi per channel, the labelled
-//! trajectory), Table 1 as Markdown and CSV, and the raw trace as CSV; `forage compare` is in
-//! [`crate::compare`].
-//!
-//! The run is `forage::run_foraging`. This module chooses the controllers (genome files, the
-//! server's best genomes, or the defaults: forage's reference networks, as
-//! `forage::ForagingConfig::reference` uses; forage's docs say why its cylinder seeker replaces
-//! the backpropagation-trained one by default), writes the files and prints Table 1 and a
-//! summary.
+//! What the foraging commands and the pipeline share: where a foraging run's controllers come
+//! from (genome files, the server's best genomes, or the defaults: forage's reference networks,
+//! as `forage::ForagingConfig::reference` uses, and cylinder-seek trained by backpropagation
+//! here; forage's docs say why its cylinder seeker replaces the trained one by default), salience
+//! weights files, the run's configuration, and the figures and tables a traced run writes. It
+//! runs no foraging trial itself.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow, bail};
 use brain::{Mlp, SalienceWeights};
-use clap::{Args, Subcommand};
+use clap::Args;
 use evo::{Behaviour, GenomeFile};
 use evolve_worker::connect::{AccessArgs, ClientConfig};
-use forage::{ForagingConfig, ForagingEvent, ForagingReport, ForagingTermination};
+use forage::{ForagingConfig, ForagingEvent, ForagingReport};
 
 use crate::{
     arena,
-    compare::{self, CompareArgs},
     plot::{self, CircleShape, EthogramData, SalienceGpiData, TrajectoryData},
     remote,
 };
 
-/// Flags of `forage`.
-#[derive(Debug, Args)]
-#[command(subcommand_negates_reqs = true, args_conflicts_with_subcommands = true)]
-pub struct ForageArgs {
-    #[command(subcommand)]
-    pub action: Option<ForageAction>,
-    #[command(flatten)]
-    pub run: ForageRunArgs,
-}
-
-/// `forage` sub-actions.
-#[derive(Debug, Subcommand)]
-pub enum ForageAction {
-    /// Hand-picked against tuned salience weights on held-out seeds.
-    Compare(CompareArgs),
-    /// Statistics over many seeds: mean deposits, Table 1 averages, clean-selection share.
-    Seeds(SeedsArgs),
-}
-
-/// Flags of `forage seeds`.
-#[derive(Debug, Args)]
-pub struct SeedsArgs {
-    #[command(flatten)]
-    pub controllers: ControllerArgs,
-    /// Salience weights file (default: the hand-picked weights).
-    #[arg(long, value_name = "FILE")]
-    pub weights: Option<PathBuf>,
-    /// Number of seeds.
-    #[arg(long, default_value_t = 20)]
-    pub seeds: u32,
-    /// The first seed; the seeds are consecutive from it.
-    #[arg(long, default_value_t = 1)]
-    pub first_seed: u64,
-    /// Threads to run the trials on (default: the number of cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Also write the summary as `summary.md` and `summary.json` into this folder.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-}
-
 /// The number of threads to use when none is given: the number of cores.
 pub fn default_threads(threads: Option<usize>) -> usize {
     threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-}
-
-fn run_seeds(args: SeedsArgs) -> anyhow::Result<()> {
-    if args.seeds == 0 {
-        bail!("--seeds must be at least 1");
-    }
-    check_duration(args.controllers.duration)?;
-    let weights = match &args.weights {
-        Some(path) => read_salience_weights(path)?,
-        None => SalienceWeights::hand_picked(),
-    };
-    let controllers = load_controllers(&args.controllers)?;
-    let config = config_for(&controllers, weights, 0, args.controllers.duration);
-    let seeds: Vec<u64> = (0..u64::from(args.seeds))
-        .map(|k| args.first_seed + k)
-        .collect();
-    let summary = forage::summary_over_seeds(&config, &seeds, default_threads(args.threads));
-    println!("controllers:");
-    for source in &controllers.sources {
-        println!("  {source}");
-    }
-    println!();
-    let markdown = summary.to_markdown();
-    print!("{markdown}");
-    if let Some(dir) = &args.out {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let write = |name: &str, text: String| {
-            let path = dir.join(name);
-            std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
-        };
-        write("summary.md", markdown)?;
-        write(
-            "summary.json",
-            serde_json::to_string_pretty(&summary)? + "\n",
-        )?;
-        println!();
-        println!("wrote summary.md and summary.json into {}", dir.display());
-    }
-    Ok(())
 }
 
 /// Where the controllers of a foraging run come from.
@@ -133,26 +48,6 @@ pub struct ControllerArgs {
     /// Simulated seconds per run.
     #[arg(long, default_value_t = forage::DEFAULT_DURATION_SECONDS)]
     pub duration: f64,
-}
-
-/// Flags of `forage` without a sub-action.
-#[derive(Debug, Args)]
-pub struct ForageRunArgs {
-    #[command(flatten)]
-    pub controllers: ControllerArgs,
-    /// Salience weights: a salience genome file (as `fetch-best --behaviour salience` writes) or
-    /// brain's salience weights JSON (default: the paper's hand-picked weights).
-    #[arg(long, value_name = "FILE")]
-    pub weights: Option<PathBuf>,
-    /// The run's seed (start pose, sensor noise).
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// What heads the figures' titles (default: "hand-picked weights" or "weights FILE").
-    #[arg(long)]
-    pub label: Option<String>,
-    /// The folder to write the figures, tables and trace into (created if missing).
-    #[arg(long, required = true)]
-    pub out: Option<PathBuf>,
 }
 
 /// The controllers chosen for a run, with where each came from.
@@ -404,97 +299,4 @@ pub fn write_outputs(
     write("table1.csv", report.table1.to_csv())?;
     write("trace.csv", forage::trace_to_csv(trace))?;
     Ok(())
-}
-
-/// The printed summary of a run.
-pub fn summary_text(report: &ForagingReport) -> String {
-    let termination = match report.termination {
-        ForagingTermination::Completed => "completed",
-        ForagingTermination::Diverged => "diverged",
-    };
-    let mut text = format!(
-        "seed {}: {} steps ({:.1} s), {termination}\n\
-         cylinders deposited in corners: {} of 4 (deposit events {}, pickups {}, released \
-         elsewhere {})\n\
-         time of the last deposit: {:.1} s\n\
-         behaviour switches: {}; share of steps with no action: {:.1} %; clean selection: \
-         {:.1} %\n\
-         salience-tuning fitness: {:.4}\n",
-        report.seed,
-        report.steps,
-        report.duration_seconds,
-        report.cylinders_deposited,
-        report.deposit_events,
-        report.pickups,
-        report.releases_elsewhere,
-        report.last_deposit_seconds,
-        report.behaviour_switches,
-        report.none_fraction * 100.0,
-        report.clean_selection_fraction * 100.0,
-        report.fitness,
-    );
-    if !report.events.is_empty() {
-        let events: Vec<String> = report
-            .events
-            .iter()
-            .map(|e| format!("{:.1} s {} {}", e.time, e.event.name(), e.event.cylinder()))
-            .collect();
-        text += &format!("events: {}\n", events.join("; "));
-    }
-    text
-}
-
-fn run_once(args: ForageRunArgs) -> anyhow::Result<()> {
-    let out = args
-        .out
-        .clone()
-        .ok_or_else(|| anyhow!("--out is required"))?;
-    check_duration(args.controllers.duration)?;
-    let weights = match &args.weights {
-        Some(path) => read_salience_weights(path)?,
-        None => SalienceWeights::hand_picked(),
-    };
-    let controllers = load_controllers(&args.controllers)?;
-    let mut config = config_for(&controllers, weights, args.seed, args.controllers.duration);
-    config.record_trace = true;
-    let report = forage::try_run_foraging(&config)?;
-    let label = match (&args.label, &args.weights) {
-        (Some(label), _) => label.clone(),
-        (None, Some(path)) => format!(
-            "weights {}",
-            path.file_name()
-                .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
-        ),
-        (None, None) => "hand-picked weights".to_owned(),
-    };
-    write_outputs(&out, &label, &config, &report)?;
-    println!("controllers:");
-    for source in &controllers.sources {
-        println!("  {source}");
-    }
-    println!(
-        "  salience: {}",
-        args.weights.as_ref().map_or_else(
-            || "hand-picked (SPEC §8)".to_owned(),
-            |p| p.display().to_string()
-        )
-    );
-    println!();
-    println!("Table 1 ({label}, seed {}):", report.seed);
-    println!();
-    print!("{}", report.table1.to_markdown());
-    println!();
-    print!("{}", summary_text(&report));
-    println!();
-    println!("wrote {} into {}", OUTPUT_FILES.join(", "), out.display());
-    Ok(())
-}
-
-/// Entry point of `forage`.
-pub fn run(args: ForageArgs) -> anyhow::Result<()> {
-    match args.action {
-        Some(ForageAction::Compare(compare)) => compare::run(compare),
-        Some(ForageAction::Seeds(seeds)) => run_seeds(seeds),
-        None => run_once(args.run),
-    }
 }

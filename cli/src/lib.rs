@@ -4,7 +4,7 @@
 
 mod arena;
 mod commands;
-mod compare;
+mod comparison;
 mod foraging;
 mod plot;
 mod remote;
@@ -25,7 +25,7 @@ pub enum Command {
     Bg(commands::bg::BgArgs),
     /// Run a foraging trial through the basal ganglia loop and write its figures and tables
     /// (or `forage compare` two salience weight sets on held-out seeds).
-    Forage(Box<foraging::ForageArgs>),
+    Forage(Box<commands::forage::ForageArgs>),
     /// Fetch the best genome of a behaviour from the server, as a genome file.
     FetchBest(commands::fetch_best::FetchBestArgs),
     /// Show the server's runs, live workers and evaluation rate.
@@ -52,7 +52,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Replay(args) => commands::replay::run(args),
         Command::Bench(args) => commands::bench::run(args),
         Command::Bg(args) => commands::bg::run(args),
-        Command::Forage(args) => foraging::run(*args),
+        Command::Forage(args) => commands::forage::run(*args),
         Command::FetchBest(args) => commands::fetch_best::run(args),
         Command::Status(args) => commands::status::run(args),
         Command::Watch(args) => commands::watch::run(args),

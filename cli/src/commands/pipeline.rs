@@ -28,7 +28,7 @@ use proto::v1 as pb;
 use tokio::net::TcpListener;
 
 use crate::{
-    compare::compare_weights,
+    comparison::compare_weights,
     foraging::{self, Controllers},
     plot::{self, GenerationPoint},
     remote,

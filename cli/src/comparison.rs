@@ -1,51 +1,18 @@
-//! `evolve-cli forage compare`: the hand-picked salience weights against tuned ones on held-out
-//! seeds — cylinders deposited, time to the last deposit, behaviour switches, share of time with
-//! no action, fitness — printed as a table and drawn as `comparison.png`.
+//! Two salience weight sets on the same held-out seeds — cylinders deposited, time to the last
+//! deposit, behaviour switches, share of time with no action, clean selection, fitness — as a
+//! Markdown table, `comparison.png` and JSON; shared by `forage compare` and the pipeline.
 //!
 //! [`compare_weights`] does the computation (forage's `summary_over_seeds` for both sets on the
-//! same seeds) and is public for the pipeline; [`Comparison`] renders it.
+//! same seeds); [`Comparison`] renders it.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use brain::SalienceWeights;
-use clap::Args;
 use forage::{ForagingConfig, SeedSummary};
 use serde::Serialize;
 
-use crate::{
-    foraging::{self, ControllerArgs},
-    plot::{self, ComparisonMetric},
-};
-
-/// Default first held-out seed: far from the seeds a tuning run derives (which are hashes of
-/// its run seed), and from the small seeds used by hand.
-pub const DEFAULT_FIRST_SEED: u64 = 10_000;
-
-/// Flags of `forage compare`.
-#[derive(Debug, Args)]
-pub struct CompareArgs {
-    /// The tuned salience weights (a salience genome file or brain's salience weights JSON).
-    #[arg(long, value_name = "FILE")]
-    pub tuned: PathBuf,
-    /// The weights to compare against (default: the hand-picked ones).
-    #[arg(long, value_name = "FILE")]
-    pub baseline: Option<PathBuf>,
-    /// Number of held-out seeds.
-    #[arg(long, default_value_t = 20)]
-    pub seeds: u32,
-    /// The first held-out seed; the seeds are consecutive from it.
-    #[arg(long, default_value_t = DEFAULT_FIRST_SEED)]
-    pub first_seed: u64,
-    /// Threads to run the trials on (default: the number of cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    #[command(flatten)]
-    pub controllers: ControllerArgs,
-    /// The folder to write comparison.png, comparison.md and comparison.json into.
-    #[arg(long)]
-    pub out: PathBuf,
-}
+use crate::plot::{self, ComparisonMetric};
 
 /// Both weight sets' results on the same seeds.
 #[derive(Debug, Clone, Serialize)]
@@ -208,43 +175,4 @@ impl Comparison {
         )?;
         Ok(())
     }
-}
-
-/// Entry point of `forage compare`.
-pub fn run(args: CompareArgs) -> anyhow::Result<()> {
-    if args.seeds == 0 {
-        bail!("--seeds must be at least 1");
-    }
-    foraging::check_duration(args.controllers.duration)?;
-    let tuned = foraging::read_salience_weights(&args.tuned)?;
-    let baseline = match &args.baseline {
-        Some(path) => foraging::read_salience_weights(path)?,
-        None => SalienceWeights::hand_picked(),
-    };
-    let controllers = foraging::load_controllers(&args.controllers)?;
-    let base = foraging::config_for(&controllers, baseline, 0, args.controllers.duration);
-    let seeds: Vec<u64> = (0..u64::from(args.seeds))
-        .map(|k| args.first_seed + k)
-        .collect();
-    let threads = foraging::default_threads(args.threads);
-    let mut comparison = compare_weights(&base, baseline, tuned, &seeds, threads);
-    if let Some(path) = &args.baseline {
-        comparison.baseline_name = path.file_stem().map_or_else(
-            || "baseline".to_owned(),
-            |n| n.to_string_lossy().into_owned(),
-        );
-    }
-    comparison.write(&args.out)?;
-    println!("controllers:");
-    for source in &controllers.sources {
-        println!("  {source}");
-    }
-    println!();
-    print!("{}", comparison.to_markdown());
-    println!();
-    println!(
-        "wrote comparison.png, comparison.md and comparison.json into {}",
-        args.out.display()
-    );
-    Ok(())
 }
