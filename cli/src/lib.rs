@@ -10,6 +10,7 @@ mod plot;
 mod remote;
 mod robust;
 mod run_table;
+mod trials;
 mod wire;
 
 use clap::Subcommand;

@@ -15,7 +15,7 @@ use brain::Mlp;
 use clap::Args;
 use sim::{Scenario, TrialBehaviour, TrialOptions};
 
-use crate::commands::replay::read_mlp_genome;
+use crate::trials::read_mlp_genome;
 
 /// Flags of `bench`.
 #[derive(Debug, Args)]

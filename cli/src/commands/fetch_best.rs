@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{anyhow, bail};
+use anyhow::anyhow;
 use clap::Args;
 use evo::{Behaviour, GenomeFile};
 use evolve_worker::connect::{ClientArgs, ClientConfig};
@@ -12,6 +12,7 @@ use evolve_worker::connect::{ClientArgs, ClientConfig};
 use crate::{
     remote::{client_config, fetch_best, run_history, runtime},
     robust,
+    trials::fitness_trial,
 };
 
 /// Flags of `fetch-best`.
@@ -90,14 +91,12 @@ async fn most_robust(
     best: &GenomeFile,
     seeds: u32,
 ) -> anyhow::Result<GenomeFile> {
-    let trial = match args.behaviour {
-        Behaviour::WallSeek => sim::TrialBehaviour::WallSeek,
-        Behaviour::CornerSeek => sim::TrialBehaviour::CornerSeek,
-        other => bail!(
-            "--reevaluate replays fitness trials: it works for wall-seek and corner-seek, not \
-             {other}"
-        ),
-    };
+    let trial = fitness_trial(args.behaviour).ok_or_else(|| {
+        anyhow!(
+            "--reevaluate replays fitness trials: it works for wall-seek and corner-seek, not {}",
+            args.behaviour
+        )
+    })?;
     let run_id = best.run_id.unwrap_or_default();
     let history = run_history(config, run_id, true).await?;
     let control_steps = history

@@ -32,6 +32,7 @@ use crate::{
     foraging::{self, Controllers},
     plot::{self, GenerationPoint},
     remote,
+    trials::{draw_trial, fitness_trial},
     wire::behaviour_from_proto,
 };
 
@@ -348,13 +349,9 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
         Some(brain::cylinder_seek::TARGET_ERROR),
     )?;
 
-    for (behaviour, trial) in [
-        (Behaviour::WallSeek, sim::TrialBehaviour::WallSeek),
-        (Behaviour::CornerSeek, sim::TrialBehaviour::CornerSeek),
-    ] {
+    for behaviour in [Behaviour::WallSeek, Behaviour::CornerSeek] {
         draw_replay(
             results.genome(behaviour)?,
-            trial,
             args.first_held_out_seed,
             &figure_dir.join(format!("trajectory-{behaviour}.png")),
         )?;
@@ -375,12 +372,9 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
 }
 
 /// Replays a best genome on a held-out seed and draws its trajectory (the paper's Figure 9 style).
-fn draw_replay(
-    genome: &GenomeFile,
-    trial: sim::TrialBehaviour,
-    seed: u64,
-    path: &Path,
-) -> anyhow::Result<()> {
+fn draw_replay(genome: &GenomeFile, seed: u64, path: &Path) -> anyhow::Result<()> {
+    let trial = fitness_trial(genome.behaviour)
+        .with_context(|| format!("{} genomes have no fitness trial", genome.behaviour))?;
     let options = sim::TrialOptions {
         record_trace: true,
         ..sim::TrialOptions::default()
@@ -393,7 +387,7 @@ fn draw_replay(
         report.fitness,
         report.collisions
     );
-    crate::commands::replay::draw_trial(path, title, &report)
+    draw_trial(path, title, &report)
 }
 
 fn network(genome: &GenomeFile) -> anyhow::Result<Mlp> {

@@ -9,14 +9,11 @@ use std::path::PathBuf;
 use anyhow::Context;
 use brain::Mlp;
 use clap::{Args, ValueEnum};
-use evo::{Behaviour, GenomeFile};
+use evo::Behaviour;
 use serde::Serialize;
 use sim::{Pose, Termination, TrialBehaviour, TrialOptions, TrialReport};
 
-use crate::{
-    arena,
-    plot::{self, TrajectoryData},
-};
+use crate::trials::{draw_trial, fitness_trial, read_mlp_genome};
 
 /// The behaviours a fitness trial can evaluate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -26,14 +23,6 @@ pub enum TrialBehaviourArg {
 }
 
 impl TrialBehaviourArg {
-    /// The simulator's behaviour.
-    pub fn trial(self) -> TrialBehaviour {
-        match self {
-            TrialBehaviourArg::WallSeek => TrialBehaviour::WallSeek,
-            TrialBehaviourArg::CornerSeek => TrialBehaviour::CornerSeek,
-        }
-    }
-
     /// The genome kind.
     pub fn behaviour(self) -> Behaviour {
         match self {
@@ -87,30 +76,9 @@ struct ReplayReport {
     final_pose: Pose,
 }
 
-/// Reads an MLP genome file; a genome of another MLP behaviour is accepted with a note on
-/// standard error (e.g. replaying a wall-seek genome in the corner-seek arena).
-pub fn read_mlp_genome(path: &std::path::Path, expected: Behaviour) -> anyhow::Result<Mlp> {
-    let file = GenomeFile::read(path)?;
-    if file.behaviour == Behaviour::Salience {
-        anyhow::bail!(
-            "genome file {} holds salience weights, not a {expected} network",
-            path.display()
-        );
-    }
-    if file.behaviour != expected {
-        eprintln!(
-            "note: {} holds a {} genome; running it as {expected}",
-            path.display(),
-            file.behaviour
-        );
-    }
-    Mlp::from_weights(&file.weights)
-        .with_context(|| format!("genome file {} is not a 6-5-2 network", path.display()))
-}
-
 /// Runs the trial the flags describe.
-pub fn replay_trial(
-    behaviour: TrialBehaviourArg,
+fn replay_trial(
+    trial: TrialBehaviour,
     controller: &Mlp,
     seed: u64,
     steps: u32,
@@ -121,12 +89,7 @@ pub fn replay_trial(
         record_trace,
         scenario: None,
     };
-    Ok(sim::run_trial(
-        behaviour.trial(),
-        controller,
-        seed,
-        &options,
-    )?)
+    Ok(sim::run_trial(trial, controller, seed, &options)?)
 }
 
 fn termination_text(termination: Termination) -> String {
@@ -138,9 +101,12 @@ fn termination_text(termination: Termination) -> String {
 
 /// Entry point of `replay`.
 pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
-    let controller = read_mlp_genome(&args.genome, args.behaviour.behaviour())?;
+    let behaviour = args.behaviour.behaviour();
+    let controller = read_mlp_genome(&args.genome, behaviour)?;
+    let trial = fitness_trial(behaviour)
+        .with_context(|| format!("{behaviour} genomes have no fitness trial"))?;
     let report = replay_trial(
-        args.behaviour,
+        trial,
         &controller,
         args.seed,
         args.steps,
@@ -213,28 +179,4 @@ fn draw(path: &std::path::Path, args: &ReplayArgs, report: &TrialReport) -> anyh
         )
     });
     draw_trial(path, title, report)
-}
-
-/// Draws a traced trial's arena and the robot's path (the paper's Figure 9 style).
-pub fn draw_trial(
-    path: &std::path::Path,
-    title: String,
-    report: &TrialReport,
-) -> anyhow::Result<()> {
-    let scenario = sim::scenario_for(report.behaviour);
-    let mut points: Vec<(f64, f64)> = report
-        .trace
-        .iter()
-        .flatten()
-        .map(|step| (step.pose.x, step.pose.y))
-        .collect();
-    points.push((report.final_pose.x, report.final_pose.y));
-    let data = TrajectoryData {
-        title,
-        arena: arena::scenario_shapes(&scenario),
-        path: points,
-        labels: Vec::new(),
-        robot_radius: sim::robot::ROBOT_RADIUS,
-    };
-    plot::draw_trajectory(path, &data)
 }
