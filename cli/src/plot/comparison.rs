@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::{DrawResult, FONT, finish, padded_range};
+use super::style::{DrawResult, FONT, finish, padded_range};
 
 /// One metric measured for both sets on every seed.
 #[derive(Clone, Debug, PartialEq)]

@@ -5,7 +5,9 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::{CHANNEL_NAMES, DrawResult, FONT, channel_colour, channel_name, finish, padded_range};
+use super::style::{
+    CHANNEL_NAMES, DrawResult, FONT, channel_colour, channel_name, finish, padded_range,
+};
 
 /// One foraging run's selection over time.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::{DrawResult, FONT, finish};
+use super::style::{DrawResult, FONT, finish};
 
 /// What the model selected for one pair of saliences.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::{DrawResult, FONT, channel_colour, channel_name, finish};
+use super::style::{DrawResult, FONT, channel_colour, channel_name, finish};
 
 /// A disc in arena coordinates (metres).
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -1,0 +1,95 @@
+//! The look and the helpers every figure shares: channel names and colours, the label font, a
+//! drawing error that names its file, and axis ranges padded so a flat series stays visible.
+
+use std::path::Path;
+
+use plotters::style::RGBColor;
+
+/// Names of the five basal ganglia channels in channel order, then "None" (SPEC conventions).
+pub const CHANNEL_NAMES: [&str; 6] = [
+    "cylinder-seek",
+    "cylinder-pickup",
+    "wall-seek",
+    "corner-seek",
+    "cylinder-deposit",
+    "None",
+];
+
+/// A colour per channel (index 0..4) and for "None" (index 5), readable on white.
+pub const CHANNEL_COLOURS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(127, 127, 127),
+];
+
+/// The colour of channel `index` (`None` and out-of-range indices get the "None" grey).
+pub fn channel_colour(index: Option<usize>) -> RGBColor {
+    index
+        .and_then(|i| CHANNEL_COLOURS.get(i).copied())
+        .unwrap_or(CHANNEL_COLOURS[5])
+}
+
+/// The display name of channel `index` ("None" for no selection).
+pub fn channel_name(index: Option<usize>) -> &'static str {
+    index
+        .and_then(|i| CHANNEL_NAMES.get(i).copied())
+        .unwrap_or(CHANNEL_NAMES[5])
+}
+
+/// Font family of every label.
+pub(super) const FONT: &str = "sans-serif";
+
+/// The error type of the drawing code inside the plot module.
+pub(super) type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+/// Turns a drawing error into one that names the file.
+pub(super) fn finish(path: &Path, result: DrawResult) -> anyhow::Result<()> {
+    result.map_err(|error| anyhow::anyhow!("cannot draw {}: {error}", path.display()))
+}
+
+/// `(min, max)` of finite values, widened so a flat series still has a visible range, with a
+/// margin of `pad` of the range on each side.
+pub(super) fn padded_range(values: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f64) {
+    let (mut low, mut high) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.into_iter().filter(|v| v.is_finite()) {
+        low = low.min(v);
+        high = high.max(v);
+    }
+    if !low.is_finite() {
+        return (0.0, 1.0);
+    }
+    if high - low < 1e-9 {
+        let half = if low.abs() > 1e-9 {
+            low.abs() * 0.1
+        } else {
+            0.5
+        };
+        return (low - half, high + half);
+    }
+    let margin = (high - low) * pad;
+    (low - margin, high + margin)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges_are_padded_and_never_empty() {
+        assert_eq!(padded_range([], 0.1), (0.0, 1.0));
+        let (low, high) = padded_range([2.0, 2.0], 0.1);
+        assert!(low < 2.0 && high > 2.0);
+        let (low, high) = padded_range([0.0, 10.0, f64::NAN], 0.1);
+        assert!((low + 1.0).abs() < 1e-12 && (high - 11.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn channel_names_and_colours_cover_none() {
+        assert_eq!(channel_name(None), "None");
+        assert_eq!(channel_name(Some(2)), "wall-seek");
+        assert_eq!(channel_colour(Some(9)), CHANNEL_COLOURS[5]);
+    }
+}
