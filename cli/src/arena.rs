@@ -1,4 +1,5 @@
-//! Conversion of the simulator's arenas and traces into the plotting module's plain shapes.
+//! Conversion of the simulator's arenas (walls, starting cylinders) into the plotting module's
+//! plain shapes.
 
 use sim::{Scenario, Wall};
 

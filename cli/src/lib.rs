@@ -1,6 +1,16 @@
-//! The evolve command line as a library: one module per command, the [`Command`] they form and
-//! [`run`], which dispatches to them. `main.rs` only parses the command line, sets up logging and
-//! turns the outcome into an exit code.
+//! The evolve command line as a library: [`Command`], one variant per command, and [`run`],
+//! which hands it to that command's module. `main.rs` only parses the command line, sets up
+//! logging and turns the outcome into an exit code.
+//!
+//! - `commands`: one module per command, its flags and its `run`; no command uses another.
+//! - `remote`: one function per gRPC call to an evolve server, with the translation of its
+//!   answer; `wire`: behaviours and run states to and from their wire values.
+//! - `trials`: the fitness trial of a behaviour, genome files as networks, a trial's figure;
+//!   `robust`: a run's best genomes replayed on held-out seeds (`fetch-best --reevaluate`).
+//! - `foraging`: a foraging run's controllers, configuration and output files; `comparison`:
+//!   two salience weight sets on the same seeds (`forage compare` and `pipeline`).
+//! - `plot`: figures as PNG files from plain data; `arena`: an arena as the figures' shapes;
+//!   `run_table`: the run table of `status` and `runs list`.
 
 mod arena;
 mod commands;

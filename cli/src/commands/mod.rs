@@ -1,5 +1,6 @@
-//! One module per command of `evolve-cli`: its flags (clap `Args`) and its `run`. What several
-//! commands share lives beside this folder, in the crate's other modules.
+//! One module per command of `evolve-cli`: its flags (clap `Args`) and its `run`. No command
+//! module uses another: what several commands share lives beside this folder, in the crate's
+//! other modules.
 
 pub mod bench;
 pub mod bg;
