@@ -34,53 +34,36 @@
 //! | 14 | 011100 | wall ahead, left of the axis | spin right 0.9, 0.1 |
 //! | 15 | 001110 | wall ahead, right of the axis | spin right 0.9, 0.1 |
 //!
-//! Why these: the network has to work inside the foraging loop, where cylinder-seek is selected
-//! wherever the robot happens to be — usually in a corner just after a deposit, 0.5 m from the
-//! cylinders in the middle — and where the basal ganglia hand over to cylinder-pickup as soon as
-//! perception (which reads the raw values and tells a cylinder from a wall) sees a cylinder in
-//! reach. The network has no memory, so any two neighbouring binary patterns that turn it opposite
-//! ways hold it for good at a wall that produces them (nothing else changes while cylinder-seek
-//! stays selected); the patterns are chosen so that no wall can do that. So:
+//! # The rule behind them
 //!
-//! - **nothing near → forward, curving right** (≈ 13.6 / 9.2 units as targets; the trained
-//!   network drives ≈ 12.3 / 10.1, a turning radius of ≈ 0.28 m). The binarised sensors see only
-//!   ~13 mm, so the robot closes the distance blind; the curve makes its path, bounced off the
-//!   walls by the spins below, sweep the middle of the arena instead of running along the walls
-//!   or between two walls. Measured over seeds 0..20 with the reference wall/corner networks on
-//!   237 networks trained from variants of these patterns: radii of 0.2–0.45 m deposit 2.65–4.0
-//!   on average (mean 3.64, 113 networks), tight curves (< 0.18 m) orbit one spot and deposit
-//!   0.12 on average, near-straight drives (> 2 m or turning left) 0.8;
-//! - **centred → creep forward** (target ≈ 1.6 units; the trained network ≈ 2.7 / 2.8), not a
-//!   dead stop: a wall met head-on fires the same pattern, and a stop there would hold the
-//!   robot for good. Creeping brings a cylinder into cylinder-detect's reach (the pickup takes
-//!   over) and a wall onto the ±45° sensors (which spin the robot away);
-//! - **one central sensor → turn gently towards it**, which brings a cylinder onto the axis;
-//! - **the left diagonal sensor alone, or with sensor 2 → turn left**, which brings a cylinder
-//!   seen front-left onto the axis. Sensor 1 alone turns almost in place (−8 / +12 units); with
-//!   sensor 2 (a cylinder close at about 30°, or a wall met at that angle) the turn moves forward
-//!   (−4 / +12). The forward part matters at walls: a robot spinning right away from a wall just
-//!   ahead passes through 011100 and 011000; an in-place left turn on 011000 holds it there,
-//!   dithering between the two patterns (seen in the foraging runs), whereas moving
-//!   forward brings the wall onto sensor 0 as well (111000, a spin right) and the spin goes on
-//!   (with the in-place turn the network deposited nothing in 20 foraging runs);
-//! - **anything else on a side or diagonal sensor → spin right, always the same way**: sensor
-//!   0 alone, everything on the right, and the wide wall patterns. In the arena these readings
-//!   are walls far more often than cylinders; spinning the same way in every case turns the
-//!   robot out of a corner instead of dithering between two walls. Sensor 0 alone is what a wall
-//!   alongside on the left gives at the end of every right spin away from a wall, so it must spin
-//!   right too (turning left on it, or moving forward-left, held the robot at the wall or made it
-//!   follow the walls: 0 deposits in 20 foraging runs, measured). The price: a cylinder that is
-//!   seen first on the left side sensor alone is given up (a right-side one is spun onto the
-//!   axis).
+//! The paper trains cylinder-seek on "the situations met when positioning in front of a
+//! cylinder". The binarised sensors see about 13 mm, so most of the time the network sees
+//! nothing, and everything else it sees in the arena is mostly walls; perception (which reads the
+//! raw values) hands over to cylinder-pickup as soon as a cylinder is in reach. The patterns
+//! follow three rules:
+//!
+//! 1. **Seek by sweeping.** With nothing near, drive forward on an arc of about a quarter of the
+//!    arena's side, so that the path, bounced off the walls by rule 3, crosses the middle where
+//!    the cylinders lie instead of running along the walls (targets 0.84 / 0.73; the trained
+//!    network drives ≈ 12.3 / 10.1 units, a radius of ≈ 0.28 m).
+//! 2. **Turn towards what is in front.** One central sensor: turn gently towards it; both central
+//!    sensors (a centred cylinder): creep forward, never stop — a wall met head-on gives the same
+//!    pattern, and a pattern that stops the robot holds it there for good; the left diagonal
+//!    sensor, alone or with sensor 2: turn left towards it (nearly in place alone, moving forward
+//!    with sensor 2, so that a wall met at that angle soon lights sensor 0 too and rule 3 takes
+//!    over).
+//! 3. **Turn away from everything else, always the same way.** A network without memory that
+//!    turns opposite ways on two neighbouring patterns can be held between them by a wall, so
+//!    every other pattern — a side sensor, the right diagonal, the wide patterns of a wall or a
+//!    corner — spins right (which turns towards what the right diagonal sees, and away from a
+//!    wall alongside on the left). The price: a cylinder seen first by the left side sensor alone
+//!    is given up.
 //!
 //! On the 49 untrained inputs the spin right follows from the large weights the side sensors
 //! get (tested on all 64 in this module); inputs with readings on both sides at once (e.g. 1 and
 //! 4) turn right more weakly while moving forward. Spin targets stay at 0.9 / 0.1 (±16 units)
 //! rather than nearer the sigmoid's tails, which keeps the set learnable to E < 0.02 in about a
-//! thousand iterations. Compared with `forage::reference_controllers::hand_cylinder_seeker`, the
-//! trained network turns its wheels the same way on every input without a reading on sensor 1,
-//! and turns left where the hand-built one spins right on 010000 and 011000 (tested in
-//! `forage/tests/trained_cylinder_seek.rs`).
+//! thousand iterations.
 //!
 //! Measured with the default training (`forage/tests/cylinder_seek_centring.rs`): from 50 starts
 //! with a cylinder in view of the front sensors (on any side of the robot), 41 end centred in the
@@ -90,14 +73,7 @@
 //!
 //! Learning rate 0.5, no momentum, initial weights uniform in (−0.5, 0.5), seed
 //! [`DEFAULT_SEED`] = 1. The patterns fix the signs; the residual error the stop criterion
-//! allows moves the speeds by a unit or two, and the foraging loop is sensitive to the forward
-//! drive's curve: over the seeds 1–12 tried, the trained forward drives have turning radii of
-//! 0.16–0.42 m and deposit 0.0–4.0 on average over foraging seeds 0..20. Seed 1 was picked on
-//! those 20 runs: a radius of 0.28 m (well clear of the < 0.19 m orbits) and 4.00 of 4
-//! deposited (20 of 20 runs with ≥ 3; the hand network: 3.60); checked on runs it was not picked
-//! on, it deposits 3.92 over seeds 20..60 (40 of 40 with ≥ 3), with `forage`'s reference
-//! wall/corner networks and hand-picked salience weights (pinned by
-//! `forage/tests/trained_cylinder_seek.rs`).
+//! allows moves the speeds by a unit or two.
 
 use crate::backprop::{BackpropError, Pattern, TrainingOptions, TrainingReport, train};
 

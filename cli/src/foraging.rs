@@ -1,9 +1,9 @@
 //! What the foraging commands and the pipeline share: where a foraging run's controllers come
-//! from (genome files, the server's best genomes, or the defaults: forage's reference networks,
-//! as `forage::ForagingConfig::reference` uses, and cylinder-seek trained by backpropagation
-//! here; forage's docs say why its cylinder seeker replaces the trained one by default), salience
-//! weights files, the run's configuration, and the figures and tables a traced run writes. It
-//! runs no foraging trial itself.
+//! from (genome files, the server's best genomes, or the defaults: forage's hand-designed
+//! wall-seek and corner-seek networks, as `forage::ForagingConfig::reference` uses, and
+//! cylinder-seek trained by backpropagation here), salience weights files, the run's
+//! configuration, and the figures and tables a traced run writes. It runs no foraging trial
+//! itself.
 
 use std::path::{Path, PathBuf};
 
@@ -28,10 +28,10 @@ pub fn default_threads(threads: Option<usize>) -> usize {
 /// Where the controllers of a foraging run come from.
 #[derive(Debug, Args, Clone, Default)]
 pub struct ControllerArgs {
-    /// Wall-seek genome file (default: forage's reference obstacle avoider).
+    /// Wall-seek genome file (default: forage's hand-designed obstacle avoider).
     #[arg(long, value_name = "FILE")]
     pub wall_seek: Option<PathBuf>,
-    /// Corner-seek genome file (default: forage's reference wall follower).
+    /// Corner-seek genome file (default: forage's hand-designed wall follower).
     #[arg(long, value_name = "FILE")]
     pub corner_seek: Option<PathBuf>,
     /// Cylinder-seek genome file (default: the network trained by backpropagation here, as
@@ -131,13 +131,13 @@ pub fn load_controllers(args: &ControllerArgs) -> anyhow::Result<Controllers> {
     let wall_seek = pick(Behaviour::WallSeek, &args.wall_seek, &|| {
         (
             forage::reference_controllers::wall_avoider(),
-            "reference obstacle avoider".into(),
+            "hand-designed obstacle avoider".into(),
         )
     })?;
     let corner_seek = pick(Behaviour::CornerSeek, &args.corner_seek, &|| {
         (
             forage::reference_controllers::wall_follower(),
-            "reference wall follower".into(),
+            "hand-designed wall follower".into(),
         )
     })?;
     let cylinder_seek = pick(Behaviour::CylinderSeek, &args.cylinder_seek, &|| {

@@ -24,7 +24,11 @@ pub fn print_runs(runs: &[pb::Run]) {
             run.name,
             behaviour_name(parameters.behaviour),
             run_state_name(run.state),
-            format!("{}/{}", run.generation, parameters.generations),
+            if run.selection_round {
+                "selection".to_owned()
+            } else {
+                format!("{}/{}", run.generation, parameters.generations)
+            },
             fitness_text(run.best_fitness),
             fitness_text(run.mean_fitness),
         );

@@ -19,11 +19,16 @@ no_target = true
 [experiment.corner_seek]
 population = 12
 generations = 3
+selection_candidates = 4
+selection_trials = 2
+foraging_duration_seconds = 20
 [experiment.salience]
 population = 6
 generations = 2
 trials_per_genome = 1
 foraging_duration_seconds = 20
+selection_candidates = 3
+selection_trials = 2
 ";
 
 fn pipeline(out: &Path, config: &Path) -> Command {

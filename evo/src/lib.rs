@@ -1,10 +1,12 @@
 //! Genomes and how they are evolved: the behaviour kinds and their genome lengths, the genome
-//! file format shared by every tool, seed derivation, and the genetic algorithm's operators.
+//! file format shared by every tool, seed derivation, the genetic algorithm's operators, and a
+//! run's life cycle ([`run`]: generations, jobs, statistics, the stop rule, the selection round).
 //! Pure and seeded: no I/O beyond (de)serialising a genome file's text.
 
 pub mod behaviour;
 pub mod ga;
 pub mod genome_file;
+pub mod run;
 pub mod seed;
 
 pub use behaviour::{Behaviour, UnknownBehaviour};

@@ -12,17 +12,12 @@
 //! - [`trace`]: the per-step record and its CSV.
 //! - [`fitness`]: the salience-tuning fitness and the summary a worker reports.
 //! - [`summary`]: statistics over many seeds.
-//! - [`reference_controllers`]: hand-designed wall-seek, corner-seek and cylinder-seek networks.
+//! - [`reference_controllers`]: hand-designed wall-seek, corner-seek and cylinder-seek networks
+//!   (baselines).
 //!
-//! # Figures (reference configuration, 180 s runs, seeds 0..20)
-//! `cargo run -p forage --example summary` prints them; `--example variants` the comparisons.
-//! With the hand-picked salience weights, [`ForagingConfig::reference`]: 3.60 of 4 cylinders
-//! deposited on average, ≥ 3 in 19 of 20 runs, none released outside a corner; the paper's
-//! order (wall-seek, corner-seek, then cylinder-seek → pickup → wall-seek → corner-seek →
-//! deposit) up to the first deposit in 20 of 20 runs; 42.2 behaviour switches; 2.8 % of steps
-//! with no action; clean selection in 96.9 % of steps (99.7 % of the steps with a winner).
-//! With brain's trained cylinder-seek network instead, or with SPEC's ungated
-//! persistence, no run deposits anything (see [`trial`] and [`reference_controllers`] for why).
+//! The automatic controller's results over run seeds are measured by the `controller_sweep`
+//! benchmark (package evolve-tests) and reported in the README; the hand-designed networks of
+//! [`reference_controllers`] are a baseline and a fixture for tests, not part of it.
 
 pub mod ethogram;
 pub mod fitness;

@@ -1,6 +1,6 @@
 //! Hand-designed 40-weight networks for wall-seek (obstacle avoidance), corner-seek (wall
-//! following) and cylinder-seek, used by the foraging run until evolved (or better trained)
-//! networks are supplied.
+//! following) and cylinder-seek: baselines and test fixtures, never part of the automatic
+//! controller the pipeline grows.
 //!
 //! Not evolved and not trained: each network is built by hand from a few "detector" hidden
 //! units. Index order (as `brain::mlp`): `w[h * 6 + i]` for input `i` → hidden `h`;

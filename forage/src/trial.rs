@@ -75,9 +75,7 @@ pub const CORNER_SEEK: usize = 3;
 /// Channel index of cylinder-deposit.
 pub const CYLINDER_DEPOSIT: usize = 4;
 
-/// The default seed of a foraging run (the run the documentation and tests show). Over seeds
-/// 0..20 the reference configuration deposits ≥ 3 cylinders in 16 runs; seeds 0, 1 and 8
-/// deposit none (see the crate's known limitations in the README figures).
+/// The default seed of a foraging run (the run the documentation and tests show).
 pub const DEFAULT_SEED: u64 = 3;
 /// Default duration of a foraging run, simulated seconds.
 pub const DEFAULT_DURATION_SECONDS: f64 = 180.0;
@@ -103,9 +101,11 @@ pub enum PersistenceRule {
 /// Everything a foraging run needs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ForagingConfig {
-    /// The wall-seek network (evolved, or [`crate::reference_controllers::wall_avoider`]).
+    /// The wall-seek network (evolved, or the hand-designed
+    /// [`crate::reference_controllers::wall_avoider`]).
     pub wall_seek: Mlp,
-    /// The corner-seek network (evolved, or [`crate::reference_controllers::wall_follower`]).
+    /// The corner-seek network (evolved, or the hand-designed
+    /// [`crate::reference_controllers::wall_follower`]).
     pub corner_seek: Mlp,
     /// The cylinder-seek network.
     pub cylinder_seek: Mlp,
@@ -164,6 +164,28 @@ impl ForagingConfig {
 }
 
 impl ForagingConfig {
+    /// The configuration of one salience-stage foraging trial: the three networks, the salience
+    /// weights, the trial's seed and duration, every other setting at its default. Workers run
+    /// their foraging jobs with it and the in-process benchmarks and final runs use it, so a
+    /// trial is the same bits wherever it runs.
+    pub fn salience_trial(
+        networks: [&Mlp; 3],
+        salience: SalienceWeights,
+        seed: u64,
+        duration_seconds: f64,
+    ) -> ForagingConfig {
+        let [wall_seek, corner_seek, cylinder_seek] = networks;
+        let mut config = ForagingConfig::new(
+            wall_seek.clone(),
+            corner_seek.clone(),
+            cylinder_seek.clone(),
+        );
+        config.salience = salience;
+        config.seed = seed;
+        config.duration_seconds = duration_seconds;
+        config
+    }
+
     /// The reference configuration: the hand-designed networks of
     /// [`crate::reference_controllers`] for wall-seek (wall avoider) and corner-seek (wall
     /// follower), cylinder-seek trained by backpropagation

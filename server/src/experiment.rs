@@ -4,19 +4,21 @@
 //! The default experiment is the paper's pipeline, in this order of run ids:
 //! 1. **wall-seek**, evolved ([`crate::params::experiment_defaults`]: 100 genomes, 2 trials
 //!    each, genes from (−4, 4), per-gene mutation 0.03, at most 30 generations, finished early
-//!    when the best fitness reaches 2000);
-//! 2. **corner-seek**, evolved (100 genomes, 2 trials, genes from (−4, 4), per-gene mutation
-//!    0.2, 25 generations), at the same time as 1;
-//! 3. **cylinder-seek**, trained by backpropagation on the server when the experiment is created
+//!    when the best fitness reaches 2000), its output chosen by a selection round of 10
+//!    candidates on 10 held-out fitness trials;
+//! 2. **cylinder-seek**, trained by backpropagation on the server when the experiment is created
 //!    and stored as a finished run holding one genome (its fitness is left empty: it was never
 //!    evaluated in a trial);
+//! 3. **corner-seek**, WAITING until 1 and 2 have finished; then evolved (three islands of 100
+//!    genomes, 2 trials, genes from (−4, 4), per-gene mutation 0.2, 25 generations), its output
+//!    chosen among 30 candidates in 10 held-out foraging trials each (180 s, with 1's output,
+//!    2 and the hand-picked salience weights);
 //! 4. **salience**, WAITING until 1–3 have finished; then it starts, each job a foraging trial
-//!    carrying the best wall-seek and corner-seek genomes, the cylinder-seek weights and one
-//!    salience genome (30 genomes, 3 seeds each, 120 s of foraging, 8 generations).
+//!    of 180 s carrying the outputs of 1–3 and one salience genome (30 genomes, 3 seeds each,
+//!    8 generations), its output chosen among 6 candidates (the hand-picked table always one of
+//!    them) on 20 held-out foraging trials.
 
 use evo::Behaviour;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
 
 use crate::params::{RunOverrides, RunParams, experiment_defaults};
@@ -31,34 +33,16 @@ pub fn hand_picked_salience() -> [f64; 25] {
 /// salience stage's first generation.
 pub const SALIENCE_SEED_NOISE: f64 = 0.3;
 
-/// The salience stage's first generation [choice]: genome 0 is the hand-picked table itself (so
-/// the tuned weights can only be kept or beaten, up to trial noise); genomes 1 to n/3 are the table
-/// plus uniform noise in (−0.3, 0.3) per weight; the rest are uniform in
-/// (−initial_range, initial_range), (−2, 2) by default, covering the table's whole range.
-pub fn salience_initial_population(
-    population: usize,
-    initial_range: f64,
-    seed: u64,
-) -> Vec<Vec<f64>> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let hand_picked = hand_picked_salience();
-    let seeded = population / 3;
-    (0..population)
-        .map(|index| {
-            if index == 0 {
-                hand_picked.to_vec()
-            } else if index <= seeded {
-                hand_picked
-                    .iter()
-                    .map(|w| w + rng.random_range(-SALIENCE_SEED_NOISE..SALIENCE_SEED_NOISE))
-                    .collect()
-            } else {
-                (0..hand_picked.len())
-                    .map(|_| rng.random_range(-initial_range..initial_range))
-                    .collect()
-            }
-        })
-        .collect()
+/// The salience stage's first generation [choice], as the run engine draws it
+/// (`evo::run::SeededStart`): genome 0 is the hand-picked table itself (so the tuned weights can
+/// only be kept or beaten, up to trial noise); genomes 1 to n/3 are the table plus uniform noise
+/// in (−0.3, 0.3) per weight; the rest are uniform in (−initial_range, initial_range), (−2, 2)
+/// by default, covering the table's whole range.
+pub fn salience_start() -> evo::run::SeededStart {
+    evo::run::SeededStart {
+        centre: hand_picked_salience().to_vec(),
+        noise: SALIENCE_SEED_NOISE,
+    }
 }
 
 /// Trains the cylinder-seek network (SPEC §6) and returns its 40 weights.
@@ -123,7 +107,12 @@ mod tests {
 
     #[test]
     fn the_salience_population_starts_from_the_hand_picked_weights() {
-        let population = salience_initial_population(30, 2.0, 7);
+        let params = ExperimentConfig::default().runs()[3].clone();
+        let plan = evo::run::RunPlan {
+            seed: 7,
+            ..params.plan()
+        };
+        let population = evo::run::first_generation(&plan).unwrap();
         assert_eq!(population.len(), 30);
         let hand_picked = hand_picked_salience();
         assert_eq!(population[0], hand_picked);
@@ -143,6 +132,5 @@ mod tests {
                 .flatten()
                 .all(|w| (-2.0..2.0).contains(w))
         );
-        assert_eq!(population, salience_initial_population(30, 2.0, 7));
     }
 }

@@ -1,6 +1,7 @@
 //! Run parameters as the coordinator stores them: the defaults per behaviour (the paper's GA and
 //! this project's default experiment), filling a request's unset fields, and validation.
 
+use evo::run::{RunPlan, SelectionPlan};
 use evo::{Behaviour, GaParameters};
 use serde::Deserialize;
 
@@ -25,6 +26,18 @@ pub struct RunParams {
     pub control_steps: u32,
     pub foraging_duration_seconds: f64,
     pub initial_range: f64,
+    /// How many of the run's best distinct genomes the selection round re-evaluates (0: no
+    /// selection round; the output is the genome with the highest stored fitness).
+    pub selection_candidates: u32,
+    /// Held-out trials per candidate in the selection round.
+    pub selection_trials: u32,
+    /// Wall-seek and corner-seek runs: the selection round scores its candidates in full
+    /// foraging trials (of `foraging_duration_seconds`, through the basal ganglia with the
+    /// hand-picked salience weights) instead of fitness trials; the run then depends on a
+    /// wall-seek or corner-seek run (the other network) and a cylinder-seek run.
+    pub selection_in_foraging: bool,
+    /// Independent populations of `population` genomes evolved side by side (`evo::run`).
+    pub islands: u32,
 }
 
 /// Wall-seek's "maximum fitness" criterion [choice]: the run stops when a generation's best
@@ -66,6 +79,10 @@ impl RunParams {
             control_steps: 3000,
             foraging_duration_seconds: 0.0,
             initial_range: paper.initial_range,
+            selection_candidates: 0,
+            selection_trials: 0,
+            selection_in_foraging: false,
+            islands: 1,
         };
         match behaviour {
             Behaviour::WallSeek => RunParams {
@@ -112,6 +129,25 @@ impl RunParams {
         }
     }
 
+    /// The run engine's view of this run.
+    pub fn plan(&self) -> RunPlan {
+        RunPlan {
+            seed: self.seed,
+            ga: self.ga(),
+            genome_length: self.behaviour.genome_length(),
+            generations: self.generations,
+            trials_per_genome: self.trials_per_genome,
+            target_fitness: self.target_fitness,
+            selection: SelectionPlan {
+                candidates: self.selection_candidates,
+                trials: self.selection_trials,
+            },
+            islands: self.islands,
+            seeded_start: (self.behaviour == Behaviour::Salience)
+                .then(crate::experiment::salience_start),
+        }
+    }
+
     /// Checks that the run can be evolved; the message names the field at fault.
     pub fn validate(&self) -> Result<()> {
         let bad = |text: String| {
@@ -131,10 +167,53 @@ impl RunParams {
         if self.trials_per_genome > 1000 || self.population > 100_000 {
             return bad("population is limited to 100000 and trials_per_genome to 1000".into());
         }
+        if self.islands == 0 || u64::from(self.islands) * u64::from(self.population) > 100_000 {
+            return bad(format!(
+                "islands must be at least 1, with islands × population at most 100000, got {} \
+                 islands of {}",
+                self.islands, self.population
+            ));
+        }
+        if self.behaviour == Behaviour::Salience && self.islands != 1 {
+            return bad("a salience run has one island (its first generation is seeded)".into());
+        }
+        if self.selection_candidates > 1000 || self.selection_trials > 1000 {
+            return bad(format!(
+                "selection_candidates and selection_trials are limited to 1000, got {} and {}",
+                self.selection_candidates, self.selection_trials
+            ));
+        }
+        if (self.selection_candidates == 0) != (self.selection_trials == 0) {
+            return bad(format!(
+                "selection_candidates and selection_trials are both 0 (no selection round) or \
+                 both positive, got {} and {}",
+                self.selection_candidates, self.selection_trials
+            ));
+        }
         if let Some(target) = self.target_fitness
             && !target.is_finite()
         {
             return bad(format!("target_fitness must be finite, got {target}"));
+        }
+        if self.selection_in_foraging
+            && (self.behaviour == Behaviour::Salience || self.selection_candidates == 0)
+        {
+            return bad(
+                "selection_in_foraging needs a wall-seek or corner-seek run with a selection \
+                 round (selection_candidates > 0)"
+                    .into(),
+            );
+        }
+        let foraging = self.behaviour == Behaviour::Salience || self.selection_in_foraging;
+        if foraging
+            && !(self.foraging_duration_seconds.is_finite()
+                && self.foraging_duration_seconds > 0.0
+                && self.foraging_duration_seconds <= 3600.0)
+        {
+            return bad(format!(
+                "foraging_duration_seconds must be in (0, 3600], got {}",
+                self.foraging_duration_seconds
+            ));
         }
         match self.behaviour {
             Behaviour::Salience => {
@@ -191,6 +270,10 @@ pub struct RunOverrides {
     pub control_steps: Option<u32>,
     pub foraging_duration_seconds: Option<f64>,
     pub initial_range: Option<f64>,
+    pub selection_candidates: Option<u32>,
+    pub selection_trials: Option<u32>,
+    pub selection_in_foraging: Option<bool>,
+    pub islands: Option<u32>,
 }
 
 /// The default experiment's genes for wall-seek and corner-seek start uniform in (−4, 4)
@@ -208,6 +291,27 @@ pub const EXPERIMENT_CORNER_SEEK_PER_GENE_MUTATION_RATE: f64 = 0.2;
 /// speed through the whole trial and turns away from walls in time.
 pub const EXPERIMENT_WALL_SEEK_TARGET_FITNESS: f64 = 2000.0;
 
+/// The default experiment's selection round for wall-seek and corner-seek: the run's 10 best
+/// distinct genomes, each re-evaluated on 10 held-out trials (`evo::run`).
+pub const EXPERIMENT_SELECTION_CANDIDATES: u32 = 10;
+/// Held-out trials per candidate of wall-seek's and corner-seek's selection round.
+pub const EXPERIMENT_SELECTION_TRIALS: u32 = 10;
+/// The default experiment's selection round for corner-seek: the run's 30 best distinct genomes
+/// (of its three islands), each scored in 10 full foraging trials (`selection_in_foraging`).
+pub const EXPERIMENT_CORNER_SEEK_SELECTION_CANDIDATES: u32 = 30;
+/// The default experiment's corner-seek islands: three independent populations of 100.
+pub const EXPERIMENT_CORNER_SEEK_ISLANDS: u32 = 3;
+/// Foraging trials per candidate of corner-seek's selection round.
+pub const EXPERIMENT_CORNER_SEEK_SELECTION_TRIALS: u32 = 10;
+/// The default experiment's foraging trials (corner-seek's selection round, the salience stage):
+/// 180 simulated seconds.
+pub const EXPERIMENT_FORAGING_SECONDS: f64 = 180.0;
+/// The default experiment's selection round for the salience stage: 6 candidates (the
+/// hand-picked table always among them).
+pub const EXPERIMENT_SALIENCE_SELECTION_CANDIDATES: u32 = 6;
+/// Held-out foraging trials per candidate of the salience stage's selection round.
+pub const EXPERIMENT_SALIENCE_SELECTION_TRIALS: u32 = 20;
+
 /// The parameters of a run of the **default experiment** [choice]: [`RunParams::defaults`]
 /// (the paper's GA), except that wall-seek and corner-seek start from genes uniform in (−4, 4)
 /// with a per-gene mutation rate (0.03 for wall-seek, 0.2 for corner-seek:
@@ -221,45 +325,20 @@ pub const EXPERIMENT_WALL_SEEK_TARGET_FITNESS: f64 = 2000.0;
 /// cylinder; with genes in (−4, 4) wall-seek reaches 2072 in generation 17. `paper_ga = true`
 /// in the `[experiment]` table gives the paper's GA unchanged.
 ///
-/// **Corner-seek's per-gene rate, measured** with `sim::wall_following`'s criterion of coherent
-/// wall following (the best genome of a generation, replayed on 10 held-out seeds, follows walls
-/// in at least 8: an unbroken half of the trial near walls, two walls followed over 0.2 m each,
-/// 0.8 m of progress along walls, moving in 80 % of its seconds) by `corner_seek_convergence`
-/// (package evolve-tests), which reproduces the coordinator's run in-process bit for bit
-/// (checked against a pipeline's database: 25 of 25 generations identical). Eq. 2 pays a
-/// network that dithers at a wall (f1 counts the commanded wheel speeds, tgh the side sensor
-/// that sees the wall) about as well as one that follows walls: such parkers score 300–450 and
-/// stay the best genome for many generations, because followers appear rarely and their
-/// fitness varies more with the start pose. Seeds whose first coherent generation (0-based) is
-/// 0–8, i.e. within 9 generations:
+/// **Corner-seek's per-gene rate** (0.2) was chosen when eq. 2's "close to a wall" still
+/// counted the diagonal sensors: a higher per-gene rate made coherent wall followers
+/// (`sim::wall_following`) appear in more run seeds than 0.03 did, and more trials, a larger
+/// population or larger tournaments did not. It has not been re-tuned for the present trial
+/// conditions (a wall beside the robot, starts beside a wall; `sim::trial`).
 ///
-/// | genes | per-gene rate | other | seeds 1–10 | 11–20 | 21–30 | all |
-/// |---|---|---|---|---|---|---|
-/// | (−4, 4) | 0.03 (before) | | 4 | 6 | 4 | 14/30 |
-/// | **(−4, 4)** | **0.2** | | **7** | **4** | **8** | **19/30** |
-/// | (−6, 6) | 0.2 | | 7 | 9 | 5 | 21/30, but see below |
-/// | (−5, 5) | 0.2 | | 4 | 8 | | 12/20 |
-/// | (−8, 8) | 0.1 | | 3 | 5 | | 8/20 |
-/// | (−3, 3) | 0.2 | | 2 | | | |
-/// | (−4, 4) | 0.2 | 4 trials / population 200 / tournament 8 | 3 / 6 / 7 | | | |
-/// | (−4, 4) | 0.2 | 10 elites / no elites / crossover 1 | 5 / 7 / 6 | | | |
-/// | (−4, 4) | 0.25 | | 7 | | | |
-/// | (−4, 4) | 0.03 | 4 trials / population 200 (seeds 1–5) | 2 / 2 of 5 | | | |
-/// | (−4, 4) | 0.03 | population 200, 1 trial | 4 | | | |
-/// | (−4, 4) | 0.1 / 0.15 / 0.3 (seeds 1–5) | | 2 / 3 / 2 of 5 | | | |
-///
-/// Per seed (– = not within 9 generations), the chosen settings: seeds 1–10 → –, 7, 4, 4, 5,
-/// 6, –, 8, –, 3; 11–20 → –, –, 2, –, –, 0, –, 4, 3, –; 21–30 → 1, 4, 1, 3, 5, 4, 7, –, 4, –.
-/// Before (0.03): 2, 18, –, –, –, 10, 3, 5, 6, – (seeds 1–10 over 25 generations; 3, 4, 5
-/// and 10 never); –, 4, 5, –, –, 0, –, 2, 8, 3; 5, –, –, –, –, –, 8, 2, 8, –. The default run
-/// (seed 2) now shows coherent wall following from generation 7, and 17 of its 25 generations'
-/// bests do, the last one too; before, from generation 18. More trials per genome, a larger
-/// population or larger tournaments do not help (a parker's fitness is as steady as a
-/// follower's, so less noise does not rank followers higher); a higher per-gene rate makes
-/// followers appear earlier. Genes in (−6, 6) reach the criterion a little more often, but the
-/// followers they evolve (run seeds 4, 7 and 10) make the foraging robot deposit 0.05–0.1
-/// cylinders with the hand-picked weights and 0.5 tuned (against 1.45 and 2.6 with (−4, 4)
-/// and 0.2), so the genes stay in (−4, 4). Wall-seek keeps 0.03.
+/// **Selection rounds, islands and foraging trials** (`docs/MODEL.md` gives the measurements):
+/// wall-seek's output is the best of its 10 best distinct genomes on 10 held-out fitness
+/// trials; corner-seek evolves three islands of 100 and its output is the best of its 30 best
+/// distinct genomes in 10 held-out foraging trials of 180 s (with wall-seek's output, the
+/// trained cylinder-seek and the hand-picked salience weights: eq. 2 does not tell the
+/// followers that forage from those that do not); the salience stage forages for 180 s and
+/// its output is the best of 6 candidates (the hand-picked table among them) on 20 held-out
+/// foraging trials.
 pub fn experiment_defaults(behaviour: Behaviour, paper_ga: bool) -> RunParams {
     let paper = RunParams::defaults(behaviour);
     if paper_ga {
@@ -270,15 +349,28 @@ pub fn experiment_defaults(behaviour: Behaviour, paper_ga: bool) -> RunParams {
             initial_range: EXPERIMENT_INITIAL_RANGE,
             per_gene_mutation_rate: EXPERIMENT_PER_GENE_MUTATION_RATE,
             target_fitness: Some(EXPERIMENT_WALL_SEEK_TARGET_FITNESS),
+            selection_candidates: EXPERIMENT_SELECTION_CANDIDATES,
+            selection_trials: EXPERIMENT_SELECTION_TRIALS,
             ..paper
         },
         Behaviour::CornerSeek => RunParams {
             initial_range: EXPERIMENT_INITIAL_RANGE,
             per_gene_mutation_rate: EXPERIMENT_CORNER_SEEK_PER_GENE_MUTATION_RATE,
             generations: 25,
+            selection_candidates: EXPERIMENT_CORNER_SEEK_SELECTION_CANDIDATES,
+            selection_trials: EXPERIMENT_CORNER_SEEK_SELECTION_TRIALS,
+            selection_in_foraging: true,
+            foraging_duration_seconds: EXPERIMENT_FORAGING_SECONDS,
+            islands: EXPERIMENT_CORNER_SEEK_ISLANDS,
             ..paper
         },
-        Behaviour::Salience | Behaviour::CylinderSeek => paper,
+        Behaviour::Salience => RunParams {
+            selection_candidates: EXPERIMENT_SALIENCE_SELECTION_CANDIDATES,
+            selection_trials: EXPERIMENT_SALIENCE_SELECTION_TRIALS,
+            foraging_duration_seconds: EXPERIMENT_FORAGING_SECONDS,
+            ..paper
+        },
+        Behaviour::CylinderSeek => paper,
     }
 }
 
@@ -316,6 +408,12 @@ impl RunOverrides {
                 .foraging_duration_seconds
                 .unwrap_or(d.foraging_duration_seconds),
             initial_range: self.initial_range.unwrap_or(d.initial_range),
+            selection_candidates: self.selection_candidates.unwrap_or(d.selection_candidates),
+            selection_trials: self.selection_trials.unwrap_or(d.selection_trials),
+            selection_in_foraging: self
+                .selection_in_foraging
+                .unwrap_or(d.selection_in_foraging),
+            islands: self.islands.unwrap_or(d.islands),
         }
     }
 }
@@ -340,9 +438,88 @@ mod tests {
             assert_eq!(RunParams::defaults(behaviour).initial_range, 1.0);
             ours.validate().unwrap();
         }
+        let salience = experiment_defaults(Behaviour::Salience, false);
         assert_eq!(
-            experiment_defaults(Behaviour::Salience, false),
-            RunParams::defaults(Behaviour::Salience)
+            RunParams {
+                selection_candidates: 0,
+                selection_trials: 0,
+                foraging_duration_seconds: 120.0,
+                ..salience.clone()
+            },
+            RunParams::defaults(Behaviour::Salience),
+            "the default experiment's salience stage differs only in its selection round and \
+             its trials' duration"
+        );
+        assert_eq!(
+            (
+                salience.selection_candidates,
+                salience.selection_trials,
+                salience.foraging_duration_seconds
+            ),
+            (6, 20, 180.0)
+        );
+        salience.validate().unwrap();
+    }
+
+    #[test]
+    fn the_default_experiment_chooses_its_outputs_on_held_out_trials() {
+        let wall = experiment_defaults(Behaviour::WallSeek, false);
+        assert_eq!((wall.selection_candidates, wall.selection_trials), (10, 10));
+        assert!(!wall.selection_in_foraging);
+        let corner = experiment_defaults(Behaviour::CornerSeek, false);
+        assert_eq!(
+            (corner.selection_candidates, corner.selection_trials),
+            (
+                EXPERIMENT_CORNER_SEEK_SELECTION_CANDIDATES,
+                EXPERIMENT_CORNER_SEEK_SELECTION_TRIALS
+            )
+        );
+        assert!(corner.selection_in_foraging);
+        assert_eq!(corner.foraging_duration_seconds, 180.0);
+        assert_eq!(corner.islands, 3);
+        assert_eq!(wall.islands, 1);
+        let plan = corner.plan();
+        assert!(plan.selection.is_active());
+        // The paper's GA has no selection round.
+        for behaviour in Behaviour::ALL {
+            assert!(!RunParams::defaults(behaviour).plan().selection.is_active());
+        }
+    }
+
+    #[test]
+    fn selection_settings_are_validated() {
+        let base = experiment_defaults(Behaviour::CornerSeek, false);
+        let half = RunParams {
+            selection_trials: 0,
+            ..base.clone()
+        };
+        assert!(
+            half.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("selection_trials")
+        );
+        let no_duration = RunParams {
+            foraging_duration_seconds: 0.0,
+            ..base.clone()
+        };
+        assert!(
+            no_duration
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("foraging_duration_seconds")
+        );
+        let salience_in_foraging = RunParams {
+            selection_in_foraging: true,
+            ..experiment_defaults(Behaviour::Salience, false)
+        };
+        assert!(
+            salience_in_foraging
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("selection_in_foraging")
         );
     }
 

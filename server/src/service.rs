@@ -337,6 +337,10 @@ fn params_from_wire(wire: &pb::RunParameters) -> Result<RunParams> {
         control_steps: nonzero_u32(wire.control_steps),
         foraging_duration_seconds: nonzero_f64(wire.foraging_duration_seconds),
         initial_range: nonzero_f64(wire.initial_range),
+        selection_candidates: nonzero_u32(wire.selection_candidates),
+        selection_trials: nonzero_u32(wire.selection_trials),
+        selection_in_foraging: wire.selection_in_foraging.then_some(true),
+        islands: nonzero_u32(wire.islands),
     };
     let params = overrides.apply(behaviour);
     params.validate()?;
@@ -375,17 +379,27 @@ impl pb::user_service_server::UserService for UserApi {
                     .create_trained_run(&name, &params, &weights, self.0.now())
                     .await?
             }
-            Behaviour::Salience => {
+            behaviour if behaviour == Behaviour::Salience || params.selection_in_foraging => {
+                // A salience run, or a network run whose selection round forages, carries the
+                // other behaviours' genomes: it depends on the newest run of each.
                 let mut depends_on = Vec::new();
-                for behaviour in [
+                for other in [
                     Behaviour::WallSeek,
                     Behaviour::CornerSeek,
                     Behaviour::CylinderSeek,
                 ] {
-                    let run = store.newest_run_of(behaviour).await?.ok_or_else(|| {
+                    if other == behaviour {
+                        continue;
+                    }
+                    let run = store.newest_run_of(other).await?.ok_or_else(|| {
                         Status::failed_precondition(format!(
-                            "a salience run needs a {behaviour} run to take its genome from; \
-                             there is none"
+                            "a {behaviour} run {}needs a {other} run to take its genome from; \
+                             there is none",
+                            if params.selection_in_foraging {
+                                "that selects in foraging trials "
+                            } else {
+                                ""
+                            }
                         ))
                     })?;
                     depends_on.push(run);

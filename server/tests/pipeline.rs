@@ -1,7 +1,8 @@
 //! The default experiment on an empty database, run to the end with a trivial worker: wall-seek
-//! and corner-seek evolve, cylinder-seek is trained on the server, the salience run waits for them
-//! and then hands out foraging jobs that carry every genome they need. The progress feed reports
-//! each state and generation change.
+//! evolves and ends with its selection round, cylinder-seek is trained on the server, corner-seek
+//! waits for both, evolves, and chooses its output in foraging trials that carry wall-seek's
+//! output; the salience run waits for the three and then hands out foraging jobs that carry
+//! every chosen genome. The progress feed reports each state and generation change.
 
 mod common;
 
@@ -56,14 +57,14 @@ async fn the_default_experiment_runs_every_stage_in_order() {
         vec![
             ("wall-seek".into(), B::WallSeek as i32, S::Running as i32),
             (
-                "corner-seek".into(),
-                B::CornerSeek as i32,
-                S::Running as i32
-            ),
-            (
                 "cylinder-seek".into(),
                 B::CylinderSeek as i32,
                 S::Finished as i32
+            ),
+            (
+                "corner-seek".into(),
+                B::CornerSeek as i32,
+                S::Waiting as i32
             ),
             ("salience".into(), B::Salience as i32, S::Waiting as i32),
         ]
@@ -99,6 +100,8 @@ async fn the_default_experiment_runs_every_stage_in_order() {
     let mut workers = server.workers().await;
     let worker = register(&mut workers).await;
     let mut foraging_jobs = 0;
+    let mut corner_selection_jobs = 0;
+    let hand_picked = evolve_server::experiment::hand_picked_salience().to_vec();
     loop {
         let jobs = workers
             .lease_jobs(pb::LeaseJobsRequest {
@@ -114,13 +117,30 @@ async fn the_default_experiment_runs_every_stage_in_order() {
             break;
         }
         for job in &jobs {
-            if let Some(pb::job::Task::ForagingTrial(trial)) = &job.task {
-                foraging_jobs += 1;
-                assert_eq!(trial.wall_seek_weights.len(), 40);
-                assert_eq!(trial.corner_seek_weights.len(), 40);
-                assert_eq!(trial.cylinder_seek_weights, cylinder.weights);
-                assert_eq!(trial.salience_weights.len(), 25);
-                assert_eq!(trial.duration_seconds, 5.0);
+            match &job.task {
+                Some(pb::job::Task::ForagingTrial(trial)) if trial.duration_seconds == 5.0 => {
+                    foraging_jobs += 1;
+                    assert_eq!(trial.wall_seek_weights.len(), 40);
+                    assert_eq!(trial.corner_seek_weights.len(), 40);
+                    assert_eq!(trial.cylinder_seek_weights, cylinder.weights);
+                    assert_eq!(trial.salience_weights.len(), 25);
+                }
+                Some(pb::job::Task::ForagingTrial(trial)) => {
+                    // Corner-seek's selection round: its candidate with wall-seek's output, the
+                    // trained cylinder-seek and the hand-picked weights, for 180 s.
+                    corner_selection_jobs += 1;
+                    assert_eq!(trial.duration_seconds, 180.0);
+                    assert_eq!(trial.wall_seek_weights.len(), 40);
+                    assert_eq!(trial.corner_seek_weights.len(), 40);
+                    assert_eq!(trial.cylinder_seek_weights, cylinder.weights);
+                    assert_eq!(trial.salience_weights, hand_picked);
+                }
+                Some(pb::job::Task::FitnessTrial(trial))
+                    if trial.behaviour == B::WallSeek as i32 =>
+                {
+                    assert_eq!(corner_selection_jobs, 0, "wall-seek finishes first");
+                }
+                _ => {}
             }
         }
         // Results without a foraging summary are refused for foraging jobs.
@@ -152,7 +172,11 @@ async fn the_default_experiment_runs_every_stage_in_order() {
             .await
             .unwrap();
     }
-    assert_eq!(foraging_jobs, 6 * 3 * 2);
+    // Two generations of 6 genomes × 3 trials, then the selection round's 6 candidates × 20.
+    assert_eq!(foraging_jobs, 6 * 3 * 2 + 6 * 20);
+    // 3 islands of 4 genomes × 3 generations evolved: at most 30 candidates × 10 foraging trials.
+    assert!(corner_selection_jobs > 0 && corner_selection_jobs <= 30 * 10);
+    assert_eq!(corner_selection_jobs % 10, 0);
     let runs = users
         .list_runs(pb::ListRunsRequest {})
         .await
@@ -183,6 +207,39 @@ async fn the_default_experiment_runs_every_stage_in_order() {
         .into_inner();
     assert_eq!(best_salience.weights.len(), 25);
     assert_eq!(best_wall.run_id, 1);
+    // Every output was chosen by its selection round, and the fitness plots see evolved
+    // generations only.
+    for run in &runs {
+        if run.parameters.unwrap().behaviour != B::CylinderSeek as i32 {
+            assert!(run.selection_round, "{run:?}");
+            assert!(run.output_genome_id.is_some(), "{run:?}");
+            let history = users
+                .get_run_history(pb::GetRunHistoryRequest {
+                    run_id: run.run_id,
+                    include_genomes: true,
+                })
+                .await
+                .unwrap()
+                .into_inner();
+            assert_eq!(history.generations.len() as u32, run.generation);
+            assert!(
+                history
+                    .genomes
+                    .iter()
+                    .any(|g| Some(g.genome_id) == run.output_genome_id)
+            );
+        }
+    }
+    let corner_run = runs.iter().find(|r| r.name == "corner-seek").unwrap();
+    let best_corner = users
+        .get_best_genome(pb::GetBestGenomeRequest {
+            behaviour: B::CornerSeek as i32,
+            run_id: 0,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(Some(best_corner.genome_id), corner_run.output_genome_id);
 
     // The feed saw the salience run start and every run finish.
     while states.len() < 4 || states.values().any(|s| *s != S::Finished as i32) {
@@ -223,6 +280,11 @@ async fn the_default_experiment_has_the_documented_parameters() {
         .into_inner()
         .runs;
     let params: Vec<pb::RunParameters> = runs.iter().map(|r| r.parameters.unwrap()).collect();
+    let names: Vec<&str> = runs.iter().map(|r| r.name.as_str()).collect();
+    assert_eq!(
+        names,
+        ["wall-seek", "cylinder-seek", "corner-seek", "salience"]
+    );
     let wall = params[0];
     assert_eq!(
         (wall.population, wall.generations, wall.trials_per_genome),
@@ -245,9 +307,27 @@ async fn the_default_experiment_has_the_documented_parameters() {
         (4.0, 0.03)
     );
     assert_eq!(
-        (params[1].generations, params[1].target_fitness),
+        (params[2].generations, params[2].target_fitness),
         (25, None)
     );
+    assert_eq!(
+        (
+            wall.selection_candidates,
+            wall.selection_trials,
+            wall.selection_in_foraging
+        ),
+        (10, 10, false)
+    );
+    assert_eq!(
+        (
+            params[2].selection_candidates,
+            params[2].selection_trials,
+            params[2].selection_in_foraging,
+            params[2].foraging_duration_seconds
+        ),
+        (30, 10, true, 180.0)
+    );
+    assert_eq!((wall.islands, params[2].islands), (1, 3));
     let salience = params[3];
     assert_eq!(
         (
@@ -257,7 +337,11 @@ async fn the_default_experiment_has_the_documented_parameters() {
         ),
         (30, 8, 3)
     );
-    assert_eq!(salience.foraging_duration_seconds, 120.0);
+    assert_eq!(salience.foraging_duration_seconds, 180.0);
+    assert_eq!(
+        (salience.selection_candidates, salience.selection_trials),
+        (6, 20)
+    );
     assert_eq!(runs[0].generation_jobs_total, 200);
     server.stop().await.unwrap();
 }

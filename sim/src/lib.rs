@@ -17,6 +17,8 @@
 //!   ```
 //! - [`trial`]: [`run_trial`] for wall-seek and corner-seek with the paper's fitness (eq. 1, 2)
 //!   as pure functions, and [`scenario_for`].
+//! - [`wall_following`] and [`wall_seeking`]: criteria, from held-out replays, of what
+//!   corner-seek and wall-seek networks must do (follow walls; reach walls and avoid them).
 //! - [`bench`](mod@bench): a bare rapier2d loop with the same bodies and rays, to compare the cost of
 //!   [`World`] against (timing is done by the caller; this crate has no clock).
 //!
@@ -32,6 +34,7 @@ pub mod robot;
 pub mod scenario;
 pub mod trial;
 pub mod wall_following;
+pub mod wall_seeking;
 pub mod world;
 
 pub use robot::{GripperState, Pose};

@@ -13,7 +13,8 @@
 //! - **foraging**: the plain square with four dynamic cylinders of **25 mm diameter** (12.5 mm
 //!   radius) on the corners of a 140 mm square centred in the arena;
 //! - start poses: uniform over the floor shrunk by the robot radius plus 10 mm, heading uniform in
-//!   [−π, π), rejecting poses closer than [`START_CLEARANCE`] to a wall or a cylinder.
+//!   [−π, π), rejecting poses closer than [`START_CLEARANCE`] to a wall or a cylinder; the
+//!   corner-seek fitness trials start beside a wall instead ([`Scenario::corner_seek_from_walls`]).
 
 use std::f64::consts::PI;
 
@@ -130,6 +131,15 @@ pub enum StartRegion {
     },
     /// One of these poses, chosen uniformly.
     Poses(Vec<Pose>),
+    /// Beside one of the four outer walls, chosen with equal chance: the body's gap to that
+    /// wall uniform in `[gap_min, gap_max]`, the position along it uniform, the heading
+    /// uniform in [−π, π) (so half the starts face the wall).
+    AlongWalls {
+        /// Metres.
+        gap_min: f64,
+        /// Metres.
+        gap_max: f64,
+    },
 }
 
 /// An arena: size, walls, cylinders and the start-pose distribution.
@@ -188,6 +198,18 @@ impl Scenario {
     /// The corner-seek arena: the plain 1 m square.
     pub fn corner_seek() -> Scenario {
         Scenario::square("corner-seek", 1.0, 1.0)
+    }
+
+    /// The corner-seek arena with the robot starting beside a wall (body 5–40 mm from it, any
+    /// heading): where the foraging robot's corner-seek starts, handed over by wall-seek at a
+    /// wall, at whatever angle it met it.
+    pub fn corner_seek_from_walls() -> Scenario {
+        let mut scenario = Scenario::corner_seek();
+        scenario.start = StartRegion::AlongWalls {
+            gap_min: START_CLEARANCE,
+            gap_max: 0.04,
+        };
+        scenario
     }
 
     /// The foraging arena: the plain 1 m square with four 25 mm cylinders near the middle.
@@ -296,6 +318,18 @@ impl Scenario {
                     return invalid("the start pose list must be non-empty and finite".into());
                 }
             }
+            StartRegion::AlongWalls { gap_min, gap_max } => {
+                let room = self.width.min(self.height) / 2.0 - ROBOT_RADIUS;
+                if !(gap_min.is_finite() && gap_max.is_finite())
+                    || *gap_min < 0.0
+                    || gap_min > gap_max
+                    || *gap_max > room
+                {
+                    return invalid(format!(
+                        "the wall band's gaps must be ordered, non-negative and at most {room} m"
+                    ));
+                }
+            }
         }
         Ok(())
     }
@@ -318,6 +352,19 @@ impl Scenario {
                     heading: heading_min + (heading_max - heading_min) * rng.random::<f64>(),
                 },
                 StartRegion::Poses(poses) => poses[rng.random_range(0..poses.len())],
+                StartRegion::AlongWalls { gap_min, gap_max } => {
+                    let wall = rng.random_range(0..4u32);
+                    let offset = ROBOT_RADIUS + gap_min + (gap_max - gap_min) * rng.random::<f64>();
+                    let along = rng.random::<f64>();
+                    let heading = -PI + 2.0 * PI * rng.random::<f64>();
+                    let (x, y) = match wall {
+                        0 => (along * self.width, offset),
+                        1 => (self.width - offset, along * self.height),
+                        2 => (along * self.width, self.height - offset),
+                        _ => (offset, along * self.height),
+                    };
+                    Pose { x, y, heading }
+                }
             };
             if self.is_free([pose.x, pose.y], START_CLEARANCE) {
                 return Ok(pose);
@@ -395,6 +442,32 @@ mod tests {
         };
         assert_eq!(draw(1), draw(1));
         assert_ne!(draw(1), draw(2));
+    }
+
+    #[test]
+    fn wall_band_starts_lie_beside_a_wall_and_are_seeded() {
+        let scenario = Scenario::corner_seek_from_walls();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut walls_seen = [false; 4];
+        for _ in 0..400 {
+            let pose = scenario.draw_start_pose(&mut rng).unwrap();
+            let gap = scenario.wall_distance([pose.x, pose.y]) - ROBOT_RADIUS;
+            assert!((START_CLEARANCE..=0.04 + 1e-12).contains(&gap), "gap {gap}");
+            let nearest = [pose.y, 1.0 - pose.x, 1.0 - pose.y, pose.x]
+                .iter()
+                .enumerate()
+                .min_by(|a, b| a.1.total_cmp(b.1))
+                .map(|(i, _)| i)
+                .unwrap();
+            walls_seen[nearest] = true;
+        }
+        assert_eq!(walls_seen, [true; 4]);
+        let mut band = Scenario::corner_seek();
+        band.start = StartRegion::AlongWalls {
+            gap_min: 0.05,
+            gap_max: 0.01,
+        };
+        assert!(band.validate().is_err());
     }
 
     #[test]

@@ -7,11 +7,13 @@
 //! and those readings, then step the world. A trial sums i = 0..control_steps.
 //!
 //! Choices (SPEC §5 \[choice\]):
-//! - **"Close to a wall"** for tgh (eq. 2): a side or diagonal sensor (0, 1, 4 or 5) reads above
-//!   [`CLOSE_TO_WALL_THRESHOLD`] (500, i.e. within about 25 mm of the sensor) while the robot
-//!   touches nothing. Sensors rather than geometry, so the measure is what the robot perceives;
-//!   side sensors, so facing a wall head-on does not count as following it; no collision, so
-//!   scraping along a wall does not pay.
+//! - **"Close to a wall"** for tgh (eq. 2): the wall is *beside* the robot. A 90° side sensor
+//!   (0 or 5) reads above [`CLOSE_TO_WALL_THRESHOLD`] (500, i.e. within about 25 mm of the
+//!   sensor), neither central front sensor (2, 3) does, and the robot touches nothing. Sensors
+//!   rather than geometry, so the measure is what the robot perceives; the side sensors and a
+//!   clear front, so that facing a wall (head-on or obliquely, as a robot that parks or dithers
+//!   at a wall does) does not count as following it; no collision, so scraping along a wall
+//!   does not pay.
 //! - **Divergence** ends the trial early with [`Termination::Diverged`]; the fitness summed up to
 //!   that step is kept (never NaN) and the report says why it stopped.
 
@@ -30,8 +32,10 @@ use crate::world::{CONTROL_STEP_SECONDS, World};
 pub const DEFAULT_CONTROL_STEPS: u32 = 3000;
 /// A side sensor above this reading means "close to a wall" (about 25 mm away).
 pub const CLOSE_TO_WALL_THRESHOLD: u16 = 500;
-/// The sensors that count for "close to a wall": the side and diagonal ones.
-pub const CLOSE_TO_WALL_SENSORS: [usize; 4] = [0, 1, 4, 5];
+/// The sensors that count for "close to a wall": the 90° side ones.
+pub const CLOSE_TO_WALL_SENSORS: [usize; 2] = [0, 5];
+/// The sensors that must not see a wall for "close to a wall": the central front ones.
+pub const CLEAR_AHEAD_SENSORS: [usize; 2] = [2, 3];
 /// The longest trial accepted: 10 simulated hours.
 pub const MAX_CONTROL_STEPS: u32 = 5_400_000;
 
@@ -49,7 +53,7 @@ pub enum TrialBehaviour {
 pub fn scenario_for(behaviour: TrialBehaviour) -> Scenario {
     match behaviour {
         TrialBehaviour::WallSeek => Scenario::wall_seek(),
-        TrialBehaviour::CornerSeek => Scenario::corner_seek(),
+        TrialBehaviour::CornerSeek => Scenario::corner_seek_from_walls(),
     }
 }
 
@@ -129,6 +133,19 @@ pub struct TrialReport {
     pub trace: Option<Vec<TraceStep>>,
 }
 
+impl TrialReport {
+    /// The robot's path: the pose at the start of every traced step, then the final pose (just
+    /// the start and final poses without a trace).
+    pub fn path(&self) -> Vec<Pose> {
+        let mut path = match &self.trace {
+            Some(trace) => trace.iter().map(|step| step.pose).collect(),
+            None => vec![self.start_pose],
+        };
+        path.push(self.final_pose);
+        path
+    }
+}
+
 /// Bad trial input.
 #[derive(Debug, Error, PartialEq)]
 pub enum TrialError {
@@ -157,13 +174,14 @@ pub fn corner_seek_fitness(wall_seek_fitness: f64, wall_time_fraction: f64) -> f
     wall_seek_fitness * wall_time_fraction * wall_time_fraction
 }
 
-/// True when a step counts as "close to a wall" for tgh: a side or diagonal sensor
-/// ([`CLOSE_TO_WALL_SENSORS`]) above [`CLOSE_TO_WALL_THRESHOLD`] and no collision.
+/// True when a step counts as "close to a wall" for tgh: a 90° side sensor
+/// ([`CLOSE_TO_WALL_SENSORS`]) above [`CLOSE_TO_WALL_THRESHOLD`], no central front sensor
+/// ([`CLEAR_AHEAD_SENSORS`]) above it, and no collision.
 pub fn close_to_wall(readings: &IrReadings, in_collision: bool) -> bool {
+    let above = |sensor: &usize| readings[*sensor] > CLOSE_TO_WALL_THRESHOLD;
     !in_collision
-        && CLOSE_TO_WALL_SENSORS
-            .iter()
-            .any(|&sensor| readings[sensor] > CLOSE_TO_WALL_THRESHOLD)
+        && CLOSE_TO_WALL_SENSORS.iter().any(above)
+        && !CLEAR_AHEAD_SENSORS.iter().any(above)
 }
 
 /// Runs one fitness trial of `controller` from the start pose the seed gives.
@@ -186,6 +204,29 @@ pub fn run_trial(
     };
     let world = World::try_new(scenario, seed)?;
     Ok(run_trial_in(behaviour, controller, world, options))
+}
+
+/// Replays `controller` in `scenario` on each seed for `control_steps`, with the trace recorded:
+/// the held-out replays the criteria of `wall_following` and `wall_seeking` measure.
+pub fn traced_replays(
+    behaviour: TrialBehaviour,
+    controller: &Mlp,
+    scenario: &Scenario,
+    seeds: impl IntoIterator<Item = u64>,
+    control_steps: u32,
+) -> Result<Vec<(u64, TrialReport)>, TrialError> {
+    let options = TrialOptions {
+        control_steps,
+        record_trace: true,
+        scenario: None,
+    };
+    seeds
+        .into_iter()
+        .map(|seed| {
+            let world = World::try_new(scenario, seed)?;
+            Ok((seed, run_trial_in(behaviour, controller, world, &options)))
+        })
+        .collect()
 }
 
 /// Runs a trial in a prepared world (e.g. one from [`World::with_start_pose`]).
@@ -350,7 +391,7 @@ mod tests {
     }
 
     #[test]
-    fn close_to_wall_needs_a_side_sensor_above_threshold_and_no_collision() {
+    fn close_to_wall_needs_a_side_sensor_above_threshold_a_clear_front_and_no_collision() {
         let mut readings = QUIET;
         assert!(!close_to_wall(&readings, false));
         readings[0] = CLOSE_TO_WALL_THRESHOLD;
@@ -358,17 +399,20 @@ mod tests {
         readings[0] = CLOSE_TO_WALL_THRESHOLD + 1;
         assert!(close_to_wall(&readings, false));
         assert!(!close_to_wall(&readings, true), "touching does not count");
-        for sensor in [1, 4, 5] {
-            let mut readings = QUIET;
-            readings[sensor] = 900;
-            assert!(close_to_wall(&readings, false));
-        }
-        // Head-on (front sensors) and behind (back sensors) do not count.
         let mut readings = QUIET;
-        readings[2] = 1000;
-        readings[3] = 1000;
-        readings[6] = 1000;
-        readings[7] = 1000;
-        assert!(!close_to_wall(&readings, false));
+        readings[5] = 900;
+        assert!(close_to_wall(&readings, false));
+        // A wall ahead as well: the robot faces a wall (parked, dithering, or at a corner).
+        for ahead in [2, 3] {
+            let mut facing = readings;
+            facing[ahead] = CLOSE_TO_WALL_THRESHOLD + 1;
+            assert!(!close_to_wall(&facing, false));
+        }
+        // The diagonal sensors alone (a wall met at 45°), head-on, and behind do not count.
+        for sensor in [1, 4, 2, 3, 6, 7] {
+            let mut readings = QUIET;
+            readings[sensor] = 1000;
+            assert!(!close_to_wall(&readings, false), "sensor {sensor} alone");
+        }
     }
 }

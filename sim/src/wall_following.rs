@@ -44,8 +44,7 @@ use brain::mlp::Mlp;
 
 use crate::robot::{Pose, ROBOT_RADIUS};
 use crate::scenario::Scenario;
-use crate::trial::{DEFAULT_CONTROL_STEPS, TrialBehaviour, TrialError, TrialOptions, run_trial_in};
-use crate::world::World;
+use crate::trial::{DEFAULT_CONTROL_STEPS, TrialBehaviour, TrialError, traced_replays};
 
 /// A pose is near a wall when the body's gap to the wall surface is at most this (metres): the
 /// IR range, so the wall is within sight of a sensor.
@@ -293,30 +292,21 @@ pub fn assess_on(
     control_steps: u32,
 ) -> Result<GenomeAssessment, TrialError> {
     let scenario = Scenario::corner_seek();
-    let options = TrialOptions {
+    let replays = traced_replays(
+        TrialBehaviour::CornerSeek,
+        controller,
+        &scenario,
+        seeds,
         control_steps,
-        record_trace: true,
-        scenario: None,
-    };
-    let mut replays = Vec::new();
-    for seed in seeds {
-        let world = World::try_new(&scenario, seed)?;
-        let report = run_trial_in(TrialBehaviour::CornerSeek, controller, world, &options);
-        let mut path: Vec<Pose> = report
-            .trace
-            .as_deref()
-            .unwrap_or_default()
-            .iter()
-            .map(|step| step.pose)
-            .collect();
-        path.push(report.final_pose);
-        replays.push(Replay {
-            seed,
-            fitness: report.fitness,
-            wall_time_fraction: report.wall_time_fraction,
-            metrics: path_metrics(&scenario, &path),
-        });
-    }
+    )?
+    .into_iter()
+    .map(|(seed, report)| Replay {
+        seed,
+        fitness: report.fitness,
+        wall_time_fraction: report.wall_time_fraction,
+        metrics: path_metrics(&scenario, &report.path()),
+    })
+    .collect();
     Ok(GenomeAssessment { replays })
 }
 

@@ -83,12 +83,12 @@ fn golden_fitness_values() {
 const GOLDEN: &str = "
 avoider WallSeek 1 2183.6455552752295
 avoider WallSeek 42 2212.37503054915
-avoider CornerSeek 1 186.18635462498716
-avoider CornerSeek 42 122.87260518277355
+avoider CornerSeek 1 134.11934179875894
+avoider CornerSeek 42 133.92153381794455
 follower WallSeek 1 776.2876826569492
 follower WallSeek 42 1959.2672393621008
-follower CornerSeek 1 307.13123505407805
-follower CornerSeek 42 1.2636302833042707
+follower CornerSeek 1 231.93927165266052
+follower CornerSeek 42 277.96023710294116
 arbitrary WallSeek 1 829.2691864272623
 arbitrary WallSeek 42 97.07334205056824
 arbitrary CornerSeek 1 0.0

@@ -71,5 +71,27 @@ fn a_wall_follower_beats_a_wall_avoider_on_corner_seek() {
         follower_fitness >= 1.5 * avoider_fitness,
         "follower {follower_fitness} vs avoider {avoider_fitness}"
     );
-    assert!(follower.wall_time_fraction > 0.5);
+    // tgh counts the steps with a wall beside the robot (a 90° side sensor) and none ahead: over
+    // five trials the follower keeps a wall there for longer than the avoider, which turns away
+    // from every wall it meets.
+    let mean_tgh = |mlp: &Mlp| {
+        (0..5u64)
+            .map(|seed| {
+                run_trial(
+                    TrialBehaviour::CornerSeek,
+                    mlp,
+                    seed,
+                    &TrialOptions::default(),
+                )
+                .unwrap()
+                .wall_time_fraction
+            })
+            .sum::<f64>()
+            / 5.0
+    };
+    let (follower_tgh, avoider_tgh) = (mean_tgh(&wall_follower()), mean_tgh(&avoider()));
+    assert!(
+        follower_tgh > 1.2 * avoider_tgh,
+        "follower tgh {follower_tgh} vs avoider {avoider_tgh}"
+    );
 }

@@ -902,3 +902,28 @@ pub fn check_jobs_and_fitness(
     }
     Ok(jobs.len())
 }
+
+/// A benchmark's list of seeds or seed sets: `LOW-HIGH` (inclusive) or `A,B,C`; `flag` names
+/// the option in errors.
+pub fn parse_seed_list(flag: &str, text: &str) -> Result<Vec<u64>> {
+    if let Some((low, high)) = text.split_once('-') {
+        let low: u64 = low
+            .parse()
+            .with_context(|| format!("{flag}: a range is LOW-HIGH"))?;
+        let high: u64 = high
+            .parse()
+            .with_context(|| format!("{flag}: a range is LOW-HIGH"))?;
+        if low > high {
+            bail!("{flag}: empty range {text}");
+        }
+        return Ok((low..=high).collect());
+    }
+    text.split(',')
+        .map(|value| {
+            value
+                .trim()
+                .parse()
+                .with_context(|| format!("{flag}: whole numbers"))
+        })
+        .collect()
+}

@@ -13,29 +13,23 @@ use evolve_tests::{
 use proto::v1::{Behaviour, Genome, GetBestGenomeRequest, GetStatusRequest, RunParameters};
 use sim::{TrialBehaviour, TrialOptions};
 
-/// The fitness a genome gets when replayed locally: the mean of its trials, each seeded with
-/// `derive_seed(run_seed, [generation, index, trial])`, summed in trial order.
+/// The fitness a genome gets when replayed locally: its trials with the run engine's seeds
+/// (`evo::run::job_seed`), averaged as the engine does (`evo::run::genome_fitness`).
 fn replayed_fitness(genome: &Genome, parameters: &RunParameters) -> f64 {
     let controller = Mlp::from_weights(&genome.weights).expect("40 weights");
     let options = TrialOptions {
         control_steps: parameters.control_steps,
         ..TrialOptions::default()
     };
-    let mut sum = 0.0;
-    for trial in 0..parameters.trials_per_genome {
-        let seed = evo::derive_seed(
-            parameters.seed,
-            &[
-                u64::from(genome.generation),
-                u64::from(genome.index),
-                u64::from(trial),
-            ],
-        );
-        let report = sim::run_trial(TrialBehaviour::WallSeek, &controller, seed, &options)
-            .expect("trial runs");
-        sum += report.fitness;
-    }
-    sum / f64::from(parameters.trials_per_genome)
+    let trials: Vec<f64> = (0..parameters.trials_per_genome)
+        .map(|trial| {
+            let seed = evo::run::job_seed(parameters.seed, genome.generation, genome.index, trial);
+            sim::run_trial(TrialBehaviour::WallSeek, &controller, seed, &options)
+                .expect("trial runs")
+                .fitness
+        })
+        .collect();
+    evo::run::genome_fitness(&trials)
 }
 
 /// `evolve-cli fetch-best --behaviour wall-seek --run RUN [extra] --out OUT`: the genome file it

@@ -1,6 +1,7 @@
-//! The whole default experiment, shrunk, through the real binaries: wall-seek and corner-seek
-//! evolve, cylinder-seek is trained on the server, then the salience run's foraging jobs run on
-//! workers that start in an empty folder and hold no files: every job carries its genomes. The
+//! The whole default experiment, shrunk, through the real binaries: wall-seek evolves,
+//! cylinder-seek is trained on the server, corner-seek evolves on two islands and chooses its
+//! output in foraging trials, then the salience run's foraging jobs run on workers that start in
+//! an empty folder and hold no files: every job carries its genomes. The
 //! stored foraging summaries and fitness are checked against a local foraging run of the same
 //! genomes and seed.
 
@@ -22,12 +23,18 @@ population = 6
 generations = 2
 trials_per_genome = 1
 control_steps = 300
+islands = 2
+selection_candidates = 2
+selection_trials = 1
+foraging_duration_seconds = 6.0
 
 [experiment.salience]
 population = 4
 generations = 2
 trials_per_genome = 1
 foraging_duration_seconds = 6.0
+selection_candidates = 2
+selection_trials = 1
 "#;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -81,7 +88,19 @@ async fn foraging_jobs_carry_everything_a_worker_needs() {
                 .is_some_and(|p| p.behaviour == Behaviour::Salience as i32)
         })
         .expect("a salience run");
-    assert_eq!(salience.jobs_done, 4 * 2);
+    // Two generations of 4, then the selection round: 2 candidates × 1 held-out trial.
+    assert_eq!(salience.jobs_done, 4 * 2 + 2);
+    let corner = runs
+        .iter()
+        .find(|r| {
+            r.parameters
+                .as_ref()
+                .is_some_and(|p| p.behaviour == Behaviour::CornerSeek as i32)
+        })
+        .expect("a corner-seek run");
+    // Two islands of 6 for two generations, then 2 candidates in one foraging trial each.
+    assert_eq!(corner.jobs_done, 2 * 6 * 2 + 2);
+    assert!(corner.selection_round && corner.output_genome_id.is_some());
     assert_eq!(
         std::fs::read_dir(empty.path()).expect("folder").count(),
         0,
@@ -98,6 +117,7 @@ async fn foraging_jobs_carry_everything_a_worker_needs() {
         .expect("best salience genome")
         .into_inner();
     assert_eq!(best.weights.len(), 25);
+    assert_eq!(Some(best.genome_id), salience.output_genome_id);
     let history = client
         .get_run_history(GetRunHistoryRequest {
             run_id: salience.run_id,

@@ -159,14 +159,19 @@ fn foraging_trial(
             job_id,
             reason: error.to_string(),
         })?;
-    let mut config = ForagingConfig::new(wall_seek, corner_seek, cylinder_seek);
-    config.salience = salience;
-    config.seed = seed;
     // Unset (0) takes the foraging trial's default duration, as control_steps 0 does for
     // fitness trials.
-    if trial.duration_seconds != 0.0 {
-        config.duration_seconds = trial.duration_seconds;
-    }
+    let duration = if trial.duration_seconds != 0.0 {
+        trial.duration_seconds
+    } else {
+        forage::DEFAULT_DURATION_SECONDS
+    };
+    let config = ForagingConfig::salience_trial(
+        [&wall_seek, &corner_seek, &cylinder_seek],
+        salience,
+        seed,
+        duration,
+    );
     let report = forage::try_run_foraging(&config).map_err(|error| ExecuteError::InvalidTrial {
         job_id,
         reason: error.to_string(),

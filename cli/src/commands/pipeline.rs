@@ -173,6 +173,10 @@ impl StageBars {
         let state = match pb::RunState::try_from(run.state) {
             Ok(pb::RunState::Waiting) => "waiting for the behaviours".to_owned(),
             Ok(pb::RunState::Finished) => "finished".to_owned(),
+            _ if run.selection_round => format!(
+                "selection round: {}/{} held-out trials",
+                run.generation_jobs_done, run.generation_jobs_total
+            ),
             _ => format!(
                 "generation {}: {}/{} trials",
                 run.generation, run.generation_jobs_done, run.generation_jobs_total
@@ -490,7 +494,7 @@ fn summary_markdown(
             "| {} | {} | {} | {} | {} |",
             run.run_id,
             stage_name(run),
-            run.generation + 1,
+            evolved_generations(run),
             show(run.best_fitness),
             show(run.mean_fitness)
         );
@@ -504,4 +508,9 @@ fn summary_markdown(
         total.as_secs_f64()
     );
     text
+}
+
+/// Generations a run evolved: its newest generation's number + 1, less its selection round.
+fn evolved_generations(run: &pb::Run) -> u32 {
+    run.generation + 1 - u32::from(run.selection_round)
 }

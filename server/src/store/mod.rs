@@ -60,7 +60,7 @@ pub struct Store {
     checkpointer: SqlitePool,
     lease_ms: i64,
     /// Each running run's job task without the genome (see `Store::task_template`).
-    templates: Arc<Mutex<BTreeMap<i64, proto::v1::job::Task>>>,
+    templates: Arc<Mutex<BTreeMap<(i64, bool), work::TaskTemplate>>>,
 }
 
 /// What a state change did to runs, for the progress feed.
@@ -265,6 +265,10 @@ pub(crate) fn params_from_row(row: &SqliteRow) -> Result<RunParams> {
         control_steps: row.try_get::<i64, _>("control_steps")? as u32,
         foraging_duration_seconds: row.try_get("foraging_duration_seconds")?,
         initial_range: row.try_get("initial_range")?,
+        selection_candidates: row.try_get::<i64, _>("selection_candidates")? as u32,
+        selection_trials: row.try_get::<i64, _>("selection_trials")? as u32,
+        selection_in_foraging: row.try_get::<i64, _>("selection_in_foraging")? != 0,
+        islands: row.try_get::<i64, _>("islands")? as u32,
     })
 }
 

@@ -2,7 +2,8 @@
 //! jobs, completing a generation (statistics, the GA's next generation, or the end of the run),
 //! and the read side (runs, best genomes, histories).
 
-use evo::{Behaviour, Parentage, derive_seed};
+use evo::run::{AfterGeneration, Scored};
+use evo::{Behaviour, Parentage};
 use proto::v1 as pb;
 use sqlx::{QueryBuilder, Row, Sqlite, SqliteConnection, sqlite::SqliteRow};
 
@@ -12,31 +13,8 @@ const INSERT_CHUNK: usize = 500;
 use super::{Changes, Store, load_params, params_from_row, weights_from_blob, weights_to_blob};
 use crate::{
     error::{Error, Result},
-    experiment::salience_initial_population,
     params::RunParams,
 };
-
-/// The seed of the GA's operators for the first generation of a run.
-pub fn initial_population_seed(run_seed: u64) -> u64 {
-    derive_seed(run_seed, &[u64::MAX])
-}
-
-/// The seed of the GA's operators that breed generation `generation + 1` from `generation`.
-pub fn breeding_seed(run_seed: u64, generation: u32) -> u64 {
-    derive_seed(run_seed, &[u64::from(generation), u64::MAX])
-}
-
-/// The seed of one trial of one genome.
-pub fn job_seed(run_seed: u64, generation: u32, genome_index: u32, trial: u32) -> u64 {
-    derive_seed(
-        run_seed,
-        &[
-            u64::from(generation),
-            u64::from(genome_index),
-            u64::from(trial),
-        ],
-    )
-}
 
 pub(crate) fn proto_behaviour(behaviour: Behaviour) -> pb::Behaviour {
     match behaviour {
@@ -80,14 +58,20 @@ pub(crate) fn proto_params(params: &RunParams) -> pb::RunParameters {
         control_steps: params.control_steps,
         foraging_duration_seconds: params.foraging_duration_seconds,
         initial_range: params.initial_range,
+        selection_candidates: params.selection_candidates,
+        selection_trials: params.selection_trials,
+        selection_in_foraging: params.selection_in_foraging,
+        islands: params.islands,
     }
 }
 
 const RUN_QUERY: &str = "SELECT r.*, \
-    (SELECT best_fitness FROM generations g WHERE g.run_id = r.run_id \
+    (SELECT best_fitness FROM generations g WHERE g.run_id = r.run_id AND g.kind = 'evolution' \
         AND g.completed_unix_ms IS NOT NULL ORDER BY g.generation DESC LIMIT 1) AS best, \
-    (SELECT mean_fitness FROM generations g WHERE g.run_id = r.run_id \
+    (SELECT mean_fitness FROM generations g WHERE g.run_id = r.run_id AND g.kind = 'evolution' \
         AND g.completed_unix_ms IS NOT NULL ORDER BY g.generation DESC LIMIT 1) AS mean, \
+    (SELECT kind FROM generations g WHERE g.run_id = r.run_id \
+        AND g.generation = r.generation) AS generation_kind, \
     (SELECT jobs_done FROM generations g WHERE g.run_id = r.run_id \
         AND g.generation = r.generation) AS generation_done, \
     (SELECT jobs_total FROM generations g WHERE g.run_id = r.run_id \
@@ -113,15 +97,20 @@ fn run_from_row(row: &SqliteRow) -> Result<pb::Run> {
         generation_jobs_total: row
             .try_get::<Option<i64>, _>("generation_total")?
             .unwrap_or(0) as u64,
+        selection_round: row
+            .try_get::<Option<String>, _>("generation_kind")?
+            .is_some_and(|kind| kind == "selection"),
+        output_genome_id: row.try_get("output_genome_id")?,
     })
 }
 
-/// The genome ids a salience run's jobs carry.
+/// The genome ids a foraging job carries besides its own genome (none for the slot the job's
+/// genome fills).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) struct SalienceInputs {
-    pub wall_seek: i64,
-    pub corner_seek: i64,
-    pub cylinder_seek: i64,
+pub(crate) struct ForagingInputs {
+    pub wall_seek: Option<i64>,
+    pub corner_seek: Option<i64>,
+    pub cylinder_seek: Option<i64>,
 }
 
 impl Store {
@@ -157,8 +146,10 @@ impl Store {
     }
 
     /// Creates the default experiment in one transaction, so a crash leaves either all of it or
-    /// none: the wall-seek and corner-seek runs, the trained cylinder-seek network (when given)
-    /// and the salience run waiting for the three. Returns the run ids in that order.
+    /// none: the wall-seek run, the trained cylinder-seek network (when given), the corner-seek
+    /// run (waiting for both when its selection round is in foraging trials) and the salience
+    /// run waiting for the three. Returns the run ids in the order wall-seek, corner-seek,
+    /// cylinder-seek, salience (the ids themselves are in creation order).
     pub async fn create_experiment(
         &self,
         [wall, corner, cylinder, salience]: &[RunParams; 4],
@@ -166,16 +157,32 @@ impl Store {
         now: i64,
     ) -> Result<(Vec<i64>, Changes)> {
         let mut tx = self.writer.begin().await?;
-        let mut created = vec![
-            create_run_in(&mut tx, "wall-seek", wall, &[], now).await?,
-            create_run_in(&mut tx, "corner-seek", corner, &[], now).await?,
-        ];
-        if let Some(weights) = cylinder_weights {
-            created.push(
-                create_trained_run_in(&mut tx, "cylinder-seek", cylinder, weights, now).await?,
-            );
-            let inputs = [created[0].0, created[1].0, created[2].0];
-            created.push(create_run_in(&mut tx, "salience", salience, &inputs, now).await?);
+        let mut created = vec![create_run_in(&mut tx, "wall-seek", wall, &[], now).await?];
+        match cylinder_weights {
+            Some(weights) => {
+                let trained =
+                    create_trained_run_in(&mut tx, "cylinder-seek", cylinder, weights, now).await?;
+                // A corner-seek run that selects in foraging trials needs wall-seek's output
+                // and the trained network before its selection round: it waits for both.
+                let corner_inputs = if corner.selection_in_foraging {
+                    vec![created[0].0, trained.0]
+                } else {
+                    Vec::new()
+                };
+                created.push(
+                    create_run_in(&mut tx, "corner-seek", corner, &corner_inputs, now).await?,
+                );
+                created.push(trained);
+                let inputs = [created[0].0, created[1].0, created[2].0];
+                created.push(create_run_in(&mut tx, "salience", salience, &inputs, now).await?);
+            }
+            None => {
+                let corner = RunParams {
+                    selection_in_foraging: false,
+                    ..corner.clone()
+                };
+                created.push(create_run_in(&mut tx, "corner-seek", &corner, &[], now).await?);
+            }
         }
         let ids = created.iter().map(|(id, _)| *id).collect();
         let mut changes = Changes {
@@ -272,8 +279,8 @@ impl Store {
         let mut conn = self.reader.acquire().await?;
         let generations = sqlx::query(
             "SELECT generation, best_fitness, mean_fitness, worst_fitness FROM generations \
-             WHERE run_id = ? AND completed_unix_ms IS NOT NULL AND best_fitness IS NOT NULL \
-             ORDER BY generation",
+             WHERE run_id = ? AND kind = 'evolution' AND completed_unix_ms IS NOT NULL \
+             AND best_fitness IS NOT NULL ORDER BY generation",
         )
         .bind(run_id)
         .fetch_all(&mut *conn)
@@ -289,7 +296,13 @@ impl Store {
         })
         .collect::<Result<Vec<_>>>()?;
         let genomes = if include_genomes {
-            load_genomes(&mut conn, "g.run_id = ?", run_id).await?
+            load_genomes(
+                &mut conn,
+                "g.run_id = ? AND EXISTS (SELECT 1 FROM generations n WHERE n.run_id = g.run_id \
+                 AND n.generation = g.generation AND n.kind = 'evolution')",
+                run_id,
+            )
+            .await?
         } else {
             Vec::new()
         };
@@ -301,9 +314,22 @@ impl Store {
     }
 }
 
+/// A run's output: the genome its selection round chose, or else the evolved genome with the
+/// highest stored fitness (the lowest id on ties).
 async fn best_genome_id(conn: &mut SqliteConnection, run_id: i64) -> Result<Option<i64>> {
+    let chosen: Option<i64> =
+        sqlx::query_scalar("SELECT output_genome_id FROM runs WHERE run_id = ?")
+            .bind(run_id)
+            .fetch_optional(&mut *conn)
+            .await?
+            .flatten();
+    if chosen.is_some() {
+        return Ok(chosen);
+    }
     Ok(sqlx::query_scalar(
-        "SELECT g.genome_id FROM genomes g JOIN runs r ON r.run_id = g.run_id WHERE g.run_id = ? \
+        "SELECT g.genome_id FROM genomes g JOIN runs r ON r.run_id = g.run_id \
+         JOIN generations n ON n.run_id = g.run_id AND n.generation = g.generation \
+         WHERE g.run_id = ? AND n.kind = 'evolution' \
          AND (g.fitness IS NOT NULL OR r.behaviour = 'cylinder-seek') \
          ORDER BY g.fitness DESC, g.genome_id LIMIT 1",
     )
@@ -368,7 +394,9 @@ async fn insert_run(
         "INSERT INTO runs (name, behaviour, state, population, generations, trials_per_genome, \
          seed, mutation_probability, per_gene_mutation_rate, crossover_probability, elites, \
          tournament_size, target_fitness, control_steps, foraging_duration_seconds, initial_range, \
-         depends_on, created_unix_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+         selection_candidates, selection_trials, selection_in_foraging, islands, depends_on, \
+         created_unix_ms) \
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
     )
     .bind(name)
     .bind(params.behaviour.name())
@@ -386,6 +414,10 @@ async fn insert_run(
     .bind(i64::from(params.control_steps))
     .bind(params.foraging_duration_seconds)
     .bind(params.initial_range)
+    .bind(i64::from(params.selection_candidates))
+    .bind(i64::from(params.selection_trials))
+    .bind(i64::from(params.selection_in_foraging))
+    .bind(i64::from(params.islands))
     .bind(depends)
     .bind(now)
     .execute(&mut *conn)
@@ -450,19 +482,42 @@ fn parse_depends(text: &str) -> Result<Vec<i64>> {
 /// behaviour genomes its jobs carry: the best of its dependencies of each behaviour).
 async fn start_run(conn: &mut SqliteConnection, run_id: i64, now: i64) -> Result<()> {
     let params = load_params(conn, run_id).await?;
-    if params.behaviour == Behaviour::Salience {
+    if params.behaviour == Behaviour::Salience || params.selection_in_foraging {
         let depends: String = sqlx::query_scalar("SELECT depends_on FROM runs WHERE run_id = ?")
             .bind(run_id)
             .fetch_one(&mut *conn)
             .await?;
-        let inputs = salience_inputs(conn, &parse_depends(&depends)?).await?;
+        let found = behaviour_inputs(conn, &parse_depends(&depends)?).await?;
+        let needed = [
+            Behaviour::WallSeek,
+            Behaviour::CornerSeek,
+            Behaviour::CylinderSeek,
+        ]
+        .map(|b| b != params.behaviour);
+        if found
+            .iter()
+            .zip(needed)
+            .any(|(id, needed)| needed && id.is_none())
+        {
+            let which = if params.selection_in_foraging {
+                " that selects in foraging trials"
+            } else {
+                ""
+            };
+            return Err(Error::FailedPrecondition(format!(
+                "a {} run{which} needs finished runs of the other behaviours (wall-seek, \
+                 corner-seek, cylinder-seek) to depend on",
+                params.behaviour
+            )));
+        }
+        let [wall_seek, corner_seek, cylinder_seek] = found;
         sqlx::query(
             "UPDATE runs SET wall_seek_genome_id = ?, corner_seek_genome_id = ?, \
              cylinder_seek_genome_id = ? WHERE run_id = ?",
         )
-        .bind(inputs.wall_seek)
-        .bind(inputs.corner_seek)
-        .bind(inputs.cylinder_seek)
+        .bind(wall_seek.filter(|_| params.behaviour != Behaviour::WallSeek))
+        .bind(corner_seek.filter(|_| params.behaviour != Behaviour::CornerSeek))
+        .bind(cylinder_seek)
         .bind(run_id)
         .execute(&mut *conn)
         .await?;
@@ -472,13 +527,8 @@ async fn start_run(conn: &mut SqliteConnection, run_id: i64, now: i64) -> Result
         .bind(run_id)
         .execute(&mut *conn)
         .await?;
-    let seed = initial_population_seed(params.seed);
-    let genomes = if params.behaviour == Behaviour::Salience {
-        salience_initial_population(params.population as usize, params.initial_range, seed)
-    } else {
-        evo::initial_population(&params.ga(), params.behaviour.genome_length(), seed)
-            .map_err(|e| Error::InvalidArgument(e.to_string()))?
-    };
+    let genomes = evo::run::first_generation(&params.plan())
+        .map_err(|e| Error::InvalidArgument(e.to_string()))?;
     let genomes = genomes
         .into_iter()
         .map(|genes| (genes, None, None))
@@ -486,10 +536,12 @@ async fn start_run(conn: &mut SqliteConnection, run_id: i64, now: i64) -> Result
     insert_generation(conn, run_id, &params, 0, &genomes, now).await
 }
 
-async fn salience_inputs(
+/// The output genome of each behaviour among `depends_on` (wall-seek, corner-seek,
+/// cylinder-seek), where there is one.
+async fn behaviour_inputs(
     conn: &mut SqliteConnection,
     depends_on: &[i64],
-) -> Result<SalienceInputs> {
+) -> Result<[Option<i64>; 3]> {
     let mut found = [None, None, None];
     for &dependency in depends_on {
         let params = load_params(conn, dependency).await?;
@@ -501,18 +553,7 @@ async fn salience_inputs(
         };
         found[slot] = best_genome_id(conn, dependency).await?;
     }
-    match found {
-        [Some(wall_seek), Some(corner_seek), Some(cylinder_seek)] => Ok(SalienceInputs {
-            wall_seek,
-            corner_seek,
-            cylinder_seek,
-        }),
-        _ => Err(Error::FailedPrecondition(
-            "a salience run needs a finished wall-seek, corner-seek and cylinder-seek run to \
-             depend on"
-                .to_owned(),
-        )),
-    }
+    Ok(found)
 }
 
 /// Writes generation `generation` of a run: its genomes (with parents), one job per trial, and
@@ -525,15 +566,66 @@ async fn insert_generation(
     genomes: &[(Vec<f64>, Option<i64>, Option<i64>)],
     now: i64,
 ) -> Result<()> {
-    let trials = params.trials_per_genome;
-    let jobs = genomes.len() as i64 * i64::from(trials);
+    let plan = params.plan();
+    let trial_jobs = evo::run::generation_jobs(&plan, generation, genomes.len());
+    insert_round(
+        conn,
+        run_id,
+        generation,
+        GenerationKind::Evolution,
+        genomes,
+        &trial_jobs,
+        now,
+    )
+    .await
+}
+
+/// What a generation row holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum GenerationKind {
+    /// Genomes bred by the GA.
+    Evolution,
+    /// The selection round's candidates.
+    Selection,
+}
+
+impl GenerationKind {
+    fn text(self) -> &'static str {
+        match self {
+            GenerationKind::Evolution => "evolution",
+            GenerationKind::Selection => "selection",
+        }
+    }
+
+    fn parse(text: &str) -> Result<GenerationKind> {
+        match text {
+            "evolution" => Ok(GenerationKind::Evolution),
+            "selection" => Ok(GenerationKind::Selection),
+            other => Err(Error::Corrupt(format!("unknown generation kind {other:?}"))),
+        }
+    }
+}
+
+/// Writes one generation row, its genomes and the jobs the engine gave for them.
+async fn insert_round(
+    conn: &mut SqliteConnection,
+    run_id: i64,
+    generation: u32,
+    kind: GenerationKind,
+    genomes: &[(Vec<f64>, Option<i64>, Option<i64>)],
+    trial_jobs: &[evo::run::TrialJob],
+    now: i64,
+) -> Result<()> {
+    let jobs = trial_jobs.len() as i64;
     sqlx::query(
-        "INSERT INTO generations (run_id, generation, jobs_total, created_unix_ms) VALUES (?, ?, ?, ?)",
+        "INSERT INTO generations (run_id, generation, jobs_total, created_unix_ms, kind) \
+         VALUES (?, ?, ?, ?, ?)",
     )
     .bind(run_id)
     .bind(i64::from(generation))
     .bind(jobs)
     .bind(now)
+    .bind(kind.text())
     .execute(&mut *conn)
     .await?;
     // Multi-row inserts: a generation of thousands of genomes is a few statements, not thousands.
@@ -559,23 +651,17 @@ async fn insert_generation(
         }
     }
     genome_ids.sort_unstable();
-    let jobs_to_insert: Vec<(i64, u32, u32)> = genome_ids
-        .iter()
-        .flat_map(|&(index, genome_id)| {
-            (0..trials).map(move |trial| (genome_id, index as u32, trial))
-        })
-        .collect();
-    for chunk in jobs_to_insert.chunks(INSERT_CHUNK) {
+    for chunk in trial_jobs.chunks(INSERT_CHUNK) {
         let mut insert = QueryBuilder::<Sqlite>::new(
             "INSERT INTO jobs (genome_id, run_id, generation, trial, seed, state) ",
         );
-        insert.push_values(chunk, |mut row, &(genome_id, index, trial)| {
-            let seed = job_seed(params.seed, generation, index, trial);
+        insert.push_values(chunk, |mut row, job| {
+            let genome_id = genome_ids[job.genome_index as usize].1;
             row.push_bind(genome_id)
                 .push_bind(run_id)
                 .push_bind(i64::from(generation))
-                .push_bind(i64::from(trial))
-                .push_bind(seed as i64)
+                .push_bind(i64::from(job.trial))
+                .push_bind(job.seed as i64)
                 .push_bind("pending");
         });
         insert.build().execute(&mut *conn).await?;
@@ -589,10 +675,20 @@ async fn insert_generation(
     Ok(())
 }
 
+/// A genome of a completed generation, with its trials' results in trial order.
+struct CompletedGenome {
+    genome_id: i64,
+    genes: Vec<f64>,
+    /// The original of a selection-round candidate (or an elite's or child's first parent).
+    parent: Option<i64>,
+    trials: Vec<f64>,
+}
+
 /// Completes a generation whose jobs are all done: each genome's fitness (the mean of its trials,
-/// summed in trial order), the generation's statistics, then either the end of the run (budget or
-/// target reached; waiting runs that depended on it start) or the next generation. Returns the
-/// ids of the runs whose state or generation changed.
+/// summed in trial order), the generation's statistics, then what the run engine says comes
+/// next: the next generation, the selection round, or the end of the run (waiting runs that
+/// depended on it start). A completed selection round sets the run's output and ends it.
+/// Returns the ids of the runs whose state or generation changed.
 pub(crate) async fn complete_generation(
     conn: &mut SqliteConnection,
     run_id: i64,
@@ -600,8 +696,16 @@ pub(crate) async fn complete_generation(
     now: i64,
 ) -> Result<Vec<i64>> {
     let params = load_params(conn, run_id).await?;
+    let plan = params.plan();
+    let kind: String =
+        sqlx::query_scalar("SELECT kind FROM generations WHERE run_id = ? AND generation = ?")
+            .bind(run_id)
+            .bind(i64::from(generation))
+            .fetch_one(&mut *conn)
+            .await?;
+    let kind = GenerationKind::parse(&kind)?;
     let rows = sqlx::query(
-        "SELECT g.genome_id, g.idx, g.weights, j.trial, j.fitness FROM genomes g \
+        "SELECT g.genome_id, g.idx, g.weights, g.parent_a, j.trial, j.fitness FROM genomes g \
          JOIN jobs j ON j.genome_id = g.genome_id WHERE g.run_id = ? AND g.generation = ? \
          ORDER BY g.idx, j.trial",
     )
@@ -609,8 +713,7 @@ pub(crate) async fn complete_generation(
     .bind(i64::from(generation))
     .fetch_all(&mut *conn)
     .await?;
-    // (genome id, genes, fitness sum, trials) per genome, in index order.
-    let mut genomes: Vec<(i64, Vec<f64>, f64, u32)> = Vec::new();
+    let mut genomes: Vec<CompletedGenome> = Vec::new();
     for row in &rows {
         let genome_id: i64 = row.try_get("genome_id")?;
         let fitness: Option<f64> = row.try_get("fitness")?;
@@ -618,25 +721,34 @@ pub(crate) async fn complete_generation(
             Error::Corrupt(format!("a done job of genome {genome_id} has no fitness"))
         })?;
         match genomes.last_mut() {
-            Some(last) if last.0 == genome_id => {
-                last.2 += fitness;
-                last.3 += 1;
-            }
+            Some(last) if last.genome_id == genome_id => last.trials.push(fitness),
             _ => {
                 let blob: Vec<u8> = row.try_get("weights")?;
-                genomes.push((genome_id, weights_from_blob(&blob)?, fitness, 1));
+                genomes.push(CompletedGenome {
+                    genome_id,
+                    genes: weights_from_blob(&blob)?,
+                    parent: row.try_get("parent_a")?,
+                    trials: vec![fitness],
+                });
             }
         }
     }
-    let mut scored = Vec::with_capacity(genomes.len());
-    let mut ids = Vec::with_capacity(genomes.len());
-    let mut fitnesses = Vec::with_capacity(genomes.len());
-    for (genome_id, genes, sum, trials) in genomes {
-        let fitness = sum / f64::from(trials);
-        fitnesses.push((genome_id, fitness));
-        ids.push(genome_id);
-        scored.push((genes, fitness));
-    }
+    let corrupt = |e: evo::run::RunError| {
+        Error::Corrupt(format!("run {run_id} generation {generation}: {e}"))
+    };
+    let trials: Vec<Vec<f64>> = genomes.iter().map(|g| g.trials.clone()).collect();
+    let (fitness, outcome) = match kind {
+        GenerationKind::Evolution => (
+            evo::run::genome_fitnesses(&plan, &trials).map_err(corrupt)?,
+            None,
+        ),
+        GenerationKind::Selection => {
+            let outcome = evo::run::choose_output(&plan, &trials).map_err(corrupt)?;
+            (outcome.held_out_fitness.clone(), Some(outcome))
+        }
+    };
+    let ids: Vec<i64> = genomes.iter().map(|g| g.genome_id).collect();
+    let fitnesses: Vec<(i64, f64)> = ids.iter().copied().zip(fitness.iter().copied()).collect();
     for chunk in fitnesses.chunks(INSERT_CHUNK) {
         let mut update = QueryBuilder::<Sqlite>::new("WITH f(id, fitness) AS (");
         update.push_values(chunk, |mut row, &(genome_id, fitness)| {
@@ -646,48 +758,120 @@ pub(crate) async fn complete_generation(
             .push(") UPDATE genomes SET fitness = f.fitness FROM f WHERE genomes.genome_id = f.id");
         update.build().execute(&mut *conn).await?;
     }
-    let best = scored.iter().map(|s| s.1).fold(f64::NEG_INFINITY, f64::max);
-    let worst = scored.iter().map(|s| s.1).fold(f64::INFINITY, f64::min);
-    let mean = scored.iter().map(|s| s.1).sum::<f64>() / scored.len().max(1) as f64;
+    let stats = evo::run::statistics(&fitness);
     sqlx::query(
         "UPDATE generations SET best_fitness = ?, mean_fitness = ?, worst_fitness = ?, \
          completed_unix_ms = ? WHERE run_id = ? AND generation = ?",
     )
-    .bind(best)
-    .bind(mean)
-    .bind(worst)
+    .bind(stats.best)
+    .bind(stats.mean)
+    .bind(stats.worst)
     .bind(now)
     .bind(run_id)
     .bind(i64::from(generation))
     .execute(&mut *conn)
     .await?;
 
-    let target_reached = params.target_fitness.is_some_and(|target| best >= target);
     let mut changed = vec![run_id];
-    if target_reached || generation + 1 >= params.generations {
-        sqlx::query("UPDATE runs SET state = 'finished', finished_unix_ms = ? WHERE run_id = ?")
-            .bind(now)
+    if let Some(outcome) = outcome {
+        let original = genomes[outcome.chosen].parent.ok_or_else(|| {
+            Error::Corrupt(format!(
+                "selection candidate of run {run_id} has no original"
+            ))
+        })?;
+        sqlx::query("UPDATE runs SET output_genome_id = ? WHERE run_id = ?")
+            .bind(original)
             .bind(run_id)
             .execute(&mut *conn)
             .await?;
-        changed.extend(start_waiting_runs(conn, now).await?);
+        changed.extend(finish_run(conn, run_id, now).await?);
         return Ok(changed);
     }
-    let offspring = evo::next_generation(
-        &params.ga(),
-        &scored,
-        breeding_seed(params.seed, generation),
-    )
-    .map_err(|e| Error::Corrupt(format!("run {run_id} generation {generation}: {e}")))?;
-    let next: Vec<(Vec<f64>, Option<i64>, Option<i64>)> = offspring
+    let scored: Vec<(Vec<f64>, f64)> = genomes
         .into_iter()
-        .map(|child| match child.parents {
-            Parentage::Elite(i) => (child.genes, Some(ids[i]), None),
-            Parentage::Bred(a, b) => (child.genes, Some(ids[a]), Some(ids[b])),
+        .zip(fitness)
+        .map(|(genome, fitness)| (genome.genes, fitness))
+        .collect();
+    let (_, after) = evo::run::complete_generation(&plan, generation, &scored).map_err(corrupt)?;
+    match after {
+        AfterGeneration::Finished => changed.extend(finish_run(conn, run_id, now).await?),
+        AfterGeneration::Select => {
+            start_selection_round(conn, run_id, &plan, generation + 1, now).await?;
+        }
+        AfterGeneration::Next(offspring) => {
+            let next: Vec<(Vec<f64>, Option<i64>, Option<i64>)> = offspring
+                .into_iter()
+                .map(|child| match child.parents {
+                    Parentage::Elite(i) => (child.genes, Some(ids[i]), None),
+                    Parentage::Bred(a, b) => (child.genes, Some(ids[a]), Some(ids[b])),
+                })
+                .collect();
+            insert_generation(conn, run_id, &params, generation + 1, &next, now).await?;
+        }
+    }
+    Ok(changed)
+}
+
+/// Marks a run finished and starts the waiting runs that were waiting only for it; returns their
+/// ids.
+async fn finish_run(conn: &mut SqliteConnection, run_id: i64, now: i64) -> Result<Vec<i64>> {
+    sqlx::query("UPDATE runs SET state = 'finished', finished_unix_ms = ? WHERE run_id = ?")
+        .bind(now)
+        .bind(run_id)
+        .execute(&mut *conn)
+        .await?;
+    start_waiting_runs(conn, now).await
+}
+
+/// Writes the selection round as generation `round`: the engine's candidates from every
+/// evolved genome of the run, copied with their original as parent, and their held-out jobs.
+async fn start_selection_round(
+    conn: &mut SqliteConnection,
+    run_id: i64,
+    plan: &evo::run::RunPlan,
+    round: u32,
+    now: i64,
+) -> Result<()> {
+    let rows = sqlx::query(
+        "SELECT g.genome_id, g.weights, g.fitness FROM genomes g JOIN generations n \
+         ON n.run_id = g.run_id AND n.generation = g.generation \
+         WHERE g.run_id = ? AND n.kind = 'evolution' ORDER BY g.generation, g.idx",
+    )
+    .bind(run_id)
+    .fetch_all(&mut *conn)
+    .await?;
+    let mut evolved: Vec<(i64, Vec<f64>, f64)> = Vec::with_capacity(rows.len());
+    for row in &rows {
+        let genome_id: i64 = row.try_get("genome_id")?;
+        let blob: Vec<u8> = row.try_get("weights")?;
+        let fitness: Option<f64> = row.try_get("fitness")?;
+        let fitness = fitness
+            .ok_or_else(|| Error::Corrupt(format!("evolved genome {genome_id} has no fitness")))?;
+        evolved.push((genome_id, weights_from_blob(&blob)?, fitness));
+    }
+    let history: Vec<Scored<'_>> = evolved
+        .iter()
+        .map(|(_, genes, fitness)| Scored {
+            genes,
+            fitness: *fitness,
         })
         .collect();
-    insert_generation(conn, run_id, &params, generation + 1, &next, now).await?;
-    Ok(changed)
+    let candidates: Vec<(Vec<f64>, Option<i64>, Option<i64>)> =
+        evo::run::selection_candidates(plan, &history)
+            .into_iter()
+            .map(|index| (evolved[index].1.clone(), Some(evolved[index].0), None))
+            .collect();
+    let jobs = evo::run::selection_jobs(plan, candidates.len());
+    insert_round(
+        conn,
+        run_id,
+        round,
+        GenerationKind::Selection,
+        &candidates,
+        &jobs,
+        now,
+    )
+    .await
 }
 
 /// The weights of one genome.
@@ -703,11 +887,12 @@ pub(crate) async fn genome_weights(
     weights_from_blob(&blob)
 }
 
-/// The behaviour genomes a salience run's jobs carry, once it started.
-pub(crate) async fn salience_inputs_of(
+/// The behaviour genomes a salience run's jobs (or a foraging selection round's) carry, fixed
+/// when the run started; the run's own behaviour has none.
+pub(crate) async fn foraging_inputs_of(
     conn: &mut SqliteConnection,
     run_id: i64,
-) -> Result<SalienceInputs> {
+) -> Result<ForagingInputs> {
     let row = sqlx::query(
         "SELECT wall_seek_genome_id, corner_seek_genome_id, cylinder_seek_genome_id FROM runs \
          WHERE run_id = ?",
@@ -715,14 +900,10 @@ pub(crate) async fn salience_inputs_of(
     .bind(run_id)
     .fetch_one(&mut *conn)
     .await?;
-    let get = |column: &str| -> Result<i64> {
-        row.try_get::<Option<i64>, _>(column)?
-            .ok_or_else(|| Error::Corrupt(format!("salience run {run_id} has no {column}")))
-    };
-    Ok(SalienceInputs {
-        wall_seek: get("wall_seek_genome_id")?,
-        corner_seek: get("corner_seek_genome_id")?,
-        cylinder_seek: get("cylinder_seek_genome_id")?,
+    Ok(ForagingInputs {
+        wall_seek: row.try_get("wall_seek_genome_id")?,
+        corner_seek: row.try_get("corner_seek_genome_id")?,
+        cylinder_seek: row.try_get("cylinder_seek_genome_id")?,
     })
 }
 

@@ -15,10 +15,11 @@ const UPDATE_CHUNK: usize = 500;
 
 use super::{
     Changes, Store, load_params,
-    runs::{complete_generation, genome_weights, proto_behaviour, salience_inputs_of},
+    runs::{complete_generation, foraging_inputs_of, genome_weights, proto_behaviour},
     weights_from_blob,
 };
 use crate::error::{Error, Result};
+use crate::experiment::hand_picked_salience;
 
 /// Most jobs a single lease call hands out.
 pub const MAX_JOBS_PER_LEASE: u32 = 1000;
@@ -257,10 +258,22 @@ impl Store {
         leased.sort_unstable_by_key(|l| l.job_id);
         let mut jobs = Vec::with_capacity(leased.len());
         for job in leased {
-            let mut task = self.task_template(conn, job.run_id).await?;
-            match &mut task {
-                pb::job::Task::FitnessTrial(trial) => trial.weights = job.genes,
-                pb::job::Task::ForagingTrial(trial) => trial.salience_weights = job.genes,
+            let template = self
+                .task_template(conn, job.run_id, job.selection_round)
+                .await?;
+            let mut task = template.task;
+            match (&mut task, template.slot) {
+                (pb::job::Task::FitnessTrial(trial), _) => trial.weights = job.genes,
+                (pb::job::Task::ForagingTrial(trial), GenomeSlot::WallSeek) => {
+                    trial.wall_seek_weights = job.genes
+                }
+                (pb::job::Task::ForagingTrial(trial), GenomeSlot::CornerSeek) => {
+                    trial.corner_seek_weights = job.genes
+                }
+                (
+                    pb::job::Task::ForagingTrial(trial),
+                    GenomeSlot::Salience | GenomeSlot::Fitness,
+                ) => trial.salience_weights = job.genes,
             }
             jobs.push(pb::Job {
                 job_id: job.job_id,
@@ -272,30 +285,33 @@ impl Store {
         Ok(jobs)
     }
 
-    /// The task of a run's jobs with everything but the job's own genome filled in, cached: it
-    /// never changes once the run has jobs (a salience run's behaviour genomes are fixed when it
-    /// starts, before its first job exists).
+    /// The task of a run's jobs (of its evolved generations, or of its selection round) with
+    /// everything but the job's own genome filled in, cached: it never changes once the run has
+    /// such jobs (the behaviour genomes a foraging job carries are fixed when the run starts,
+    /// before its first job exists).
     async fn task_template(
         &self,
         conn: &mut sqlx::SqliteConnection,
         run_id: i64,
-    ) -> Result<pb::job::Task> {
-        if let Some(task) = self.cached_template(run_id) {
-            return Ok(task);
+        selection_round: bool,
+    ) -> Result<TaskTemplate> {
+        let key = (run_id, selection_round);
+        if let Some(template) = self.cached_template(key) {
+            return Ok(template);
         }
-        let task = task_template(conn, run_id).await?;
+        let template = task_template(conn, run_id, selection_round).await?;
         self.templates
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
-            .insert(run_id, task.clone());
-        Ok(task)
+            .insert(key, template.clone());
+        Ok(template)
     }
 
-    fn cached_template(&self, run_id: i64) -> Option<pb::job::Task> {
+    fn cached_template(&self, key: (i64, bool)) -> Option<TaskTemplate> {
         self.templates
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
-            .get(&run_id)
+            .get(&key)
             .cloned()
     }
 
@@ -531,8 +547,10 @@ impl Store {
             query.push(" AND jobs.deadline_unix_ms >= ");
             query.push_bind(now);
             query.push(
-                " AND (r.cylinders IS NOT NULL OR jobs.run_id NOT IN \
-                 (SELECT run_id FROM runs WHERE behaviour = 'salience')) \
+                " AND (r.cylinders IS NOT NULL OR NOT EXISTS (SELECT 1 FROM runs x \
+                 JOIN generations n ON n.run_id = x.run_id WHERE x.run_id = jobs.run_id \
+                 AND n.generation = jobs.generation AND (x.behaviour = 'salience' \
+                 OR (x.selection_in_foraging = 1 AND n.kind = 'selection')))) \
                  RETURNING 'stored';",
             );
         }
@@ -649,6 +667,28 @@ struct LeasedJob {
     seed: u64,
     run_id: i64,
     genes: Vec<f64>,
+    /// The job belongs to its run's selection round.
+    selection_round: bool,
+}
+
+/// Which part of a job's task its genome fills.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum GenomeSlot {
+    /// The network of a fitness trial.
+    Fitness,
+    /// A foraging trial's wall-seek network.
+    WallSeek,
+    /// A foraging trial's corner-seek network.
+    CornerSeek,
+    /// A foraging trial's salience weights.
+    Salience,
+}
+
+/// A run's task with everything but the job's genome, and where that genome goes.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct TaskTemplate {
+    task: pb::job::Task,
+    slot: GenomeSlot,
 }
 
 fn unknown_worker(worker_id: &str) -> Error {
@@ -713,7 +753,9 @@ fn push_lease(
     query.push_bind(worker_id.to_owned());
     query.push(
         ") AS held) AS s)) RETURNING 'job', job_id, seed, run_id, \
-         (SELECT weights FROM genomes g WHERE g.genome_id = jobs.genome_id);",
+         (SELECT weights FROM genomes g WHERE g.genome_id = jobs.genome_id), \
+         (SELECT kind FROM generations n WHERE n.run_id = jobs.run_id \
+         AND n.generation = jobs.generation);",
     );
 }
 
@@ -727,6 +769,7 @@ fn leased_job(row: &sqlx::sqlite::SqliteRow) -> Result<LeasedJob> {
         seed: row.try_get::<i64, _>(2)? as u64,
         run_id: row.try_get(3)?,
         genes: weights_from_blob(&weights)?,
+        selection_round: row.try_get::<Option<String>, _>(5)?.as_deref() == Some("selection"),
     })
 }
 
@@ -751,7 +794,9 @@ async fn diagnose_batch(
     let mut found: BTreeMap<i64, sqlx::sqlite::SqliteRow> = BTreeMap::new();
     for row in sqlx::query(
         "SELECT j.job_id, j.state, j.lease_token, j.worker_id, j.deadline_unix_ms, \
-         r.behaviour FROM jobs j JOIN runs r ON r.run_id = j.run_id \
+         (r.behaviour = 'salience' OR (r.selection_in_foraging = 1 AND n.kind = 'selection')) \
+         AS foraging FROM jobs j JOIN runs r ON r.run_id = j.run_id \
+         JOIN generations n ON n.run_id = j.run_id AND n.generation = j.generation \
          WHERE j.job_id IN (SELECT value FROM json_each(?))",
     )
     .bind(ids)
@@ -772,7 +817,7 @@ async fn diagnose_batch(
         let token: Option<String> = row.try_get("lease_token")?;
         let holder: Option<String> = row.try_get("worker_id")?;
         let deadline: Option<i64> = row.try_get("deadline_unix_ms")?;
-        let behaviour: String = row.try_get("behaviour")?;
+        let foraging: bool = row.try_get("foraging")?;
         let same_lease = token.as_deref() == Some(result.lease_token.as_str())
             && holder.as_deref() == Some(worker_id);
         let id = result.job_id;
@@ -791,7 +836,7 @@ async fn diagnose_batch(
                 continue;
             }
         }
-        if behaviour == Behaviour::Salience.name() && result.foraging.is_none() {
+        if foraging && result.foraging.is_none() {
             problems.push(Problem::Invalid(format!(
                 "job {id}: a foraging trial's result needs a foraging summary"
             )));
@@ -800,24 +845,59 @@ async fn diagnose_batch(
     Ok(problems)
 }
 
-/// The task of a run's jobs with everything but the job's own genome filled in.
-async fn task_template(conn: &mut sqlx::SqliteConnection, run_id: i64) -> Result<pb::job::Task> {
+/// The task of a run's jobs (or of its selection round's) with everything but the job's own
+/// genome filled in, and the slot that genome fills.
+async fn task_template(
+    conn: &mut sqlx::SqliteConnection,
+    run_id: i64,
+    selection_round: bool,
+) -> Result<TaskTemplate> {
     let params = load_params(conn, run_id).await?;
-    Ok(match params.behaviour {
-        Behaviour::Salience => {
-            let inputs = salience_inputs_of(conn, run_id).await?;
-            pb::job::Task::ForagingTrial(pb::ForagingTrial {
-                wall_seek_weights: genome_weights(conn, inputs.wall_seek).await?,
-                corner_seek_weights: genome_weights(conn, inputs.corner_seek).await?,
-                cylinder_seek_weights: genome_weights(conn, inputs.cylinder_seek).await?,
-                salience_weights: Vec::new(),
-                duration_seconds: params.foraging_duration_seconds,
-            })
-        }
-        behaviour => pb::job::Task::FitnessTrial(pb::FitnessTrial {
-            behaviour: proto_behaviour(behaviour) as i32,
-            weights: Vec::new(),
-            control_steps: params.control_steps,
+    let foraging = params.behaviour == Behaviour::Salience
+        || (selection_round && params.selection_in_foraging);
+    if !foraging {
+        return Ok(TaskTemplate {
+            task: pb::job::Task::FitnessTrial(pb::FitnessTrial {
+                behaviour: proto_behaviour(params.behaviour) as i32,
+                weights: Vec::new(),
+                control_steps: params.control_steps,
+            }),
+            slot: GenomeSlot::Fitness,
+        });
+    }
+    let inputs = foraging_inputs_of(conn, run_id).await?;
+    let weights = async |conn: &mut sqlx::SqliteConnection, id: Option<i64>, what: &str| match id {
+        Some(id) => genome_weights(conn, id).await,
+        None => Err(Error::Corrupt(format!("run {run_id} has no {what} genome"))),
+    };
+    let (slot, wall_seek_weights, corner_seek_weights, salience_weights) = match params.behaviour {
+        Behaviour::WallSeek => (
+            GenomeSlot::WallSeek,
+            Vec::new(),
+            weights(conn, inputs.corner_seek, "corner-seek").await?,
+            hand_picked_salience().to_vec(),
+        ),
+        Behaviour::CornerSeek => (
+            GenomeSlot::CornerSeek,
+            weights(conn, inputs.wall_seek, "wall-seek").await?,
+            Vec::new(),
+            hand_picked_salience().to_vec(),
+        ),
+        _ => (
+            GenomeSlot::Salience,
+            weights(conn, inputs.wall_seek, "wall-seek").await?,
+            weights(conn, inputs.corner_seek, "corner-seek").await?,
+            Vec::new(),
+        ),
+    };
+    Ok(TaskTemplate {
+        task: pb::job::Task::ForagingTrial(pb::ForagingTrial {
+            wall_seek_weights,
+            corner_seek_weights,
+            cylinder_seek_weights: weights(conn, inputs.cylinder_seek, "cylinder-seek").await?,
+            salience_weights,
+            duration_seconds: params.foraging_duration_seconds,
         }),
+        slot,
     })
 }

@@ -114,11 +114,20 @@ pub fn tiny_run(population: u32, generations: u32, trials: u32, seed: u64) -> pb
 /// The trivial evaluation of these tests: the sum of the weights, plus a little of the seed so
 /// trials differ.
 pub fn trivial_fitness(job: &pb::Job) -> f64 {
-    let weights = match job.task.as_ref().unwrap() {
-        pb::job::Task::FitnessTrial(trial) => &trial.weights,
-        pb::job::Task::ForagingTrial(trial) => &trial.salience_weights,
+    // A foraging job's own genome is its salience weights, or the network a selection round in
+    // foraging trials varies; the others are the same for every job of the round.
+    let sum = match job.task.as_ref().unwrap() {
+        pb::job::Task::FitnessTrial(trial) => trial.weights.iter().sum::<f64>(),
+        pb::job::Task::ForagingTrial(trial) => [
+            &trial.salience_weights,
+            &trial.wall_seek_weights,
+            &trial.corner_seek_weights,
+        ]
+        .iter()
+        .flat_map(|w| w.iter())
+        .sum::<f64>(),
     };
-    weights.iter().sum::<f64>() + (job.seed % 1000) as f64 * 1e-6
+    sum + (job.seed % 1000) as f64 * 1e-6
 }
 
 pub fn result_for(job: &pb::Job) -> pb::JobResult {

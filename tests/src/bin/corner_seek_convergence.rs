@@ -27,10 +27,9 @@
 //! reproduces it in-process with the parameters stored there and checks that every generation's
 //! best and mean fitness equal the stored ones bit for bit (exit status 1 if not).
 //!
-//! The seeds mirror `server/src/store/runs.rs`: the initial population from
-//! `derive_seed(run_seed, [u64::MAX])`, a job's seed `derive_seed(run_seed, [generation,
-//! genome index, trial])`, generation g + 1 bred with `derive_seed(run_seed, [g, u64::MAX])`,
-//! a genome's fitness the sum of its trials in trial order divided by their number.
+//! The first generation, the jobs and their seeds, each genome's fitness and the breeding come
+//! from the run engine (`evo::run`), which the coordinator's store also calls; the run's
+//! selection round is not part of this benchmark.
 
 use std::{
     path::PathBuf,
@@ -40,7 +39,8 @@ use std::{
 
 use anyhow::{Context, Result, bail};
 use brain::mlp::Mlp;
-use evo::{Behaviour, derive_seed};
+use evo::Behaviour;
+use evo::run::{self, AfterGeneration};
 use evolve_server::params::{RunOverrides, RunParams, experiment_defaults};
 use sim::{TrialBehaviour, TrialOptions, wall_following};
 use sqlx::{Row, sqlite::SqliteConnectOptions};
@@ -55,20 +55,6 @@ struct Settings {
     top: usize,
     overrides: RunOverrides,
     compare_db: Option<PathBuf>,
-}
-
-fn parse_seeds(text: &str) -> Result<Vec<u64>> {
-    if let Some((low, high)) = text.split_once('-') {
-        let low: u64 = low.parse().context("--seeds: a range is LOW-HIGH")?;
-        let high: u64 = high.parse().context("--seeds: a range is LOW-HIGH")?;
-        if low > high {
-            bail!("--seeds: empty range {text}");
-        }
-        return Ok((low..=high).collect());
-    }
-    text.split(',')
-        .map(|seed| seed.trim().parse().context("--seeds: whole numbers"))
-        .collect()
 }
 
 fn parse_args() -> Result<Settings> {
@@ -115,7 +101,7 @@ fn parse_args() -> Result<Settings> {
         };
         let o = &mut settings.overrides;
         match flag.as_str() {
-            "--seeds" => settings.seeds = parse_seeds(&value)?,
+            "--seeds" => settings.seeds = evolve_tests::parse_seed_list("--seeds", &value)?,
             "--threads" => settings.threads = whole()?.max(1) as usize,
             "--generations" => settings.generations = Some(whole()?),
             "--top" => settings.top = whole()? as usize,
@@ -144,60 +130,54 @@ struct GenerationOutcome {
     replay_tgh: f64,
 }
 
-/// Evaluates `genomes` (every trial a job with the coordinator's seed) on `threads` threads;
-/// returns each genome's fitness (sum of its trials in trial order / trials).
+/// Evaluates `genomes` (every trial a job of the run engine, with the coordinator's seed) on
+/// `threads` threads; returns each genome's fitness as the engine computes it.
 fn evaluate(params: &RunParams, generation: u32, genomes: &[Vec<f64>], threads: usize) -> Vec<f64> {
-    let trials = params.trials_per_genome as usize;
-    let jobs = genomes.len() * trials;
+    let plan = params.plan();
+    let jobs = run::generation_jobs(&plan, generation, genomes.len());
     let next = AtomicUsize::new(0);
     let options = TrialOptions {
         control_steps: params.control_steps,
         ..TrialOptions::default()
     };
-    let mut results = vec![0.0; jobs];
+    let mut results = vec![0.0; jobs.len()];
     std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
             .map(|_| {
                 let next = &next;
                 let options = &options;
+                let jobs = &jobs;
                 scope.spawn(move || {
                     let mut done = Vec::new();
                     loop {
-                        let job = next.fetch_add(1, Ordering::Relaxed);
-                        if job >= jobs {
+                        let index = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(job) = jobs.get(index) else {
                             break;
-                        }
-                        let (genome, trial) = (job / trials, job % trials);
-                        let seed = derive_seed(
-                            params.seed,
-                            &[u64::from(generation), genome as u64, trial as u64],
-                        );
-                        let controller = Mlp::from_weights(&genomes[genome]).expect("40 weights");
-                        let report =
-                            sim::run_trial(TrialBehaviour::CornerSeek, &controller, seed, options)
-                                .expect("a corner-seek trial runs");
-                        done.push((job, report.fitness));
+                        };
+                        let controller = Mlp::from_weights(&genomes[job.genome_index as usize])
+                            .expect("40 weights");
+                        let report = sim::run_trial(
+                            TrialBehaviour::CornerSeek,
+                            &controller,
+                            job.seed,
+                            options,
+                        )
+                        .expect("a corner-seek trial runs");
+                        done.push((index, report.fitness));
                     }
                     done
                 })
             })
             .collect();
         for handle in handles {
-            for (job, fitness) in handle.join().expect("trial thread") {
-                results[job] = fitness;
+            for (index, fitness) in handle.join().expect("trial thread") {
+                results[index] = fitness;
             }
         }
     });
-    results
-        .chunks(trials)
-        .map(|chunk| {
-            let mut sum = 0.0;
-            for fitness in chunk {
-                sum += fitness;
-            }
-            sum / trials as f64
-        })
-        .collect()
+    let trials = params.trials_per_genome as usize;
+    let per_genome: Vec<Vec<f64>> = results.chunks(trials).map(<[f64]>::to_vec).collect();
+    run::genome_fitnesses(&plan, &per_genome).expect("finite trial results")
 }
 
 /// Runs one corner-seek evolution; `on_generation` sees each generation's outcome and returns
@@ -210,12 +190,12 @@ fn evolve(
     top: usize,
     mut on_generation: impl FnMut(u32, &GenerationOutcome) -> bool,
 ) -> Result<()> {
-    let ga = params.ga();
-    let mut genomes = evo::initial_population(
-        &ga,
-        Behaviour::CornerSeek.genome_length(),
-        derive_seed(params.seed, &[u64::MAX]),
-    )?;
+    let plan = RunParams {
+        generations,
+        ..params.clone()
+    }
+    .plan();
+    let mut genomes = run::first_generation(&plan)?;
     for generation in 0..generations {
         let fitness = evaluate(params, generation, &genomes, threads);
         let mut best_index = 0;
@@ -278,19 +258,16 @@ fn evolve(
                 );
             }
         }
-        let target_reached = params.target_fitness.is_some_and(|target| best >= target);
-        if !go_on || target_reached || generation + 1 >= params.generations {
+        if !go_on {
             break;
         }
         let scored: Vec<(Vec<f64>, f64)> = genomes.into_iter().zip(fitness).collect();
-        genomes = evo::next_generation(
-            &ga,
-            &scored,
-            derive_seed(params.seed, &[u64::from(generation), u64::MAX]),
-        )?
-        .into_iter()
-        .map(|child| child.genes)
-        .collect();
+        match run::complete_generation(&plan, generation, &scored)?.1 {
+            AfterGeneration::Next(offspring) => {
+                genomes = offspring.into_iter().map(|child| child.genes).collect();
+            }
+            AfterGeneration::Select | AfterGeneration::Finished => break,
+        }
     }
     Ok(())
 }
