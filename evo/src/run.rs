@@ -34,6 +34,84 @@ use thiserror::Error;
 use crate::derive_seed;
 use crate::ga::{GaError, GaParameters, Offspring, Parentage, initial_population, next_generation};
 
+/// Where a run is in its life cycle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunState {
+    /// Waiting for the runs it depends on.
+    Waiting,
+    /// Evolving, or in its selection round.
+    Running,
+    /// Done; its output is chosen.
+    Finished,
+}
+
+/// Where a job is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JobState {
+    /// Not handed out, or handed back.
+    Pending,
+    /// Held by a worker until its lease's deadline.
+    Leased,
+    /// Its result is stored.
+    Done,
+}
+
+/// A state text that names no state.
+#[derive(Clone, Debug, Error, PartialEq, Eq)]
+#[error("unknown {kind} state {text:?}")]
+pub struct UnknownState {
+    pub kind: &'static str,
+    pub text: String,
+}
+
+impl RunState {
+    /// The state's name as the store writes it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunState::Waiting => "waiting",
+            RunState::Running => "running",
+            RunState::Finished => "finished",
+        }
+    }
+
+    /// The state a name stands for; any other text is an error.
+    pub fn parse(text: &str) -> Result<RunState, UnknownState> {
+        match text {
+            "waiting" => Ok(RunState::Waiting),
+            "running" => Ok(RunState::Running),
+            "finished" => Ok(RunState::Finished),
+            _ => Err(UnknownState {
+                kind: "run",
+                text: text.to_owned(),
+            }),
+        }
+    }
+}
+
+impl JobState {
+    /// The state's name as the store writes it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobState::Pending => "pending",
+            JobState::Leased => "leased",
+            JobState::Done => "done",
+        }
+    }
+
+    /// The state a name stands for; any other text is an error.
+    pub fn parse(text: &str) -> Result<JobState, UnknownState> {
+        match text {
+            "pending" => Ok(JobState::Pending),
+            "leased" => Ok(JobState::Leased),
+            "done" => Ok(JobState::Done),
+            _ => Err(UnknownState {
+                kind: "job",
+                text: text.to_owned(),
+            }),
+        }
+    }
+}
+
 /// The first element of a selection-round job's seed path (no generation number reaches it).
 pub const SELECTION_PATH: u64 = u64::MAX - 1;
 
@@ -574,6 +652,22 @@ mod tests {
             islands: 1,
             seeded_start: None,
         }
+    }
+
+    #[test]
+    fn states_round_trip_and_unknown_text_is_refused() {
+        for state in [RunState::Waiting, RunState::Running, RunState::Finished] {
+            assert_eq!(RunState::parse(state.as_str()), Ok(state));
+        }
+        for state in [JobState::Pending, JobState::Leased, JobState::Done] {
+            assert_eq!(JobState::parse(state.as_str()), Ok(state));
+        }
+        assert_eq!(
+            RunState::parse("runing").unwrap_err().to_string(),
+            "unknown run state \"runing\""
+        );
+        assert!(JobState::parse("").is_err());
+        assert!(RunState::parse("Running").is_err(), "names are exact");
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! jobs, completing a generation (statistics, the GA's next generation, or the end of the run),
 //! and the read side (runs, best genomes, histories).
 
-use evo::run::{AfterGeneration, Scored};
+use evo::run::{AfterGeneration, RunState, Scored};
 use evo::{Behaviour, Parentage};
 use proto::v1 as pb;
 use sqlx::{QueryBuilder, Row, Sqlite, SqliteConnection, sqlite::SqliteRow};
@@ -25,20 +25,18 @@ pub(crate) fn proto_behaviour(behaviour: Behaviour) -> pb::Behaviour {
     }
 }
 
-fn state_text(state: pb::RunState) -> &'static str {
+/// The wire form of a run's state.
+fn proto_state(state: RunState) -> pb::RunState {
     match state {
-        pb::RunState::Waiting => "waiting",
-        pb::RunState::Finished => "finished",
-        _ => "running",
+        RunState::Waiting => pb::RunState::Waiting,
+        RunState::Running => pb::RunState::Running,
+        RunState::Finished => pb::RunState::Finished,
     }
 }
 
-fn state_from_text(text: &str) -> pb::RunState {
-    match text {
-        "waiting" => pb::RunState::Waiting,
-        "finished" => pb::RunState::Finished,
-        _ => pb::RunState::Running,
-    }
+/// A stored run state; a text that names none is a corrupt store, not a running run.
+fn parse_state(text: &str) -> Result<RunState> {
+    RunState::parse(text).map_err(|e| Error::Corrupt(e.to_string()))
 }
 
 /// The wire form of run parameters.
@@ -85,7 +83,7 @@ fn run_from_row(row: &SqliteRow) -> Result<pb::Run> {
         run_id: row.try_get("run_id")?,
         name: row.try_get("name")?,
         parameters: Some(proto_params(&params)),
-        state: state_from_text(&state) as i32,
+        state: proto_state(parse_state(&state)?) as i32,
         generation: row.try_get::<i64, _>("generation")? as u32,
         best_fitness: row.try_get("best")?,
         mean_fitness: row.try_get("mean")?,
@@ -379,7 +377,7 @@ async fn insert_run(
     name: &str,
     params: &RunParams,
     depends_on: &[i64],
-    state: &str,
+    state: RunState,
     now: i64,
 ) -> Result<i64> {
     let depends = format!(
@@ -400,7 +398,7 @@ async fn insert_run(
     )
     .bind(name)
     .bind(params.behaviour.name())
-    .bind(state)
+    .bind(state.as_str())
     .bind(i64::from(params.population))
     .bind(i64::from(params.generations))
     .bind(i64::from(params.trials_per_genome))
@@ -431,7 +429,7 @@ async fn dependencies_finished(conn: &mut SqliteConnection, depends_on: &[i64]) 
             .bind(run_id)
             .fetch_optional(&mut *conn)
             .await?;
-        if state.as_deref() != Some("finished") {
+        if state.as_deref().map(parse_state).transpose()? != Some(RunState::Finished) {
             return Ok(false);
         }
     }
@@ -523,7 +521,7 @@ async fn start_run(conn: &mut SqliteConnection, run_id: i64, now: i64) -> Result
         .await?;
     }
     sqlx::query("UPDATE runs SET state = ? WHERE run_id = ?")
-        .bind(state_text(pb::RunState::Running))
+        .bind(RunState::Running.as_str())
         .bind(run_id)
         .execute(&mut *conn)
         .await?;
@@ -815,7 +813,8 @@ pub(crate) async fn complete_generation(
 /// Marks a run finished and starts the waiting runs that were waiting only for it; returns their
 /// ids.
 async fn finish_run(conn: &mut SqliteConnection, run_id: i64, now: i64) -> Result<Vec<i64>> {
-    sqlx::query("UPDATE runs SET state = 'finished', finished_unix_ms = ? WHERE run_id = ?")
+    sqlx::query("UPDATE runs SET state = ?, finished_unix_ms = ? WHERE run_id = ?")
+        .bind(RunState::Finished.as_str())
         .bind(now)
         .bind(run_id)
         .execute(&mut *conn)
@@ -931,7 +930,7 @@ async fn create_run_in(
             )));
         }
     }
-    let run_id = insert_run(&mut *conn, name, params, depends_on, "waiting", now).await?;
+    let run_id = insert_run(&mut *conn, name, params, depends_on, RunState::Waiting, now).await?;
     let mut changes = Changes { runs: vec![run_id] };
     if dependencies_finished(&mut *conn, depends_on).await? {
         start_run(&mut *conn, run_id, now).await?;
@@ -955,7 +954,7 @@ async fn create_trained_run_in(
             weights.len()
         )));
     }
-    let run_id = insert_run(&mut *conn, name, params, &[], "finished", now).await?;
+    let run_id = insert_run(&mut *conn, name, params, &[], RunState::Finished, now).await?;
     sqlx::query(
         "INSERT INTO generations (run_id, generation, jobs_total, created_unix_ms, \
          completed_unix_ms) VALUES (?, 0, 0, ?, ?)",

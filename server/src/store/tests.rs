@@ -240,3 +240,32 @@ async fn an_empty_lease_writes_nothing() {
     );
     assert_eq!(seen(store.clone(), worker.clone()).await, T0 + 1);
 }
+
+#[tokio::test]
+async fn an_unknown_run_state_in_the_store_is_an_error_not_a_running_run() {
+    let (_dir, store, run_id) = store_with_run(4, 2, 10).await;
+    assert_eq!(
+        store.run(run_id).await.unwrap().state,
+        pb::RunState::Running as i32
+    );
+    // Only a store written by something else can hold such a text: the schema's CHECK refuses it.
+    let mut conn = store.writer.acquire().await.unwrap();
+    sqlx::query("PRAGMA ignore_check_constraints = ON")
+        .execute(&mut *conn)
+        .await
+        .unwrap();
+    sqlx::query("UPDATE runs SET state = 'runing' WHERE run_id = ?")
+        .bind(run_id)
+        .execute(&mut *conn)
+        .await
+        .unwrap();
+    sqlx::query("PRAGMA ignore_check_constraints = OFF")
+        .execute(&mut *conn)
+        .await
+        .unwrap();
+    drop(conn);
+    match store.run(run_id).await {
+        Err(Error::Corrupt(message)) => assert!(message.contains("\"runing\""), "{message}"),
+        other => panic!("expected a corrupt-store error, got {other:?}"),
+    }
+}
