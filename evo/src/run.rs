@@ -592,19 +592,13 @@ pub fn drive(
             fitness: generations[g][i].1,
         })
         .collect();
+    // Without a round, the output is the genome with the highest stored fitness (the first
+    // in history order on ties): the one candidate ranked first.
     let candidate_indices = if plan.selection.is_active() {
         selection_candidates(plan, &history)
     } else {
-        selection_candidates(
-            &RunPlan {
-                selection: SelectionPlan {
-                    candidates: 1,
-                    trials: 1,
-                },
-                ..plan.clone()
-            },
-            &history,
-        )
+        let fitness: Vec<f64> = history.iter().map(|h| h.fitness).collect();
+        vec![statistics(&fitness).best_index]
     };
     let candidates: Vec<(usize, usize)> = candidate_indices.iter().map(|&k| positions[k]).collect();
     let (selection, output) = if plan.selection.is_active() {

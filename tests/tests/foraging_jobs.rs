@@ -80,24 +80,19 @@ async fn foraging_jobs_carry_everything_a_worker_needs() {
     })
     .await
     .unwrap_or_else(|e| panic!("{e}\nserver log:\n{}", server.log()));
-    let salience = runs
-        .iter()
-        .find(|r| {
-            r.parameters
-                .as_ref()
-                .is_some_and(|p| p.behaviour == Behaviour::Salience as i32)
-        })
-        .expect("a salience run");
+    let run_of = |behaviour: Behaviour| {
+        runs.iter()
+            .find(|r| {
+                r.parameters
+                    .as_ref()
+                    .is_some_and(|p| p.behaviour == behaviour as i32)
+            })
+            .unwrap_or_else(|| panic!("a {behaviour:?} run"))
+    };
+    let salience = run_of(Behaviour::Salience);
     // Two generations of 4, then the selection round: 2 candidates × 1 held-out trial.
     assert_eq!(salience.jobs_done, 4 * 2 + 2);
-    let corner = runs
-        .iter()
-        .find(|r| {
-            r.parameters
-                .as_ref()
-                .is_some_and(|p| p.behaviour == Behaviour::CornerSeek as i32)
-        })
-        .expect("a corner-seek run");
+    let corner = run_of(Behaviour::CornerSeek);
     // Two islands of 6 for two generations, then 2 candidates in one foraging trial each.
     assert_eq!(corner.jobs_done, 2 * 6 * 2 + 2);
     assert!(corner.selection_round && corner.output_genome_id.is_some());

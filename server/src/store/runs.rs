@@ -2,7 +2,7 @@
 //! jobs, completing a generation (statistics, the GA's next generation, or the end of the run),
 //! and the read side (runs, best genomes, histories).
 
-use evo::run::{AfterGeneration, RunState, Scored};
+use evo::run::{AfterGeneration, JobState, RunState, Scored};
 use evo::{Behaviour, Parentage};
 use proto::v1 as pb;
 use sqlx::{QueryBuilder, Row, Sqlite, SqliteConnection, sqlite::SqliteRow};
@@ -660,7 +660,7 @@ async fn insert_round(
                 .push_bind(i64::from(generation))
                 .push_bind(i64::from(job.trial))
                 .push_bind(job.seed as i64)
-                .push_bind("pending");
+                .push_bind(JobState::Pending.as_str());
         });
         insert.build().execute(&mut *conn).await?;
     }

@@ -7,6 +7,7 @@ use std::{
 };
 
 use evo::Behaviour;
+use evo::run::JobState;
 use proto::v1 as pb;
 use sqlx::{QueryBuilder, Row, Sqlite};
 
@@ -640,10 +641,10 @@ impl Store {
         for row in rows {
             let state: String = row.try_get("state")?;
             let n = row.try_get::<i64, _>("n")? as u64;
-            match state.as_str() {
-                "pending" => counts.0 = n,
-                "leased" => counts.1 = n,
-                _ => counts.2 = n,
+            match parse_job_state(&state)? {
+                JobState::Pending => counts.0 = n,
+                JobState::Leased => counts.1 = n,
+                JobState::Done => counts.2 = n,
             }
         }
         Ok(counts)
@@ -689,6 +690,11 @@ pub(crate) enum GenomeSlot {
 pub(crate) struct TaskTemplate {
     task: pb::job::Task,
     slot: GenomeSlot,
+}
+
+/// A stored job state; a text that names none is a corrupt store.
+fn parse_job_state(text: &str) -> Result<JobState> {
+    JobState::parse(text).map_err(|e| Error::Corrupt(e.to_string()))
 }
 
 fn unknown_worker(worker_id: &str) -> Error {
@@ -821,14 +827,14 @@ async fn diagnose_batch(
         let same_lease = token.as_deref() == Some(result.lease_token.as_str())
             && holder.as_deref() == Some(worker_id);
         let id = result.job_id;
-        match state.as_str() {
-            "done" if same_lease => {
+        match parse_job_state(&state)? {
+            JobState::Done if same_lease => {
                 problems.push(Problem::Duplicate(format!(
                     "job {id}: duplicate submission"
                 )));
                 continue;
             }
-            "leased" if same_lease && deadline.is_some_and(|d| d >= now) => {}
+            JobState::Leased if same_lease && deadline.is_some_and(|d| d >= now) => {}
             _ => {
                 problems.push(Problem::Expired(format!(
                     "job {id}: lease expired (the job was re-queued or handed to another worker)"
