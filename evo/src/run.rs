@@ -17,7 +17,9 @@
 //!   breeding from the seeds above further derived with `[k]` ([`island_seed`]); island 0 uses
 //!   them as they are, so a one-island run is the plain GA;
 //! - the selection round's trial t of candidate r: `[SELECTION_PATH, r, t]`
-//!   ([`selection_job_seed`]): start poses that no training trial of the run used.
+//!   ([`selection_job_seed`]): start poses that no training trial of the run used; the final's
+//!   trial t of the finalist that was candidate r goes on from there: `[SELECTION_PATH, r,
+//!   trials + t]` ([`final_jobs`]), seeds none of the first round used.
 //!
 //! # \[choice\] the selection round: a stage's output is chosen on held-out seeds
 //! A genome's stored fitness is the mean of a few noisy trials, so the genome with the highest
@@ -26,6 +28,14 @@
 //! stored fitness) are each scored on `trials` fresh seeds, and the run's output is the
 //! candidate with the best mean there ([`choose_output`]). The round's jobs are ordinary trials
 //! of the run's own kind, evaluated by the same workers.
+//!
+//! # \[choice\] the final: the round's best few on many more seeds
+//! The best of many candidates on a few trials is again partly luck (the winner's curse). A
+//! plan with `finalists` and `final_trials` follows the round with a final: the round's
+//! `finalists` best candidates (by their held-out mean) are each scored on `final_trials` more
+//! fresh seeds, and the output is the finalist with the best mean over the final's trials alone
+//! ([`choose_final`]), which no earlier choice has biased. A final is also kind
+//! [`Round::Selection`]: the same trials, on other seeds.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -123,12 +133,22 @@ pub struct SelectionPlan {
     pub candidates: u32,
     /// Held-out trials per candidate.
     pub trials: u32,
+    /// How many of the round's best candidates go on to the final (0: no final, the round's
+    /// best is the output).
+    pub finalists: u32,
+    /// Fresh trials per finalist in the final.
+    pub final_trials: u32,
 }
 
 impl SelectionPlan {
     /// True when the run ends with a selection round.
     pub fn is_active(&self) -> bool {
         self.candidates > 0 && self.trials > 0
+    }
+
+    /// True when the selection round is followed by a final.
+    pub fn has_final(&self) -> bool {
+        self.is_active() && self.finalists > 0 && self.final_trials > 0
     }
 }
 
@@ -264,6 +284,24 @@ pub fn selection_jobs(plan: &RunPlan, candidates: usize) -> Vec<TrialJob> {
                 genome_index,
                 trial,
                 seed: selection_job_seed(plan.seed, genome_index, trial),
+            })
+        })
+        .collect()
+}
+
+/// The jobs of the final: finalist `f` (genome index `f` of the final) was the selection
+/// round's candidate of rank `finalists[f]`, and its trials go on from that candidate's
+/// held-out seeds ([`selection_job_seed`] with trials `trials..trials + final_trials`).
+pub fn final_jobs(plan: &RunPlan, finalists: &[usize]) -> Vec<TrialJob> {
+    let first = plan.selection.trials;
+    finalists
+        .iter()
+        .enumerate()
+        .flat_map(|(genome_index, &rank)| {
+            (0..plan.selection.final_trials).map(move |trial| TrialJob {
+                genome_index: genome_index as u32,
+                trial,
+                seed: selection_job_seed(plan.seed, rank as u32, first + trial),
             })
         })
         .collect()
@@ -517,9 +555,71 @@ pub fn choose_output(plan: &RunPlan, trials: &[Vec<f64>]) -> Result<SelectionOut
     })
 }
 
+/// What follows a completed selection round.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AfterSelection {
+    /// The run's output is the candidate of this rank.
+    Output(usize),
+    /// The final comes next, with the candidates of these ranks (best held-out mean first).
+    Final(Vec<usize>),
+}
+
+/// What follows the selection round whose outcome is `outcome` (`candidates[rank]`: the
+/// genes of the round's candidates): its best candidate is the output, or, with a final in the
+/// plan, its `finalists` best candidates (by held-out mean, the better stored rank on ties) go
+/// on to the final. A run seeded around a known genome keeps that genome among the finalists,
+/// in the last place if it did not rank, as it is kept among the round's candidates.
+pub fn after_selection(
+    plan: &RunPlan,
+    outcome: &SelectionOutcome,
+    candidates: &[&[f64]],
+) -> AfterSelection {
+    if !plan.selection.has_final() {
+        return AfterSelection::Output(outcome.chosen);
+    }
+    let fitness = &outcome.held_out_fitness;
+    let mut ranks: Vec<usize> = (0..fitness.len()).collect();
+    ranks.sort_by(|&a, &b| fitness[b].total_cmp(&fitness[a]).then(a.cmp(&b)));
+    let wanted = plan.selection.finalists as usize;
+    let start = plan.seeded_start.as_ref().and_then(|start| {
+        ranks
+            .iter()
+            .position(|&rank| candidates.get(rank).is_some_and(|g| *g == start.centre))
+    });
+    match start {
+        Some(position) if position >= wanted && wanted > 0 => {
+            let kept = ranks[position];
+            ranks.truncate(wanted - 1);
+            ranks.push(kept);
+        }
+        _ => ranks.truncate(wanted),
+    }
+    AfterSelection::Final(ranks)
+}
+
+/// Chooses the run's output from the finalists' trials in the final (`trials[finalist][trial]`,
+/// finalists in the order [`after_selection`] gave): the best mean, the earlier finalist on ties.
+pub fn choose_final(plan: &RunPlan, trials: &[Vec<f64>]) -> Result<SelectionOutcome, RunError> {
+    let held_out_fitness = fitness_means(trials, plan.selection.final_trials as usize)?;
+    let chosen = statistics(&held_out_fitness).best_index;
+    Ok(SelectionOutcome {
+        held_out_fitness,
+        chosen,
+    })
+}
+
+/// The final of a driven run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FinalRecord {
+    /// The selection round's ranks of the finalists, in the final's order.
+    pub finalists: Vec<usize>,
+    /// The final's outcome (`chosen` indexes `finalists`).
+    pub outcome: SelectionOutcome,
+}
+
 /// A whole run driven in-process: every generation's jobs scored by `evaluate` (given the
 /// round, the genomes and the jobs, it returns each job's fitness in job order), then the
-/// selection round.
+/// selection round and the final.
 /// The coordinator persists the same steps one by one; this drives them in a loop.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunRecord {
@@ -531,6 +631,8 @@ pub struct RunRecord {
     pub candidates: Vec<(usize, usize)>,
     /// The selection round's outcome, when the run has one.
     pub selection: Option<SelectionOutcome>,
+    /// The final, when the run has one.
+    pub final_round: Option<FinalRecord>,
     /// `(generation, index)` of the run's output genome.
     pub output: (usize, usize),
 }
@@ -547,7 +649,7 @@ impl RunRecord {
 pub enum Round {
     /// An evolved generation.
     Evolution(u32),
-    /// The selection round.
+    /// The selection round, or its final.
     Selection,
 }
 
@@ -601,29 +703,59 @@ pub fn drive(
         vec![statistics(&fitness).best_index]
     };
     let candidates: Vec<(usize, usize)> = candidate_indices.iter().map(|&k| positions[k]).collect();
-    let (selection, output) = if plan.selection.is_active() {
-        let candidate_genomes: Vec<Vec<f64>> = candidates
-            .iter()
-            .map(|&(g, i)| generations[g][i].0.clone())
-            .collect();
-        let jobs = selection_jobs(plan, candidate_genomes.len());
-        let results = evaluate(Round::Selection, &candidate_genomes, &jobs);
-        let per_candidate: Vec<Vec<f64>> = results
-            .chunks(plan.selection.trials as usize)
+    if !plan.selection.is_active() {
+        return Ok(RunRecord {
+            output: candidates[0],
+            generations,
+            stats,
+            candidates,
+            selection: None,
+            final_round: None,
+        });
+    }
+    let genes_of = |ranks: &mut dyn Iterator<Item = usize>| -> Vec<Vec<f64>> {
+        ranks
+            .map(|rank| {
+                let (g, i) = candidates[rank];
+                generations[g][i].0.clone()
+            })
+            .collect()
+    };
+    let per_genome = |results: Vec<f64>, trials: u32| -> Vec<Vec<f64>> {
+        results
+            .chunks(trials.max(1) as usize)
             .map(<[f64]>::to_vec)
-            .collect();
-        let outcome = choose_output(plan, &per_candidate)?;
-        let output = candidates[outcome.chosen];
-        (Some(outcome), output)
-    } else {
-        (None, candidates[0])
+            .collect()
+    };
+    let candidate_genomes = genes_of(&mut (0..candidates.len()));
+    let jobs = selection_jobs(plan, candidate_genomes.len());
+    let results = evaluate(Round::Selection, &candidate_genomes, &jobs);
+    let outcome = choose_output(plan, &per_genome(results, plan.selection.trials))?;
+    let candidate_genes: Vec<&[f64]> = candidate_genomes.iter().map(Vec::as_slice).collect();
+    let (output_rank, final_round) = match after_selection(plan, &outcome, &candidate_genes) {
+        AfterSelection::Output(rank) => (rank, None),
+        AfterSelection::Final(finalists) => {
+            let finalist_genomes = genes_of(&mut finalists.iter().copied());
+            let jobs = final_jobs(plan, &finalists);
+            let results = evaluate(Round::Selection, &finalist_genomes, &jobs);
+            let final_outcome =
+                choose_final(plan, &per_genome(results, plan.selection.final_trials))?;
+            (
+                finalists[final_outcome.chosen],
+                Some(FinalRecord {
+                    finalists,
+                    outcome: final_outcome,
+                }),
+            )
+        }
     };
     Ok(RunRecord {
+        output: candidates[output_rank],
         generations,
         stats,
         candidates,
-        selection,
-        output,
+        selection: Some(outcome),
+        final_round,
     })
 }
 
@@ -677,6 +809,7 @@ mod tests {
                 selection: SelectionPlan {
                     candidates: 2,
                     trials: 3,
+                    ..SelectionPlan::default()
                 },
                 ..plan.clone()
             },
@@ -735,6 +868,7 @@ mod tests {
             selection: SelectionPlan {
                 candidates: 3,
                 trials: 2,
+                ..SelectionPlan::default()
             },
             ..plain
         };
@@ -749,6 +883,7 @@ mod tests {
         let plan = plan(SelectionPlan {
             candidates: 3,
             trials: 2,
+            ..SelectionPlan::default()
         });
         let a = [1.0, 0.0, 0.0];
         let b = [2.0, 0.0, 0.0];
@@ -888,6 +1023,7 @@ mod tests {
         let plan = plan(SelectionPlan {
             candidates: 4,
             trials: 5,
+            ..SelectionPlan::default()
         });
         let first = first_generation(&plan).unwrap();
         let one = drive(&plan, first.clone(), score).unwrap();
@@ -903,5 +1039,95 @@ mod tests {
             .copied()
             .fold(f64::NEG_INFINITY, f64::max);
         assert_eq!(selection.held_out_fitness[selection.chosen], best_held_out);
+    }
+
+    #[test]
+    fn a_final_rescores_the_best_candidates_on_fresh_seeds() {
+        let plan = plan(SelectionPlan {
+            candidates: 4,
+            trials: 2,
+            finalists: 2,
+            final_trials: 3,
+        });
+        // Rank 3 was lucky in the round; rank 1 is better on the final's seeds.
+        let round = choose_output(
+            &plan,
+            &[
+                vec![1.0, 1.0],
+                vec![3.0, 3.0],
+                vec![0.0, 0.0],
+                vec![4.0, 4.0],
+            ],
+        )
+        .unwrap();
+        assert_eq!(round.chosen, 3);
+        assert_eq!(
+            after_selection(&plan, &round, &[]),
+            AfterSelection::Final(vec![3, 1])
+        );
+        let jobs = final_jobs(&plan, &[3, 1]);
+        assert_eq!(jobs.len(), 6);
+        assert_eq!((jobs[0].genome_index, jobs[0].trial), (0, 0));
+        assert_eq!(jobs[0].seed, selection_job_seed(plan.seed, 3, 2));
+        assert_eq!(jobs[5].seed, selection_job_seed(plan.seed, 1, 4));
+        let round_seeds: Vec<u64> = selection_jobs(&plan, 4).iter().map(|j| j.seed).collect();
+        assert!(jobs.iter().all(|j| !round_seeds.contains(&j.seed)));
+        let last = choose_final(&plan, &[vec![2.0, 2.0, 2.0], vec![3.0, 3.0, 3.0]]).unwrap();
+        assert_eq!(last.chosen, 1);
+        assert!(matches!(
+            choose_final(&plan, &[vec![2.0, 2.0], vec![3.0, 3.0, 3.0]]),
+            Err(RunError::WrongTrialCount { genome: 0, .. })
+        ));
+        // Without a final the round's best is the output.
+        let no_final = RunPlan {
+            selection: SelectionPlan {
+                finalists: 0,
+                ..plan.selection
+            },
+            ..plan.clone()
+        };
+        assert_eq!(
+            after_selection(&no_final, &round, &[]),
+            AfterSelection::Output(3)
+        );
+        // A seeded run keeps its starting genome (here rank 2, the round's worst) as a finalist.
+        let start = [7.0, 7.0];
+        let seeded = RunPlan {
+            seeded_start: Some(SeededStart {
+                centre: start.to_vec(),
+                noise: 0.1,
+            }),
+            ..plan.clone()
+        };
+        let genes: [&[f64]; 4] = [&[1.0, 0.0], &[2.0, 0.0], &start, &[3.0, 0.0]];
+        assert_eq!(
+            after_selection(&seeded, &round, &genes),
+            AfterSelection::Final(vec![3, 2])
+        );
+    }
+
+    #[test]
+    fn a_driven_run_with_a_final_outputs_the_finals_best() {
+        let score = |_: Round, genes: &[Vec<f64>], jobs: &[TrialJob]| -> Vec<f64> {
+            jobs.iter()
+                .map(|job| genes[job.genome_index as usize][0] + (job.seed % 1000) as f64 / 500.0)
+                .collect()
+        };
+        let plan = plan(SelectionPlan {
+            candidates: 5,
+            trials: 2,
+            finalists: 3,
+            final_trials: 4,
+        });
+        let first = first_generation(&plan).unwrap();
+        let record = drive(&plan, first.clone(), score).unwrap();
+        assert_eq!(record, drive(&plan, first, score).unwrap());
+        let last = record.final_round.as_ref().unwrap();
+        assert_eq!(last.finalists.len(), 3);
+        assert_eq!(last.outcome.held_out_fitness.len(), 3);
+        assert_eq!(
+            record.output,
+            record.candidates[last.finalists[last.outcome.chosen]]
+        );
     }
 }

@@ -31,6 +31,11 @@ pub struct RunParams {
     pub selection_candidates: u32,
     /// Held-out trials per candidate in the selection round.
     pub selection_trials: u32,
+    /// How many of the selection round's best candidates go on to a final on fresh seeds (0: no
+    /// final; the round's best is the output).
+    pub selection_finalists: u32,
+    /// Fresh trials per finalist in the final.
+    pub selection_final_trials: u32,
     /// Wall-seek and corner-seek runs: the selection round scores its candidates in full
     /// foraging trials (of `foraging_duration_seconds`, through the basal ganglia with the
     /// hand-picked salience weights) instead of fitness trials; the run then depends on a
@@ -81,6 +86,8 @@ impl RunParams {
             initial_range: paper.initial_range,
             selection_candidates: 0,
             selection_trials: 0,
+            selection_finalists: 0,
+            selection_final_trials: 0,
             selection_in_foraging: false,
             islands: 1,
         };
@@ -141,6 +148,8 @@ impl RunParams {
             selection: SelectionPlan {
                 candidates: self.selection_candidates,
                 trials: self.selection_trials,
+                finalists: self.selection_finalists,
+                final_trials: self.selection_final_trials,
             },
             islands: self.islands,
             seeded_start: (self.behaviour == Behaviour::Salience)
@@ -188,6 +197,26 @@ impl RunParams {
                 "selection_candidates and selection_trials are both 0 (no selection round) or \
                  both positive, got {} and {}",
                 self.selection_candidates, self.selection_trials
+            ));
+        }
+        if self.selection_finalists > 1000 || self.selection_final_trials > 1000 {
+            return bad(format!(
+                "selection_finalists and selection_final_trials are limited to 1000, got {} and \
+                 {}",
+                self.selection_finalists, self.selection_final_trials
+            ));
+        }
+        if (self.selection_finalists == 0) != (self.selection_final_trials == 0) {
+            return bad(format!(
+                "selection_finalists and selection_final_trials are both 0 (no final) or both \
+                 positive, got {} and {}",
+                self.selection_finalists, self.selection_final_trials
+            ));
+        }
+        if self.selection_finalists > self.selection_candidates {
+            return bad(format!(
+                "selection_finalists ({}) must not exceed selection_candidates ({})",
+                self.selection_finalists, self.selection_candidates
             ));
         }
         if let Some(target) = self.target_fitness
@@ -272,6 +301,8 @@ pub struct RunOverrides {
     pub initial_range: Option<f64>,
     pub selection_candidates: Option<u32>,
     pub selection_trials: Option<u32>,
+    pub selection_finalists: Option<u32>,
+    pub selection_final_trials: Option<u32>,
     pub selection_in_foraging: Option<bool>,
     pub islands: Option<u32>,
 }
@@ -410,6 +441,10 @@ impl RunOverrides {
             initial_range: self.initial_range.unwrap_or(d.initial_range),
             selection_candidates: self.selection_candidates.unwrap_or(d.selection_candidates),
             selection_trials: self.selection_trials.unwrap_or(d.selection_trials),
+            selection_finalists: self.selection_finalists.unwrap_or(d.selection_finalists),
+            selection_final_trials: self
+                .selection_final_trials
+                .unwrap_or(d.selection_final_trials),
             selection_in_foraging: self
                 .selection_in_foraging
                 .unwrap_or(d.selection_in_foraging),

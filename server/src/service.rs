@@ -339,6 +339,8 @@ fn params_from_wire(wire: &pb::RunParameters) -> Result<RunParams> {
         initial_range: nonzero_f64(wire.initial_range),
         selection_candidates: nonzero_u32(wire.selection_candidates),
         selection_trials: nonzero_u32(wire.selection_trials),
+        selection_finalists: nonzero_u32(wire.selection_finalists),
+        selection_final_trials: nonzero_u32(wire.selection_final_trials),
         selection_in_foraging: wire.selection_in_foraging.then_some(true),
         islands: nonzero_u32(wire.islands),
     };

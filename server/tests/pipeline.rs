@@ -221,7 +221,7 @@ async fn the_default_experiment_runs_every_stage_in_order() {
                 .await
                 .unwrap()
                 .into_inner();
-            assert_eq!(history.generations.len() as u32, run.generation);
+            assert_eq!(history.generations.len() as u32, run.evolved_generations);
             assert!(
                 history
                     .genomes

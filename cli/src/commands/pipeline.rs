@@ -174,7 +174,7 @@ impl StageBars {
             Ok(pb::RunState::Waiting) => "waiting for the behaviours".to_owned(),
             Ok(pb::RunState::Finished) => "finished".to_owned(),
             _ if run.selection_round => format!(
-                "selection round: {}/{} held-out trials",
+                "selection: {}/{} held-out trials",
                 run.generation_jobs_done, run.generation_jobs_total
             ),
             _ => format!(
@@ -494,7 +494,7 @@ fn summary_markdown(
             "| {} | {} | {} | {} | {} |",
             run.run_id,
             stage_name(run),
-            evolved_generations(run),
+            run.evolved_generations,
             show(run.best_fitness),
             show(run.mean_fitness)
         );
@@ -508,9 +508,4 @@ fn summary_markdown(
         total.as_secs_f64()
     );
     text
-}
-
-/// Generations a run evolved: its newest generation's number + 1, less its selection round.
-fn evolved_generations(run: &pb::Run) -> u32 {
-    run.generation + 1 - u32::from(run.selection_round)
 }

@@ -267,6 +267,8 @@ pub(crate) fn params_from_row(row: &SqliteRow) -> Result<RunParams> {
         initial_range: row.try_get("initial_range")?,
         selection_candidates: row.try_get::<i64, _>("selection_candidates")? as u32,
         selection_trials: row.try_get::<i64, _>("selection_trials")? as u32,
+        selection_finalists: row.try_get::<i64, _>("selection_finalists")? as u32,
+        selection_final_trials: row.try_get::<i64, _>("selection_final_trials")? as u32,
         selection_in_foraging: row.try_get::<i64, _>("selection_in_foraging")? != 0,
         islands: row.try_get::<i64, _>("islands")? as u32,
     })

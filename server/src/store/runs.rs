@@ -2,7 +2,7 @@
 //! jobs, completing a generation (statistics, the GA's next generation, or the end of the run),
 //! and the read side (runs, best genomes, histories).
 
-use evo::run::{AfterGeneration, JobState, RunState, Scored};
+use evo::run::{AfterGeneration, AfterSelection, JobState, RunState, Scored};
 use evo::{Behaviour, Parentage};
 use proto::v1 as pb;
 use sqlx::{QueryBuilder, Row, Sqlite, SqliteConnection, sqlite::SqliteRow};
@@ -60,6 +60,8 @@ pub(crate) fn proto_params(params: &RunParams) -> pb::RunParameters {
         selection_trials: params.selection_trials,
         selection_in_foraging: params.selection_in_foraging,
         islands: params.islands,
+        selection_finalists: params.selection_finalists,
+        selection_final_trials: params.selection_final_trials,
     }
 }
 
@@ -73,7 +75,9 @@ const RUN_QUERY: &str = "SELECT r.*, \
     (SELECT jobs_done FROM generations g WHERE g.run_id = r.run_id \
         AND g.generation = r.generation) AS generation_done, \
     (SELECT jobs_total FROM generations g WHERE g.run_id = r.run_id \
-        AND g.generation = r.generation) AS generation_total \
+        AND g.generation = r.generation) AS generation_total, \
+    (SELECT COUNT(*) FROM generations g WHERE g.run_id = r.run_id \
+        AND g.kind = 'evolution') AS evolved_generations \
     FROM runs r";
 
 fn run_from_row(row: &SqliteRow) -> Result<pb::Run> {
@@ -99,6 +103,7 @@ fn run_from_row(row: &SqliteRow) -> Result<pb::Run> {
             .try_get::<Option<String>, _>("generation_kind")?
             .is_some_and(|kind| kind == "selection"),
         output_genome_id: row.try_get("output_genome_id")?,
+        evolved_generations: row.try_get::<i64, _>("evolved_generations")? as u32,
     })
 }
 
@@ -393,8 +398,8 @@ async fn insert_run(
          seed, mutation_probability, per_gene_mutation_rate, crossover_probability, elites, \
          tournament_size, target_fitness, control_steps, foraging_duration_seconds, initial_range, \
          selection_candidates, selection_trials, selection_in_foraging, islands, depends_on, \
-         created_unix_ms) \
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+         created_unix_ms, selection_finalists, selection_final_trials) \
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
     )
     .bind(name)
     .bind(params.behaviour.name())
@@ -418,6 +423,8 @@ async fn insert_run(
     .bind(i64::from(params.islands))
     .bind(depends)
     .bind(now)
+    .bind(i64::from(params.selection_finalists))
+    .bind(i64::from(params.selection_final_trials))
     .execute(&mut *conn)
     .await?;
     Ok(result.last_insert_rowid())
@@ -583,7 +590,7 @@ async fn insert_generation(
 enum GenerationKind {
     /// Genomes bred by the GA.
     Evolution,
-    /// The selection round's candidates.
+    /// The selection round's candidates, or its final's finalists.
     Selection,
 }
 
@@ -735,14 +742,33 @@ pub(crate) async fn complete_generation(
         Error::Corrupt(format!("run {run_id} generation {generation}: {e}"))
     };
     let trials: Vec<Vec<f64>> = genomes.iter().map(|g| g.trials.clone()).collect();
-    let (fitness, outcome) = match kind {
+    // A selection generation is the round, or its final when a round came before it.
+    let is_final = kind == GenerationKind::Selection && {
+        let earlier: i64 = sqlx::query_scalar(
+            "SELECT COUNT(*) FROM generations WHERE run_id = ? AND kind = 'selection' \
+             AND generation < ?",
+        )
+        .bind(run_id)
+        .bind(i64::from(generation))
+        .fetch_one(&mut *conn)
+        .await?;
+        earlier > 0
+    };
+    let (fitness, after_selection) = match kind {
         GenerationKind::Evolution => (
             evo::run::genome_fitnesses(&plan, &trials).map_err(corrupt)?,
             None,
         ),
+        GenerationKind::Selection if is_final => {
+            let outcome = evo::run::choose_final(&plan, &trials).map_err(corrupt)?;
+            let after = AfterSelection::Output(outcome.chosen);
+            (outcome.held_out_fitness, Some(after))
+        }
         GenerationKind::Selection => {
             let outcome = evo::run::choose_output(&plan, &trials).map_err(corrupt)?;
-            (outcome.held_out_fitness.clone(), Some(outcome))
+            let candidates: Vec<&[f64]> = genomes.iter().map(|g| g.genes.as_slice()).collect();
+            let after = evo::run::after_selection(&plan, &outcome, &candidates);
+            (outcome.held_out_fitness, Some(after))
         }
     };
     let ids: Vec<i64> = genomes.iter().map(|g| g.genome_id).collect();
@@ -771,18 +797,41 @@ pub(crate) async fn complete_generation(
     .await?;
 
     let mut changed = vec![run_id];
-    if let Some(outcome) = outcome {
-        let original = genomes[outcome.chosen].parent.ok_or_else(|| {
-            Error::Corrupt(format!(
-                "selection candidate of run {run_id} has no original"
-            ))
-        })?;
-        sqlx::query("UPDATE runs SET output_genome_id = ? WHERE run_id = ?")
-            .bind(original)
-            .bind(run_id)
-            .execute(&mut *conn)
-            .await?;
-        changed.extend(finish_run(conn, run_id, now).await?);
+    if let Some(after) = after_selection {
+        let original_of = |index: usize| {
+            genomes[index].parent.ok_or_else(|| {
+                Error::Corrupt(format!(
+                    "selection candidate of run {run_id} has no original"
+                ))
+            })
+        };
+        match after {
+            AfterSelection::Output(chosen) => {
+                sqlx::query("UPDATE runs SET output_genome_id = ? WHERE run_id = ?")
+                    .bind(original_of(chosen)?)
+                    .bind(run_id)
+                    .execute(&mut *conn)
+                    .await?;
+                changed.extend(finish_run(conn, run_id, now).await?);
+            }
+            AfterSelection::Final(finalists) => {
+                let copies = finalists
+                    .iter()
+                    .map(|&rank| Ok((genomes[rank].genes.clone(), Some(original_of(rank)?), None)))
+                    .collect::<Result<Vec<_>>>()?;
+                let jobs = evo::run::final_jobs(&plan, &finalists);
+                insert_round(
+                    conn,
+                    run_id,
+                    generation + 1,
+                    GenerationKind::Selection,
+                    &copies,
+                    &jobs,
+                    now,
+                )
+                .await?;
+            }
+        }
         return Ok(changed);
     }
     let scored: Vec<(Vec<f64>, f64)> = genomes

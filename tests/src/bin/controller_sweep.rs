@@ -327,12 +327,30 @@ fn run_set(set: u64, base: &ExperimentConfig, settings: &Settings) -> Result<Set
                     )
                 })
                 .unwrap_or_default();
+            let final_round = record
+                .final_round
+                .as_ref()
+                .map(|f| {
+                    let scores: Vec<String> = f
+                        .finalists
+                        .iter()
+                        .zip(&f.outcome.held_out_fitness)
+                        .map(|(rank, score)| format!("{rank}:{score:.2}"))
+                        .collect();
+                    format!(
+                        "; final rank:score {} -> rank {}",
+                        scores.join(" "),
+                        f.finalists[f.outcome.chosen]
+                    )
+                })
+                .unwrap_or_default();
             eprintln!(
-                "  set {set} {name}: {} generations, best {:.2}, output gen {}{}",
+                "  set {set} {name}: {} generations, best {:.2}, output gen {}{}{}",
                 record.generations.len(),
                 record.stats.last().map_or(0.0, |s| s.best),
                 record.output.0,
-                selection
+                selection,
+                final_round
             );
         };
         show("wall-seek", &wall);
