@@ -4,8 +4,10 @@
 //!
 //! [`run`] serves `evolve.v1.WorkerService`, `evolve.v1.UserService`, `grpc.health.v1` and server
 //! reflection (v1 and v1alpha) on a listener until a shutdown future resolves. Module map:
-//! [`store`] (SQLite, every state change), [`service`] (the wire), [`params`] (run parameters and
-//! their defaults), [`experiment`] (the default experiment), [`auth`], [`config`], [`clock`].
+//! [`store`] (SQLite, every state change, in the coordinator's own types), [`wire`] (those types
+//! to and from the protocol's messages), [`service`] (the gRPC services), [`params`] (run
+//! parameters and their defaults), [`experiment`] (the default experiment), [`auth`],
+//! [`config`], [`clock`].
 
 pub mod auth;
 pub mod clock;
@@ -16,6 +18,7 @@ pub mod oversized;
 pub mod params;
 pub mod service;
 pub mod store;
+pub mod wire;
 
 use std::{future::Future, sync::Arc};
 

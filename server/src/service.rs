@@ -1,6 +1,7 @@
-//! The gRPC services: `evolve.v1.WorkerService` and `evolve.v1.UserService`, translating between
-//! the wire and the store, plus the progress feed and the evaluation-rate meter they share. No
-//! evolution logic lives here.
+//! The gRPC services: `evolve.v1.WorkerService` and `evolve.v1.UserService`, which call the store
+//! with what `crate::wire` makes of each request and answer with what it makes of the store's
+//! records, plus the progress feed and the evaluation-rate meter they share. No evolution logic
+//! and no message mapping lives here.
 
 use std::{
     collections::{BTreeMap, VecDeque},
@@ -8,7 +9,7 @@ use std::{
     time::Duration,
 };
 
-use evo::Behaviour;
+use evo::{Behaviour, RunId};
 use proto::v1 as pb;
 use tokio::sync::{Notify, broadcast, mpsc, watch};
 use tokio_stream::wrappers::ReceiverStream;
@@ -18,8 +19,8 @@ use crate::{
     clock::Clock,
     error::{Error, Result},
     experiment::{ExperimentConfig, train_cylinder_seek},
-    params::{RunOverrides, RunParams},
     store::{Changes, Store},
+    wire,
 };
 
 /// The longest a `LeaseJobs` call is held open waiting for a job (its `wait_ms` is capped here).
@@ -125,7 +126,7 @@ impl Shared {
             match self.store.run(run_id).await {
                 Ok(run) => {
                     // No subscriber is not an error.
-                    let _ = self.events.send(run);
+                    let _ = self.events.send(wire::run(&run));
                 }
                 Err(error) => {
                     tracing::warn!("cannot read run {run_id} for the progress feed: {error}")
@@ -152,6 +153,7 @@ impl Shared {
             .create_experiment(&runs, trained.as_deref().ok(), self.now())
             .await?;
         self.publish(&changes).await;
+        let ids: Vec<i64> = ids.iter().map(|id| id.0).collect();
         tracing::info!("created the default experiment: runs {ids:?}");
         Ok(())
     }
@@ -216,7 +218,7 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
             if !jobs.is_empty() || now >= deadline || *stopping.borrow() {
                 let retry_after_ms = if jobs.is_empty() { 500 } else { 0 };
                 return Ok(Response::new(pb::LeaseJobsResponse {
-                    jobs,
+                    jobs: wire::jobs(jobs),
                     retry_after_ms,
                 }));
             }
@@ -246,6 +248,7 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
             .store
             .heartbeat(&request.worker_id, self.0.now())
             .await?;
+        let held_job_ids = wire::job_ids(&held_job_ids);
         Ok(Response::new(pb::HeartbeatResponse { held_job_ids }))
     }
 
@@ -255,21 +258,21 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
     ) -> Result<Response<pb::SubmitResultsResponse>, Status> {
         let request = request.into_inner();
         let now = self.0.now();
+        let results: Vec<_> = request
+            .results
+            .into_iter()
+            .map(wire::result_from_wire)
+            .collect();
         let outcome = self
             .0
             .store
-            .submit_and_lease(
-                &request.worker_id,
-                &request.results,
-                request.lease_max_jobs,
-                now,
-            )
+            .submit_and_lease(&request.worker_id, &results, request.lease_max_jobs, now)
             .await?;
         self.0.rate.record(now, u64::from(outcome.accepted));
         self.0.publish(&outcome.changes).await;
         Ok(Response::new(pb::SubmitResultsResponse {
             accepted: outcome.accepted,
-            jobs: outcome.jobs,
+            jobs: wire::jobs(outcome.jobs),
         }))
     }
 
@@ -278,73 +281,17 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
         request: Request<pb::ReleaseJobsRequest>,
     ) -> Result<Response<pb::ReleaseJobsResponse>, Status> {
         let request = request.into_inner();
+        let job_ids = wire::job_ids_from_wire(&request.job_ids);
         let released = self
             .0
             .store
-            .release_jobs(&request.worker_id, &request.job_ids, self.0.now())
+            .release_jobs(&request.worker_id, &job_ids, self.0.now())
             .await?;
         if released > 0 {
             self.0.jobs_available.notify_waiters();
         }
         Ok(Response::new(pb::ReleaseJobsResponse { released }))
     }
-}
-
-/// A behaviour from its wire value; `None` for UNSPECIFIED.
-fn behaviour_from_wire(value: i32) -> Result<Option<Behaviour>> {
-    match pb::Behaviour::try_from(value) {
-        Ok(pb::Behaviour::Unspecified) => Ok(None),
-        Ok(pb::Behaviour::WallSeek) => Ok(Some(Behaviour::WallSeek)),
-        Ok(pb::Behaviour::CornerSeek) => Ok(Some(Behaviour::CornerSeek)),
-        Ok(pb::Behaviour::CylinderSeek) => Ok(Some(Behaviour::CylinderSeek)),
-        Ok(pb::Behaviour::Salience) => Ok(Some(Behaviour::Salience)),
-        Err(_) => Err(Error::InvalidArgument(format!("unknown behaviour {value}"))),
-    }
-}
-
-/// A request's parameters: zero fields take the behaviour's defaults; negative or NaN rates are
-/// errors.
-fn params_from_wire(wire: &pb::RunParameters) -> Result<RunParams> {
-    let behaviour = behaviour_from_wire(wire.behaviour)?
-        .ok_or_else(|| Error::InvalidArgument("parameters.behaviour is unspecified".into()))?;
-    for (name, value) in [
-        ("mutation_probability", wire.mutation_probability),
-        ("per_gene_mutation_rate", wire.per_gene_mutation_rate),
-        ("crossover_probability", wire.crossover_probability),
-        ("foraging_duration_seconds", wire.foraging_duration_seconds),
-        ("initial_range", wire.initial_range),
-    ] {
-        if value.is_nan() || value < 0.0 {
-            return Err(Error::InvalidArgument(format!(
-                "invalid run parameters: {name} must be a non-negative number, got {value}"
-            )));
-        }
-    }
-    let nonzero_u32 = |v: u32| (v != 0).then_some(v);
-    let nonzero_f64 = |v: f64| (v != 0.0).then_some(v);
-    let overrides = RunOverrides {
-        population: nonzero_u32(wire.population),
-        generations: nonzero_u32(wire.generations),
-        trials_per_genome: nonzero_u32(wire.trials_per_genome),
-        seed: (wire.seed != 0).then_some(wire.seed),
-        mutation_probability: nonzero_f64(wire.mutation_probability),
-        per_gene_mutation_rate: nonzero_f64(wire.per_gene_mutation_rate),
-        crossover_probability: nonzero_f64(wire.crossover_probability),
-        elites: nonzero_u32(wire.elites),
-        tournament_size: nonzero_u32(wire.tournament_size),
-        target_fitness: wire.target_fitness,
-        no_target: false,
-        control_steps: nonzero_u32(wire.control_steps),
-        foraging_duration_seconds: nonzero_f64(wire.foraging_duration_seconds),
-        initial_range: nonzero_f64(wire.initial_range),
-        selection_candidates: nonzero_u32(wire.selection_candidates),
-        selection_trials: nonzero_u32(wire.selection_trials),
-        selection_in_foraging: wire.selection_in_foraging.then_some(true),
-        islands: nonzero_u32(wire.islands),
-    };
-    let params = overrides.apply(behaviour);
-    params.validate()?;
-    Ok(params)
 }
 
 type ProgressStream = ReceiverStream<Result<pb::ProgressEvent, Status>>;
@@ -356,8 +303,8 @@ impl pb::user_service_server::UserService for UserApi {
         request: Request<pb::CreateRunRequest>,
     ) -> Result<Response<pb::Run>, Status> {
         let request = request.into_inner();
-        let wire = request.parameters.unwrap_or_default();
-        let params = params_from_wire(&wire)?;
+        let parameters = request.parameters.unwrap_or_default();
+        let params = wire::params_from_wire(&parameters)?;
         let name = if request.name.is_empty() {
             params.behaviour.name().to_owned()
         } else {
@@ -412,7 +359,7 @@ impl pb::user_service_server::UserService for UserApi {
         };
         self.0.publish(&changes).await;
         tracing::info!("created run {run_id} ({name}, {})", params.behaviour);
-        Ok(Response::new(store.run(run_id).await?))
+        Ok(Response::new(wire::run(&store.run(run_id).await?)))
     }
 
     async fn list_runs(
@@ -420,7 +367,14 @@ impl pb::user_service_server::UserService for UserApi {
         _request: Request<pb::ListRunsRequest>,
     ) -> Result<Response<pb::ListRunsResponse>, Status> {
         Ok(Response::new(pb::ListRunsResponse {
-            runs: self.0.store.list_runs().await?,
+            runs: self
+                .0
+                .store
+                .list_runs()
+                .await?
+                .iter()
+                .map(wire::run)
+                .collect(),
         }))
     }
 
@@ -430,9 +384,11 @@ impl pb::user_service_server::UserService for UserApi {
     ) -> Result<Response<pb::GetStatusResponse>, Status> {
         let now = self.0.now();
         let since = now - i64::from(self.0.lease_seconds) * 1000;
+        let runs = self.0.store.list_runs().await?;
+        let workers = self.0.store.workers_seen_since(since, now).await?;
         Ok(Response::new(pb::GetStatusResponse {
-            runs: self.0.store.list_runs().await?,
-            workers: self.0.store.workers_seen_since(since, now).await?,
+            runs: runs.iter().map(wire::run).collect(),
+            workers: workers.into_iter().map(wire::worker).collect(),
             evaluations_per_second: self.0.rate.per_second(now),
         }))
     }
@@ -445,7 +401,13 @@ impl pb::user_service_server::UserService for UserApi {
     ) -> Result<Response<ProgressStream>, Status> {
         let shared = self.0.clone();
         let mut events = shared.events.subscribe();
-        let snapshot = shared.store.list_runs().await?;
+        let snapshot = shared
+            .store
+            .list_runs()
+            .await?
+            .iter()
+            .map(wire::run)
+            .collect();
         let (sender, receiver) = mpsc::channel(256);
         tokio::spawn(async move {
             if let Err(error) = feed_progress(&shared, &mut events, snapshot, &sender).await {
@@ -460,13 +422,13 @@ impl pb::user_service_server::UserService for UserApi {
         request: Request<pb::GetBestGenomeRequest>,
     ) -> Result<Response<pb::Genome>, Status> {
         let request = request.into_inner();
-        let behaviour = behaviour_from_wire(request.behaviour)?;
-        if behaviour.is_none() && request.run_id <= 0 {
+        let behaviour = wire::behaviour_from_wire(request.behaviour)?;
+        let run_id = wire::run_id_from_wire(request.run_id);
+        if behaviour.is_none() && run_id.is_none() {
             return Err(Status::invalid_argument("give a behaviour or a run id"));
         }
-        Ok(Response::new(
-            self.0.store.best_genome(behaviour, request.run_id).await?,
-        ))
+        let genome = self.0.store.best_genome(behaviour, run_id).await?;
+        Ok(Response::new(wire::genome(genome)))
     }
 
     async fn get_run_history(
@@ -474,12 +436,12 @@ impl pb::user_service_server::UserService for UserApi {
         request: Request<pb::GetRunHistoryRequest>,
     ) -> Result<Response<pb::RunHistory>, Status> {
         let request = request.into_inner();
-        Ok(Response::new(
-            self.0
-                .store
-                .history(request.run_id, request.include_genomes)
-                .await?,
-        ))
+        let history = self
+            .0
+            .store
+            .history(RunId(request.run_id), request.include_genomes)
+            .await?;
+        Ok(Response::new(wire::history(history)))
     }
 }
 
@@ -542,6 +504,7 @@ async fn feed_progress(
                 Err(broadcast::error::RecvError::Lagged(_)) => {
                     // Too slow to follow: resend every run that differs.
                     for run in shared.store.list_runs().await.map_err(FeedEnd::Store)? {
+                        let run = wire::run(&run);
                         if sent.get(&run.run_id) != Some(&run) {
                             sent.insert(run.run_id, run.clone());
                             send(run).await?;
@@ -552,6 +515,7 @@ async fn feed_progress(
             },
             _ = ticker.tick() => {
                 for run in shared.store.list_runs().await.map_err(FeedEnd::Store)? {
+                    let run = wire::run(&run);
                     let moved = sent.get(&run.run_id).is_none_or(|last| {
                         last.jobs_done != run.jobs_done || last.state != run.state
                             || last.generation != run.generation
@@ -585,40 +549,5 @@ mod tests {
         // At 61.5 s both early seconds have left it.
         assert_eq!(meter.per_second(61_500), 600.0 / 60.0);
         assert_eq!(meter.per_second(200_000), 0.0);
-    }
-
-    #[test]
-    fn zero_parameters_take_the_defaults_and_negative_rates_are_refused() {
-        let wire = pb::RunParameters {
-            behaviour: pb::Behaviour::CornerSeek as i32,
-            population: 10,
-            ..Default::default()
-        };
-        let params = params_from_wire(&wire).unwrap();
-        assert_eq!(params.population, 10);
-        assert_eq!(
-            params.generations,
-            RunParams::defaults(Behaviour::CornerSeek).generations
-        );
-        let negative = pb::RunParameters {
-            mutation_probability: -0.1,
-            ..wire
-        };
-        assert!(
-            params_from_wire(&negative)
-                .unwrap_err()
-                .to_string()
-                .contains("mutation_probability")
-        );
-        let unknown = pb::RunParameters {
-            behaviour: 77,
-            ..wire
-        };
-        assert!(
-            params_from_wire(&unknown)
-                .unwrap_err()
-                .to_string()
-                .contains("unknown behaviour")
-        );
     }
 }

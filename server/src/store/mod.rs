@@ -14,6 +14,7 @@
 //! connection of their own in the background ([`Store::checkpoint`]), not inside the writer's
 //! commits.
 
+mod records;
 mod runs;
 mod work;
 
@@ -25,7 +26,7 @@ use std::{
     time::Duration,
 };
 
-use evo::Behaviour;
+use evo::{Behaviour, RunId};
 use sqlx::{
     Row, SqliteConnection, SqlitePool,
     sqlite::{
@@ -38,6 +39,10 @@ use crate::{
     params::RunParams,
 };
 
+pub use records::{
+    FitnessTask, ForagingSummary, ForagingTask, GenerationRecord, GenomeRecord, JobCounts,
+    JobResult, LeasedJob, RunHistory, RunSummary, TaskSpec, WorkerSeen,
+};
 pub use work::SubmitOutcome;
 
 /// The writer's own automatic checkpoint starts at this many WAL pages (about 40 MB), a backstop:
@@ -60,14 +65,14 @@ pub struct Store {
     checkpointer: SqlitePool,
     lease_ms: i64,
     /// Each running run's job task without the genome (see `Store::task_template`).
-    templates: Arc<Mutex<BTreeMap<(i64, bool), work::TaskTemplate>>>,
+    templates: Arc<Mutex<BTreeMap<(RunId, bool), work::TaskTemplate>>>,
 }
 
 /// What a state change did to runs, for the progress feed.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Changes {
     /// Runs whose state or generation changed.
-    pub runs: Vec<i64>,
+    pub runs: Vec<RunId>,
 }
 
 impl Store {
@@ -273,9 +278,9 @@ pub(crate) fn params_from_row(row: &SqliteRow) -> Result<RunParams> {
 }
 
 /// Loads one run's parameters.
-pub(crate) async fn load_params(conn: &mut SqliteConnection, run_id: i64) -> Result<RunParams> {
+pub(crate) async fn load_params(conn: &mut SqliteConnection, run_id: RunId) -> Result<RunParams> {
     let row = sqlx::query("SELECT * FROM runs WHERE run_id = ?")
-        .bind(run_id)
+        .bind(run_id.0)
         .fetch_optional(&mut *conn)
         .await?
         .ok_or_else(|| Error::NotFound(format!("no run {run_id}")))?;

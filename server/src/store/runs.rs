@@ -3,64 +3,24 @@
 //! and the read side (runs, best genomes, histories).
 
 use evo::run::{AfterGeneration, JobState, RunState, Scored};
-use evo::{Behaviour, Parentage};
-use proto::v1 as pb;
+use evo::{Behaviour, GenomeId, Parentage, RunId};
 use sqlx::{QueryBuilder, Row, Sqlite, SqliteConnection, sqlite::SqliteRow};
 
 /// Rows per multi-row INSERT (6 parameters each, far below SQLite's 32766).
 const INSERT_CHUNK: usize = 500;
 
-use super::{Changes, Store, load_params, params_from_row, weights_from_blob, weights_to_blob};
+use super::{
+    Changes, GenerationRecord, GenomeRecord, RunHistory, RunSummary, Store, load_params,
+    params_from_row, weights_from_blob, weights_to_blob,
+};
 use crate::{
     error::{Error, Result},
     params::RunParams,
 };
 
-pub(crate) fn proto_behaviour(behaviour: Behaviour) -> pb::Behaviour {
-    match behaviour {
-        Behaviour::WallSeek => pb::Behaviour::WallSeek,
-        Behaviour::CornerSeek => pb::Behaviour::CornerSeek,
-        Behaviour::CylinderSeek => pb::Behaviour::CylinderSeek,
-        Behaviour::Salience => pb::Behaviour::Salience,
-    }
-}
-
-/// The wire form of a run's state.
-fn proto_state(state: RunState) -> pb::RunState {
-    match state {
-        RunState::Waiting => pb::RunState::Waiting,
-        RunState::Running => pb::RunState::Running,
-        RunState::Finished => pb::RunState::Finished,
-    }
-}
-
 /// A stored run state; a text that names none is a corrupt store, not a running run.
 fn parse_state(text: &str) -> Result<RunState> {
     RunState::parse(text).map_err(|e| Error::Corrupt(e.to_string()))
-}
-
-/// The wire form of run parameters.
-pub(crate) fn proto_params(params: &RunParams) -> pb::RunParameters {
-    pb::RunParameters {
-        behaviour: proto_behaviour(params.behaviour) as i32,
-        population: params.population,
-        generations: params.generations,
-        trials_per_genome: params.trials_per_genome,
-        seed: params.seed,
-        mutation_probability: params.mutation_probability,
-        per_gene_mutation_rate: params.per_gene_mutation_rate,
-        crossover_probability: params.crossover_probability,
-        elites: params.elites,
-        tournament_size: params.tournament_size,
-        target_fitness: params.target_fitness,
-        control_steps: params.control_steps,
-        foraging_duration_seconds: params.foraging_duration_seconds,
-        initial_range: params.initial_range,
-        selection_candidates: params.selection_candidates,
-        selection_trials: params.selection_trials,
-        selection_in_foraging: params.selection_in_foraging,
-        islands: params.islands,
-    }
 }
 
 const RUN_QUERY: &str = "SELECT r.*, \
@@ -76,14 +36,14 @@ const RUN_QUERY: &str = "SELECT r.*, \
         AND g.generation = r.generation) AS generation_total \
     FROM runs r";
 
-fn run_from_row(row: &SqliteRow) -> Result<pb::Run> {
+fn run_from_row(row: &SqliteRow) -> Result<RunSummary> {
     let params = params_from_row(row)?;
     let state: String = row.try_get("state")?;
-    Ok(pb::Run {
-        run_id: row.try_get("run_id")?,
+    Ok(RunSummary {
+        run_id: RunId(row.try_get("run_id")?),
         name: row.try_get("name")?,
-        parameters: Some(proto_params(&params)),
-        state: proto_state(parse_state(&state)?) as i32,
+        params,
+        state: parse_state(&state)?,
         generation: row.try_get::<i64, _>("generation")? as u32,
         best_fitness: row.try_get("best")?,
         mean_fitness: row.try_get("mean")?,
@@ -98,7 +58,9 @@ fn run_from_row(row: &SqliteRow) -> Result<pb::Run> {
         selection_round: row
             .try_get::<Option<String>, _>("generation_kind")?
             .is_some_and(|kind| kind == "selection"),
-        output_genome_id: row.try_get("output_genome_id")?,
+        output_genome_id: row
+            .try_get::<Option<i64>, _>("output_genome_id")?
+            .map(GenomeId),
     })
 }
 
@@ -106,9 +68,9 @@ fn run_from_row(row: &SqliteRow) -> Result<pb::Run> {
 /// genome fills).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct ForagingInputs {
-    pub wall_seek: Option<i64>,
-    pub corner_seek: Option<i64>,
-    pub cylinder_seek: Option<i64>,
+    pub wall_seek: Option<GenomeId>,
+    pub corner_seek: Option<GenomeId>,
+    pub cylinder_seek: Option<GenomeId>,
 }
 
 impl Store {
@@ -119,9 +81,9 @@ impl Store {
         &self,
         name: &str,
         params: &RunParams,
-        depends_on: &[i64],
+        depends_on: &[RunId],
         now: i64,
-    ) -> Result<(i64, Changes)> {
+    ) -> Result<(RunId, Changes)> {
         let mut tx = self.writer.begin().await?;
         let created = create_run_in(&mut tx, name, params, depends_on, now).await?;
         tx.commit().await?;
@@ -136,7 +98,7 @@ impl Store {
         params: &RunParams,
         weights: &[f64],
         now: i64,
-    ) -> Result<(i64, Changes)> {
+    ) -> Result<(RunId, Changes)> {
         let mut tx = self.writer.begin().await?;
         let created = create_trained_run_in(&mut tx, name, params, weights, now).await?;
         tx.commit().await?;
@@ -153,7 +115,7 @@ impl Store {
         [wall, corner, cylinder, salience]: &[RunParams; 4],
         cylinder_weights: Option<&[f64]>,
         now: i64,
-    ) -> Result<(Vec<i64>, Changes)> {
+    ) -> Result<(Vec<RunId>, Changes)> {
         let mut tx = self.writer.begin().await?;
         let mut created = vec![create_run_in(&mut tx, "wall-seek", wall, &[], now).await?];
         match cylinder_weights {
@@ -193,17 +155,17 @@ impl Store {
     }
 
     /// The newest run of a behaviour, if any.
-    pub async fn newest_run_of(&self, behaviour: Behaviour) -> Result<Option<i64>> {
-        Ok(
+    pub async fn newest_run_of(&self, behaviour: Behaviour) -> Result<Option<RunId>> {
+        let newest: Option<i64> =
             sqlx::query_scalar("SELECT MAX(run_id) FROM runs WHERE behaviour = ?")
                 .bind(behaviour.name())
                 .fetch_one(&self.reader)
-                .await?,
-        )
+                .await?;
+        Ok(newest.map(RunId))
     }
 
     /// Every run, oldest first.
-    pub async fn list_runs(&self) -> Result<Vec<pb::Run>> {
+    pub async fn list_runs(&self) -> Result<Vec<RunSummary>> {
         let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
             "{RUN_QUERY} ORDER BY r.run_id"
         )))
@@ -213,26 +175,26 @@ impl Store {
     }
 
     /// One run.
-    pub async fn run(&self, run_id: i64) -> Result<pb::Run> {
+    pub async fn run(&self, run_id: RunId) -> Result<RunSummary> {
         let row = sqlx::query(sqlx::AssertSqlSafe(format!(
             "{RUN_QUERY} WHERE r.run_id = ?"
         )))
-        .bind(run_id)
+        .bind(run_id.0)
         .fetch_optional(&self.reader)
         .await?
         .ok_or_else(|| Error::NotFound(format!("no run {run_id}")))?;
         run_from_row(&row)
     }
 
-    /// The best evaluated genome of a run (`run_id` > 0) or of the newest run of `behaviour`
+    /// The best evaluated genome of a run (when given) or of the newest run of `behaviour`
     /// that has one. Trained runs' single genome counts as evaluated.
     pub async fn best_genome(
         &self,
         behaviour: Option<Behaviour>,
-        run_id: i64,
-    ) -> Result<pb::Genome> {
+        run_id: Option<RunId>,
+    ) -> Result<GenomeRecord> {
         let mut conn = self.reader.acquire().await?;
-        let run_id = if run_id > 0 {
+        let run_id = if let Some(run_id) = run_id {
             let params = load_params(&mut conn, run_id).await?;
             if let Some(behaviour) = behaviour
                 && behaviour != params.behaviour
@@ -254,7 +216,7 @@ impl Store {
             .bind(behaviour.name())
             .fetch_optional(&mut *conn)
             .await?;
-            found.ok_or_else(|| {
+            found.map(RunId).ok_or_else(|| {
                 Error::NotFound(format!(
                     "no {behaviour} genome has been evaluated yet (no finished generation)"
                 ))
@@ -265,14 +227,14 @@ impl Store {
                 "run {run_id} has no evaluated genome yet (no finished generation)"
             ))
         })?;
-        let mut genomes = load_genomes(&mut conn, "g.genome_id = ?", genome_id).await?;
+        let mut genomes = load_genomes(&mut conn, GenomeFilter::One(genome_id)).await?;
         genomes
             .pop()
             .ok_or_else(|| Error::Corrupt(format!("genome {genome_id} vanished")))
     }
 
     /// Per-generation statistics of a run and, on request, every genome.
-    pub async fn history(&self, run_id: i64, include_genomes: bool) -> Result<pb::RunHistory> {
+    pub async fn history(&self, run_id: RunId, include_genomes: bool) -> Result<RunHistory> {
         let run = self.run(run_id).await?;
         let mut conn = self.reader.acquire().await?;
         let generations = sqlx::query(
@@ -280,12 +242,12 @@ impl Store {
              WHERE run_id = ? AND kind = 'evolution' AND completed_unix_ms IS NOT NULL \
              AND best_fitness IS NOT NULL ORDER BY generation",
         )
-        .bind(run_id)
+        .bind(run_id.0)
         .fetch_all(&mut *conn)
         .await?
         .iter()
         .map(|row| {
-            Ok(pb::GenerationSummary {
+            Ok(GenerationRecord {
                 generation: row.try_get::<i64, _>("generation")? as u32,
                 best_fitness: row.try_get("best_fitness")?,
                 mean_fitness: row.try_get("mean_fitness")?,
@@ -294,18 +256,12 @@ impl Store {
         })
         .collect::<Result<Vec<_>>>()?;
         let genomes = if include_genomes {
-            load_genomes(
-                &mut conn,
-                "g.run_id = ? AND EXISTS (SELECT 1 FROM generations n WHERE n.run_id = g.run_id \
-                 AND n.generation = g.generation AND n.kind = 'evolution')",
-                run_id,
-            )
-            .await?
+            load_genomes(&mut conn, GenomeFilter::EvolvedOf(run_id)).await?
         } else {
             Vec::new()
         };
-        Ok(pb::RunHistory {
-            run: Some(run),
+        Ok(RunHistory {
+            run,
             generations,
             genomes,
         })
@@ -314,33 +270,50 @@ impl Store {
 
 /// A run's output: the genome its selection round chose, or else the evolved genome with the
 /// highest stored fitness (the lowest id on ties).
-async fn best_genome_id(conn: &mut SqliteConnection, run_id: i64) -> Result<Option<i64>> {
+async fn best_genome_id(conn: &mut SqliteConnection, run_id: RunId) -> Result<Option<GenomeId>> {
     let chosen: Option<i64> =
         sqlx::query_scalar("SELECT output_genome_id FROM runs WHERE run_id = ?")
-            .bind(run_id)
+            .bind(run_id.0)
             .fetch_optional(&mut *conn)
             .await?
             .flatten();
-    if chosen.is_some() {
-        return Ok(chosen);
+    if let Some(chosen) = chosen {
+        return Ok(Some(GenomeId(chosen)));
     }
-    Ok(sqlx::query_scalar(
+    let best: Option<i64> = sqlx::query_scalar(
         "SELECT g.genome_id FROM genomes g JOIN runs r ON r.run_id = g.run_id \
          JOIN generations n ON n.run_id = g.run_id AND n.generation = g.generation \
          WHERE g.run_id = ? AND n.kind = 'evolution' \
          AND (g.fitness IS NOT NULL OR r.behaviour = 'cylinder-seek') \
          ORDER BY g.fitness DESC, g.genome_id LIMIT 1",
     )
-    .bind(run_id)
+    .bind(run_id.0)
     .fetch_optional(&mut *conn)
-    .await?)
+    .await?;
+    Ok(best.map(GenomeId))
+}
+
+/// Which genomes [`load_genomes`] reads.
+#[derive(Clone, Copy, Debug)]
+enum GenomeFilter {
+    /// One genome.
+    One(GenomeId),
+    /// Every genome of a run's evolved generations (not its selection round's copies).
+    EvolvedOf(RunId),
 }
 
 async fn load_genomes(
     conn: &mut SqliteConnection,
-    filter: &str,
-    key: i64,
-) -> Result<Vec<pb::Genome>> {
+    filter: GenomeFilter,
+) -> Result<Vec<GenomeRecord>> {
+    let (filter, key) = match filter {
+        GenomeFilter::One(genome_id) => ("g.genome_id = ?", genome_id.0),
+        GenomeFilter::EvolvedOf(run_id) => (
+            "g.run_id = ? AND EXISTS (SELECT 1 FROM generations n WHERE n.run_id = g.run_id \
+             AND n.generation = g.generation AND n.kind = 'evolution')",
+            run_id.0,
+        ),
+    };
     let sql = format!(
         "SELECT g.genome_id, g.run_id, g.generation, g.idx, g.weights, g.fitness, g.parent_a, \
          g.parent_b, r.behaviour FROM genomes g JOIN runs r ON r.run_id = g.run_id WHERE {filter} \
@@ -358,15 +331,15 @@ async fn load_genomes(
                 row.try_get::<Option<i64>, _>("parent_a")?,
                 row.try_get("parent_b")?,
             ];
-            Ok(pb::Genome {
-                genome_id: row.try_get("genome_id")?,
-                run_id: row.try_get("run_id")?,
+            Ok(GenomeRecord {
+                genome_id: GenomeId(row.try_get("genome_id")?),
+                run_id: RunId(row.try_get("run_id")?),
                 generation: row.try_get::<i64, _>("generation")? as u32,
-                behaviour: proto_behaviour(super::behaviour_from_text(&behaviour)?) as i32,
+                index: row.try_get::<i64, _>("idx")? as u32,
+                behaviour: super::behaviour_from_text(&behaviour)?,
                 weights: weights_from_blob(&blob)?,
                 fitness: row.try_get("fitness")?,
-                index: row.try_get::<i64, _>("idx")? as u32,
-                parent_ids: parents.into_iter().flatten().collect(),
+                parents: parents.into_iter().flatten().map(GenomeId).collect(),
             })
         })
         .collect()
@@ -376,15 +349,15 @@ async fn insert_run(
     conn: &mut SqliteConnection,
     name: &str,
     params: &RunParams,
-    depends_on: &[i64],
+    depends_on: &[RunId],
     state: RunState,
     now: i64,
-) -> Result<i64> {
+) -> Result<RunId> {
     let depends = format!(
         "[{}]",
         depends_on
             .iter()
-            .map(i64::to_string)
+            .map(RunId::to_string)
             .collect::<Vec<_>>()
             .join(",")
     );
@@ -420,13 +393,13 @@ async fn insert_run(
     .bind(now)
     .execute(&mut *conn)
     .await?;
-    Ok(result.last_insert_rowid())
+    Ok(RunId(result.last_insert_rowid()))
 }
 
-async fn dependencies_finished(conn: &mut SqliteConnection, depends_on: &[i64]) -> Result<bool> {
+async fn dependencies_finished(conn: &mut SqliteConnection, depends_on: &[RunId]) -> Result<bool> {
     for &run_id in depends_on {
         let state: Option<String> = sqlx::query_scalar("SELECT state FROM runs WHERE run_id = ?")
-            .bind(run_id)
+            .bind(run_id.0)
             .fetch_optional(&mut *conn)
             .await?;
         if state.as_deref().map(parse_state).transpose()? != Some(RunState::Finished) {
@@ -437,14 +410,17 @@ async fn dependencies_finished(conn: &mut SqliteConnection, depends_on: &[i64]) 
 }
 
 /// Starts every waiting run whose dependencies have all finished; returns their ids.
-pub(crate) async fn start_waiting_runs(conn: &mut SqliteConnection, now: i64) -> Result<Vec<i64>> {
+pub(crate) async fn start_waiting_runs(
+    conn: &mut SqliteConnection,
+    now: i64,
+) -> Result<Vec<RunId>> {
     let waiting =
         sqlx::query("SELECT run_id, depends_on FROM runs WHERE state = 'waiting' ORDER BY run_id")
             .fetch_all(&mut *conn)
             .await?;
     let mut started = Vec::new();
     for row in waiting {
-        let run_id: i64 = row.try_get("run_id")?;
+        let run_id = RunId(row.try_get("run_id")?);
         let depends: String = row.try_get("depends_on")?;
         let depends_on = parse_depends(&depends)?;
         if dependencies_finished(conn, &depends_on).await? {
@@ -463,7 +439,7 @@ pub(crate) async fn start_waiting_runs(conn: &mut SqliteConnection, now: i64) ->
     Ok(started)
 }
 
-fn parse_depends(text: &str) -> Result<Vec<i64>> {
+fn parse_depends(text: &str) -> Result<Vec<RunId>> {
     let inner = text.trim().trim_start_matches('[').trim_end_matches(']');
     inner
         .split(',')
@@ -471,6 +447,7 @@ fn parse_depends(text: &str) -> Result<Vec<i64>> {
         .filter(|s| !s.is_empty())
         .map(|s| {
             s.parse::<i64>()
+                .map(RunId)
                 .map_err(|_| Error::Corrupt(format!("depends_on {text:?}")))
         })
         .collect()
@@ -478,11 +455,11 @@ fn parse_depends(text: &str) -> Result<Vec<i64>> {
 
 /// Moves a run to RUNNING and writes its first generation (a salience run first fixes the
 /// behaviour genomes its jobs carry: the best of its dependencies of each behaviour).
-async fn start_run(conn: &mut SqliteConnection, run_id: i64, now: i64) -> Result<()> {
+async fn start_run(conn: &mut SqliteConnection, run_id: RunId, now: i64) -> Result<()> {
     let params = load_params(conn, run_id).await?;
     if params.behaviour == Behaviour::Salience || params.selection_in_foraging {
         let depends: String = sqlx::query_scalar("SELECT depends_on FROM runs WHERE run_id = ?")
-            .bind(run_id)
+            .bind(run_id.0)
             .fetch_one(&mut *conn)
             .await?;
         let found = behaviour_inputs(conn, &parse_depends(&depends)?).await?;
@@ -513,16 +490,24 @@ async fn start_run(conn: &mut SqliteConnection, run_id: i64, now: i64) -> Result
             "UPDATE runs SET wall_seek_genome_id = ?, corner_seek_genome_id = ?, \
              cylinder_seek_genome_id = ? WHERE run_id = ?",
         )
-        .bind(wall_seek.filter(|_| params.behaviour != Behaviour::WallSeek))
-        .bind(corner_seek.filter(|_| params.behaviour != Behaviour::CornerSeek))
-        .bind(cylinder_seek)
-        .bind(run_id)
+        .bind(
+            wall_seek
+                .filter(|_| params.behaviour != Behaviour::WallSeek)
+                .map(|id| id.0),
+        )
+        .bind(
+            corner_seek
+                .filter(|_| params.behaviour != Behaviour::CornerSeek)
+                .map(|id| id.0),
+        )
+        .bind(cylinder_seek.map(|id| id.0))
+        .bind(run_id.0)
         .execute(&mut *conn)
         .await?;
     }
     sqlx::query("UPDATE runs SET state = ? WHERE run_id = ?")
         .bind(RunState::Running.as_str())
-        .bind(run_id)
+        .bind(run_id.0)
         .execute(&mut *conn)
         .await?;
     let genomes = evo::run::first_generation(&params.plan())
@@ -538,8 +523,8 @@ async fn start_run(conn: &mut SqliteConnection, run_id: i64, now: i64) -> Result
 /// cylinder-seek), where there is one.
 async fn behaviour_inputs(
     conn: &mut SqliteConnection,
-    depends_on: &[i64],
-) -> Result<[Option<i64>; 3]> {
+    depends_on: &[RunId],
+) -> Result<[Option<GenomeId>; 3]> {
     let mut found = [None, None, None];
     for &dependency in depends_on {
         let params = load_params(conn, dependency).await?;
@@ -558,10 +543,10 @@ async fn behaviour_inputs(
 /// the run's counters.
 async fn insert_generation(
     conn: &mut SqliteConnection,
-    run_id: i64,
+    run_id: RunId,
     params: &RunParams,
     generation: u32,
-    genomes: &[(Vec<f64>, Option<i64>, Option<i64>)],
+    genomes: &[(Vec<f64>, Option<GenomeId>, Option<GenomeId>)],
     now: i64,
 ) -> Result<()> {
     let plan = params.plan();
@@ -607,10 +592,10 @@ impl GenerationKind {
 /// Writes one generation row, its genomes and the jobs the engine gave for them.
 async fn insert_round(
     conn: &mut SqliteConnection,
-    run_id: i64,
+    run_id: RunId,
     generation: u32,
     kind: GenerationKind,
-    genomes: &[(Vec<f64>, Option<i64>, Option<i64>)],
+    genomes: &[(Vec<f64>, Option<GenomeId>, Option<GenomeId>)],
     trial_jobs: &[evo::run::TrialJob],
     now: i64,
 ) -> Result<()> {
@@ -619,7 +604,7 @@ async fn insert_round(
         "INSERT INTO generations (run_id, generation, jobs_total, created_unix_ms, kind) \
          VALUES (?, ?, ?, ?, ?)",
     )
-    .bind(run_id)
+    .bind(run_id.0)
     .bind(i64::from(generation))
     .bind(jobs)
     .bind(now)
@@ -627,7 +612,7 @@ async fn insert_round(
     .execute(&mut *conn)
     .await?;
     // Multi-row inserts: a generation of thousands of genomes is a few statements, not thousands.
-    let mut genome_ids: Vec<(i64, i64)> = Vec::with_capacity(genomes.len());
+    let mut genome_ids: Vec<Option<GenomeId>> = vec![None; genomes.len()];
     for (chunk_index, chunk) in genomes.chunks(INSERT_CHUNK).enumerate() {
         let mut insert = QueryBuilder::<Sqlite>::new(
             "INSERT INTO genomes (run_id, generation, idx, weights, parent_a, parent_b) ",
@@ -635,28 +620,36 @@ async fn insert_round(
         insert.push_values(
             chunk.iter().enumerate(),
             |mut row, (i, (genes, parent_a, parent_b))| {
-                row.push_bind(run_id)
+                row.push_bind(run_id.0)
                     .push_bind(i64::from(generation))
                     .push_bind((chunk_index * INSERT_CHUNK + i) as i64)
                     .push_bind(weights_to_blob(genes))
-                    .push_bind(*parent_a)
-                    .push_bind(*parent_b);
+                    .push_bind(parent_a.map(|id| id.0))
+                    .push_bind(parent_b.map(|id| id.0));
             },
         );
         insert.push(" RETURNING idx, genome_id");
         for row in insert.build().fetch_all(&mut *conn).await? {
-            genome_ids.push((row.try_get("idx")?, row.try_get("genome_id")?));
+            let index: i64 = row.try_get("idx")?;
+            let slot = usize::try_from(index)
+                .ok()
+                .and_then(|index| genome_ids.get_mut(index))
+                .ok_or_else(|| Error::Corrupt(format!("a new genome at index {index}")))?;
+            *slot = Some(GenomeId(row.try_get("genome_id")?));
         }
     }
-    genome_ids.sort_unstable();
+    let genome_ids = genome_ids
+        .into_iter()
+        .collect::<Option<Vec<GenomeId>>>()
+        .ok_or_else(|| Error::Corrupt("a new genome was not inserted".into()))?;
     for chunk in trial_jobs.chunks(INSERT_CHUNK) {
         let mut insert = QueryBuilder::<Sqlite>::new(
             "INSERT INTO jobs (genome_id, run_id, generation, trial, seed, state) ",
         );
         insert.push_values(chunk, |mut row, job| {
-            let genome_id = genome_ids[job.genome_index as usize].1;
-            row.push_bind(genome_id)
-                .push_bind(run_id)
+            let genome_id = genome_ids[job.genome_index as usize];
+            row.push_bind(genome_id.0)
+                .push_bind(run_id.0)
                 .push_bind(i64::from(generation))
                 .push_bind(i64::from(job.trial))
                 .push_bind(job.seed as i64)
@@ -667,7 +660,7 @@ async fn insert_round(
     sqlx::query("UPDATE runs SET generation = ?, jobs_total = jobs_total + ? WHERE run_id = ?")
         .bind(i64::from(generation))
         .bind(jobs)
-        .bind(run_id)
+        .bind(run_id.0)
         .execute(&mut *conn)
         .await?;
     Ok(())
@@ -675,10 +668,10 @@ async fn insert_round(
 
 /// A genome of a completed generation, with its trials' results in trial order.
 struct CompletedGenome {
-    genome_id: i64,
+    genome_id: GenomeId,
     genes: Vec<f64>,
     /// The original of a selection-round candidate (or an elite's or child's first parent).
-    parent: Option<i64>,
+    parent: Option<GenomeId>,
     trials: Vec<f64>,
 }
 
@@ -689,15 +682,15 @@ struct CompletedGenome {
 /// Returns the ids of the runs whose state or generation changed.
 pub(crate) async fn complete_generation(
     conn: &mut SqliteConnection,
-    run_id: i64,
+    run_id: RunId,
     generation: u32,
     now: i64,
-) -> Result<Vec<i64>> {
+) -> Result<Vec<RunId>> {
     let params = load_params(conn, run_id).await?;
     let plan = params.plan();
     let kind: String =
         sqlx::query_scalar("SELECT kind FROM generations WHERE run_id = ? AND generation = ?")
-            .bind(run_id)
+            .bind(run_id.0)
             .bind(i64::from(generation))
             .fetch_one(&mut *conn)
             .await?;
@@ -707,13 +700,13 @@ pub(crate) async fn complete_generation(
          JOIN jobs j ON j.genome_id = g.genome_id WHERE g.run_id = ? AND g.generation = ? \
          ORDER BY g.idx, j.trial",
     )
-    .bind(run_id)
+    .bind(run_id.0)
     .bind(i64::from(generation))
     .fetch_all(&mut *conn)
     .await?;
     let mut genomes: Vec<CompletedGenome> = Vec::new();
     for row in &rows {
-        let genome_id: i64 = row.try_get("genome_id")?;
+        let genome_id = GenomeId(row.try_get("genome_id")?);
         let fitness: Option<f64> = row.try_get("fitness")?;
         let fitness = fitness.ok_or_else(|| {
             Error::Corrupt(format!("a done job of genome {genome_id} has no fitness"))
@@ -725,7 +718,7 @@ pub(crate) async fn complete_generation(
                 genomes.push(CompletedGenome {
                     genome_id,
                     genes: weights_from_blob(&blob)?,
-                    parent: row.try_get("parent_a")?,
+                    parent: row.try_get::<Option<i64>, _>("parent_a")?.map(GenomeId),
                     trials: vec![fitness],
                 });
             }
@@ -745,12 +738,13 @@ pub(crate) async fn complete_generation(
             (outcome.held_out_fitness.clone(), Some(outcome))
         }
     };
-    let ids: Vec<i64> = genomes.iter().map(|g| g.genome_id).collect();
-    let fitnesses: Vec<(i64, f64)> = ids.iter().copied().zip(fitness.iter().copied()).collect();
+    let ids: Vec<GenomeId> = genomes.iter().map(|g| g.genome_id).collect();
+    let fitnesses: Vec<(GenomeId, f64)> =
+        ids.iter().copied().zip(fitness.iter().copied()).collect();
     for chunk in fitnesses.chunks(INSERT_CHUNK) {
         let mut update = QueryBuilder::<Sqlite>::new("WITH f(id, fitness) AS (");
         update.push_values(chunk, |mut row, &(genome_id, fitness)| {
-            row.push_bind(genome_id).push_bind(fitness);
+            row.push_bind(genome_id.0).push_bind(fitness);
         });
         update
             .push(") UPDATE genomes SET fitness = f.fitness FROM f WHERE genomes.genome_id = f.id");
@@ -765,7 +759,7 @@ pub(crate) async fn complete_generation(
     .bind(stats.mean)
     .bind(stats.worst)
     .bind(now)
-    .bind(run_id)
+    .bind(run_id.0)
     .bind(i64::from(generation))
     .execute(&mut *conn)
     .await?;
@@ -778,8 +772,8 @@ pub(crate) async fn complete_generation(
             ))
         })?;
         sqlx::query("UPDATE runs SET output_genome_id = ? WHERE run_id = ?")
-            .bind(original)
-            .bind(run_id)
+            .bind(original.0)
+            .bind(run_id.0)
             .execute(&mut *conn)
             .await?;
         changed.extend(finish_run(conn, run_id, now).await?);
@@ -797,7 +791,7 @@ pub(crate) async fn complete_generation(
             start_selection_round(conn, run_id, &plan, generation + 1, now).await?;
         }
         AfterGeneration::Next(offspring) => {
-            let next: Vec<(Vec<f64>, Option<i64>, Option<i64>)> = offspring
+            let next: Vec<(Vec<f64>, Option<GenomeId>, Option<GenomeId>)> = offspring
                 .into_iter()
                 .map(|child| match child.parents {
                     Parentage::Elite(i) => (child.genes, Some(ids[i]), None),
@@ -812,11 +806,11 @@ pub(crate) async fn complete_generation(
 
 /// Marks a run finished and starts the waiting runs that were waiting only for it; returns their
 /// ids.
-async fn finish_run(conn: &mut SqliteConnection, run_id: i64, now: i64) -> Result<Vec<i64>> {
+async fn finish_run(conn: &mut SqliteConnection, run_id: RunId, now: i64) -> Result<Vec<RunId>> {
     sqlx::query("UPDATE runs SET state = ?, finished_unix_ms = ? WHERE run_id = ?")
         .bind(RunState::Finished.as_str())
         .bind(now)
-        .bind(run_id)
+        .bind(run_id.0)
         .execute(&mut *conn)
         .await?;
     start_waiting_runs(conn, now).await
@@ -826,7 +820,7 @@ async fn finish_run(conn: &mut SqliteConnection, run_id: i64, now: i64) -> Resul
 /// evolved genome of the run, copied with their original as parent, and their held-out jobs.
 async fn start_selection_round(
     conn: &mut SqliteConnection,
-    run_id: i64,
+    run_id: RunId,
     plan: &evo::run::RunPlan,
     round: u32,
     now: i64,
@@ -836,12 +830,12 @@ async fn start_selection_round(
          ON n.run_id = g.run_id AND n.generation = g.generation \
          WHERE g.run_id = ? AND n.kind = 'evolution' ORDER BY g.generation, g.idx",
     )
-    .bind(run_id)
+    .bind(run_id.0)
     .fetch_all(&mut *conn)
     .await?;
-    let mut evolved: Vec<(i64, Vec<f64>, f64)> = Vec::with_capacity(rows.len());
+    let mut evolved: Vec<(GenomeId, Vec<f64>, f64)> = Vec::with_capacity(rows.len());
     for row in &rows {
-        let genome_id: i64 = row.try_get("genome_id")?;
+        let genome_id = GenomeId(row.try_get("genome_id")?);
         let blob: Vec<u8> = row.try_get("weights")?;
         let fitness: Option<f64> = row.try_get("fitness")?;
         let fitness = fitness
@@ -855,7 +849,7 @@ async fn start_selection_round(
             fitness: *fitness,
         })
         .collect();
-    let candidates: Vec<(Vec<f64>, Option<i64>, Option<i64>)> =
+    let candidates: Vec<(Vec<f64>, Option<GenomeId>, Option<GenomeId>)> =
         evo::run::selection_candidates(plan, &history)
             .into_iter()
             .map(|index| (evolved[index].1.clone(), Some(evolved[index].0), None))
@@ -876,10 +870,10 @@ async fn start_selection_round(
 /// The weights of one genome.
 pub(crate) async fn genome_weights(
     conn: &mut SqliteConnection,
-    genome_id: i64,
+    genome_id: GenomeId,
 ) -> Result<Vec<f64>> {
     let blob: Vec<u8> = sqlx::query_scalar("SELECT weights FROM genomes WHERE genome_id = ?")
-        .bind(genome_id)
+        .bind(genome_id.0)
         .fetch_optional(&mut *conn)
         .await?
         .ok_or_else(|| Error::Corrupt(format!("genome {genome_id} is missing")))?;
@@ -890,19 +884,22 @@ pub(crate) async fn genome_weights(
 /// when the run started; the run's own behaviour has none.
 pub(crate) async fn foraging_inputs_of(
     conn: &mut SqliteConnection,
-    run_id: i64,
+    run_id: RunId,
 ) -> Result<ForagingInputs> {
     let row = sqlx::query(
         "SELECT wall_seek_genome_id, corner_seek_genome_id, cylinder_seek_genome_id FROM runs \
          WHERE run_id = ?",
     )
-    .bind(run_id)
+    .bind(run_id.0)
     .fetch_one(&mut *conn)
     .await?;
+    let genome = |column: &str| -> Result<Option<GenomeId>> {
+        Ok(row.try_get::<Option<i64>, _>(column)?.map(GenomeId))
+    };
     Ok(ForagingInputs {
-        wall_seek: row.try_get("wall_seek_genome_id")?,
-        corner_seek: row.try_get("corner_seek_genome_id")?,
-        cylinder_seek: row.try_get("cylinder_seek_genome_id")?,
+        wall_seek: genome("wall_seek_genome_id")?,
+        corner_seek: genome("corner_seek_genome_id")?,
+        cylinder_seek: genome("cylinder_seek_genome_id")?,
     })
 }
 
@@ -910,9 +907,9 @@ async fn create_run_in(
     conn: &mut SqliteConnection,
     name: &str,
     params: &RunParams,
-    depends_on: &[i64],
+    depends_on: &[RunId],
     now: i64,
-) -> Result<(i64, Changes)> {
+) -> Result<(RunId, Changes)> {
     params.validate()?;
     if params.behaviour == Behaviour::CylinderSeek {
         return Err(Error::InvalidArgument(
@@ -921,7 +918,7 @@ async fn create_run_in(
     }
     for &dependency in depends_on {
         let exists: Option<i64> = sqlx::query_scalar("SELECT run_id FROM runs WHERE run_id = ?")
-            .bind(dependency)
+            .bind(dependency.0)
             .fetch_optional(&mut *conn)
             .await?;
         if exists.is_none() {
@@ -945,7 +942,7 @@ async fn create_trained_run_in(
     params: &RunParams,
     weights: &[f64],
     now: i64,
-) -> Result<(i64, Changes)> {
+) -> Result<(RunId, Changes)> {
     if weights.len() != params.behaviour.genome_length() || weights.iter().any(|w| !w.is_finite()) {
         return Err(Error::InvalidArgument(format!(
             "a trained {} network needs {} finite weights, got {}",
@@ -959,19 +956,19 @@ async fn create_trained_run_in(
         "INSERT INTO generations (run_id, generation, jobs_total, created_unix_ms, \
          completed_unix_ms) VALUES (?, 0, 0, ?, ?)",
     )
-    .bind(run_id)
+    .bind(run_id.0)
     .bind(now)
     .bind(now)
     .execute(&mut *conn)
     .await?;
     sqlx::query("INSERT INTO genomes (run_id, generation, idx, weights) VALUES (?, 0, 0, ?)")
-        .bind(run_id)
+        .bind(run_id.0)
         .bind(weights_to_blob(weights))
         .execute(&mut *conn)
         .await?;
     sqlx::query("UPDATE runs SET finished_unix_ms = ? WHERE run_id = ?")
         .bind(now)
-        .bind(run_id)
+        .bind(run_id.0)
         .execute(&mut *conn)
         .await?;
     let mut changes = Changes { runs: vec![run_id] };

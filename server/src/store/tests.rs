@@ -1,9 +1,9 @@
 //! Store-level tests with explicit times: leases, the reaper, duplicates, atomic batches.
 
-use evo::Behaviour;
-use proto::v1 as pb;
+use evo::run::RunState;
+use evo::{Behaviour, JobId, RunId};
 
-use super::Store;
+use super::{JobCounts, JobResult, LeasedJob, Store};
 use crate::{error::Error, params::RunParams};
 
 const T0: i64 = 1_800_000_000_000;
@@ -12,7 +12,7 @@ async fn store_with_run(
     population: u32,
     generations: u32,
     lease_seconds: u32,
-) -> (tempfile::TempDir, Store, i64) {
+) -> (tempfile::TempDir, Store, RunId) {
     let dir = tempfile::tempdir().unwrap();
     let store = Store::open(&dir.path().join("s.db"), lease_seconds)
         .await
@@ -28,8 +28,16 @@ async fn store_with_run(
     (dir, store, run_id)
 }
 
-fn result(job: &pb::Job, fitness: f64) -> pb::JobResult {
-    pb::JobResult {
+fn counts(pending: u64, leased: u64, done: u64) -> JobCounts {
+    JobCounts {
+        pending,
+        leased,
+        done,
+    }
+}
+
+fn result(job: &LeasedJob, fitness: f64) -> JobResult {
+    JobResult {
         job_id: job.job_id,
         lease_token: job.lease_token.clone(),
         fitness,
@@ -49,7 +57,7 @@ async fn the_reaper_requeues_only_expired_leases() {
     // At T0 + 10 s the first lease is at its deadline, not past it.
     assert_eq!(store.requeue_expired(T0 + 10_000).await.unwrap(), 0);
     assert_eq!(store.requeue_expired(T0 + 10_001).await.unwrap(), 2);
-    assert_eq!(store.job_counts().await.unwrap(), (2, 2, 0));
+    assert_eq!(store.job_counts().await.unwrap(), counts(2, 2, 0));
     // The re-queued jobs are leased again, with new tokens; the old tokens are refused.
     let again = store.lease_jobs(&worker, 10, T0 + 10_001).await.unwrap();
     assert_eq!(
@@ -64,7 +72,7 @@ async fn the_reaper_requeues_only_expired_leases() {
         matches!(late, Err(Error::FailedPrecondition(ref m)) if m.contains("lease expired")),
         "{late:?}"
     );
-    assert_eq!(store.job_counts().await.unwrap(), (0, 4, 0));
+    assert_eq!(store.job_counts().await.unwrap(), counts(0, 4, 0));
 }
 
 #[tokio::test]
@@ -95,7 +103,7 @@ async fn heartbeats_extend_leases_and_an_expired_lease_is_refused_before_the_rea
             .unwrap()
             .is_empty()
     );
-    assert_eq!(store.job_counts().await.unwrap(), (0, 3, 1));
+    assert_eq!(store.job_counts().await.unwrap(), counts(0, 3, 1));
 }
 
 #[tokio::test]
@@ -103,14 +111,14 @@ async fn a_batch_with_one_bad_result_stores_nothing() {
     let (_dir, store, run_id) = store_with_run(4, 2, 10).await;
     let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
     let jobs = store.lease_jobs(&worker, 4, T0).await.unwrap();
-    let mut batch: Vec<pb::JobResult> = jobs.iter().map(|j| result(j, 2.0)).collect();
+    let mut batch: Vec<JobResult> = jobs.iter().map(|j| result(j, 2.0)).collect();
     batch[3].fitness = f64::NAN;
     let error = store.submit_results(&worker, &batch, T0).await.unwrap_err();
     assert!(
         matches!(error, Error::InvalidArgument(ref m) if m.contains(&format!("job {}", jobs[3].job_id))),
         "{error}"
     );
-    assert_eq!(store.job_counts().await.unwrap(), (0, 4, 0));
+    assert_eq!(store.job_counts().await.unwrap(), counts(0, 4, 0));
     assert_eq!(store.run(run_id).await.unwrap().jobs_done, 0);
     batch[3].fitness = 1.0;
     let outcome = store.submit_results(&worker, &batch, T0).await.unwrap();
@@ -139,7 +147,7 @@ async fn leases_never_hand_a_job_out_twice() {
     let (x, y) = tokio::join!(store.lease_jobs(&a, 7, T0), store.lease_jobs(&b, 7, T0));
     let (x, y) = (x.unwrap(), y.unwrap());
     assert_eq!((x.len(), y.len()), (3, 3));
-    let mut ids: Vec<i64> = x.iter().chain(&y).map(|j| j.job_id).collect();
+    let mut ids: Vec<JobId> = x.iter().chain(&y).map(|j| j.job_id).collect();
     ids.sort_unstable();
     ids.dedup();
     assert_eq!(ids.len(), 6);
@@ -153,7 +161,7 @@ async fn leases_never_hand_a_job_out_twice() {
             .unwrap(),
         1
     );
-    assert_eq!(store.job_counts().await.unwrap().0, 5);
+    assert_eq!(store.job_counts().await.unwrap().pending, 5);
 }
 
 #[tokio::test]
@@ -168,7 +176,7 @@ async fn leases_deal_a_generation_in_guided_shares_while_other_workers_are_live(
     let b_jobs = store.lease_jobs(&b, 16, T0).await.unwrap();
     assert_eq!(b_jobs.len(), 5);
     // b hands in its 5: 15 jobs open, a holds 6 and gets none, b holds none and gets 4.
-    let results: Vec<pb::JobResult> = b_jobs.iter().map(|j| result(j, 1.0)).collect();
+    let results: Vec<JobResult> = b_jobs.iter().map(|j| result(j, 1.0)).collect();
     let outcome = store.submit_and_lease(&b, &results, 16, T0).await.unwrap();
     assert_eq!(outcome.jobs.len(), 4);
     assert_eq!(store.lease_jobs(&a, 16, T0).await.unwrap().len(), 0);
@@ -193,7 +201,7 @@ async fn a_guided_share_is_at_least_a_job_per_thread() {
     // Half of b's part of the 20 open jobs is 5, but b has 8 threads to keep busy.
     assert_eq!(store.lease_jobs(&b, 16, T0).await.unwrap().len(), 8);
     assert_eq!(store.lease_jobs(&c, 16, T0).await.unwrap().len(), 8);
-    assert_eq!(store.job_counts().await.unwrap(), (0, 20, 0));
+    assert_eq!(store.job_counts().await.unwrap(), counts(0, 20, 0));
 }
 
 #[tokio::test]
@@ -202,7 +210,7 @@ async fn every_lease_of_a_previous_process_is_requeued_at_start() {
     let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
     store.lease_jobs(&worker, 3, T0).await.unwrap();
     assert_eq!(store.requeue_all_leases().await.unwrap(), 3);
-    assert_eq!(store.job_counts().await.unwrap(), (4, 0, 0));
+    assert_eq!(store.job_counts().await.unwrap(), counts(4, 0, 0));
 }
 
 #[tokio::test]
@@ -244,10 +252,7 @@ async fn an_empty_lease_writes_nothing() {
 #[tokio::test]
 async fn an_unknown_run_state_in_the_store_is_an_error_not_a_running_run() {
     let (_dir, store, run_id) = store_with_run(4, 2, 10).await;
-    assert_eq!(
-        store.run(run_id).await.unwrap().state,
-        pb::RunState::Running as i32
-    );
+    assert_eq!(store.run(run_id).await.unwrap().state, RunState::Running);
     // Only a store written by something else can hold such a text: the schema's CHECK refuses it.
     let mut conn = store.writer.acquire().await.unwrap();
     sqlx::query("PRAGMA ignore_check_constraints = ON")
@@ -255,7 +260,7 @@ async fn an_unknown_run_state_in_the_store_is_an_error_not_a_running_run() {
         .await
         .unwrap();
     sqlx::query("UPDATE runs SET state = 'runing' WHERE run_id = ?")
-        .bind(run_id)
+        .bind(run_id.0)
         .execute(&mut *conn)
         .await
         .unwrap();

@@ -6,17 +6,18 @@ use std::{
     sync::PoisonError,
 };
 
-use evo::Behaviour;
+use evo::lease::LeaseDemand;
 use evo::run::JobState;
-use proto::v1 as pb;
+use evo::{Behaviour, GenomeId, JobId, RunId};
 use sqlx::{QueryBuilder, Row, Sqlite};
 
 /// Results per multi-row UPDATE (9 parameters each, far below SQLite's 32766).
 const UPDATE_CHUNK: usize = 500;
 
 use super::{
-    Changes, Store, load_params,
-    runs::{complete_generation, foraging_inputs_of, genome_weights, proto_behaviour},
+    Changes, FitnessTask, ForagingTask, JobCounts, JobResult, LeasedJob, Store, TaskSpec,
+    WorkerSeen, load_params,
+    runs::{complete_generation, foraging_inputs_of, genome_weights},
     weights_from_blob,
 };
 use crate::error::{Error, Result};
@@ -34,7 +35,7 @@ pub struct SubmitOutcome {
     pub accepted: u32,
     pub changes: Changes,
     /// Jobs leased with the submission.
-    pub jobs: Vec<pb::Job>,
+    pub jobs: Vec<LeasedJob>,
 }
 
 fn random_token() -> String {
@@ -51,8 +52,8 @@ fn check_worker_id(worker_id: &str) -> Result<()> {
 }
 
 /// Checks the fields of one result on their own (before any lookup).
-fn check_result_fields(result: &pb::JobResult) -> Option<String> {
-    if result.job_id <= 0 {
+fn check_result_fields(result: &JobResult) -> Option<String> {
+    if result.job_id.0 <= 0 {
         return Some(format!("job {}: job ids are positive", result.job_id));
     }
     if !result.fitness.is_finite() {
@@ -185,24 +186,34 @@ impl Store {
         Ok(())
     }
 
-    /// Leases up to `max_jobs` pending jobs, oldest first, to a worker (within its guided share,
-    /// see [`push_lease`]). The jobs of one lease share its random token; a result is accepted
-    /// only with the token and worker of the job's current lease. One call to SQLite's thread
-    /// (a long poll makes one per wake-up): the lease, the worker's last-seen time refreshed only
-    /// if it got jobs (so an empty lease writes nothing), and whether the worker is known.
+    /// Leases up to `max_jobs` pending jobs, oldest first, to a worker (within its share, see
+    /// [`evo::lease`]). The jobs of one lease share its random token; a result is accepted only
+    /// with the token and worker of the job's current lease. Two calls to SQLite's thread on the
+    /// one writer connection, held throughout so that no other write comes between them (a long
+    /// poll makes them once per wake-up): the counts the share is computed from (which also say
+    /// whether the worker is known), then, only if the share is not zero, the lease and the
+    /// worker's last-seen time, refreshed only if it got jobs (so an empty lease writes nothing).
     pub async fn lease_jobs(
         &self,
         worker_id: &str,
         max_jobs: u32,
         now: i64,
-    ) -> Result<Vec<pb::Job>> {
+    ) -> Result<Vec<LeasedJob>> {
         if max_jobs == 0 {
             return Err(Error::InvalidArgument("max_jobs must be at least 1".into()));
         }
         check_worker_id(worker_id)?;
+        let mut conn = self.writer.acquire().await?;
+        let share = self
+            .read_share(&mut conn, worker_id, max_jobs, now)
+            .await?
+            .ok_or_else(|| unknown_worker(worker_id))?;
+        if share == 0 {
+            return Ok(Vec::new());
+        }
         let token = random_token();
         let mut query = QueryBuilder::<Sqlite>::new("");
-        push_lease(&mut query, worker_id, max_jobs, &token, now, self.lease_ms);
+        push_lease(&mut query, worker_id, share, &token, now, self.lease_ms);
         query.push("UPDATE workers SET last_seen_unix_ms = ");
         query.push_bind(now);
         query.push(" WHERE worker_id = ");
@@ -212,50 +223,72 @@ impl Store {
              workers.worker_id AND lease_token = ",
         );
         query.push_bind(token.clone());
-        query.push("); SELECT 'worker' FROM workers WHERE worker_id = ");
-        query.push_bind(worker_id.to_owned());
-        query.push(";");
-        let mut conn = self.writer.acquire().await?;
-        let mut known = false;
-        let mut leased = Vec::new();
-        for row in query.build().fetch_all(&mut *conn).await? {
-            match row.try_get::<&str, _>(0)? {
-                "job" => leased.push(leased_job(&row)?),
-                "worker" => known = true,
-                other => return Err(Error::Corrupt(format!("unexpected row {other:?}"))),
-            }
-        }
-        if !known {
-            return Err(unknown_worker(worker_id));
-        }
+        query.push(");");
+        let rows = query.build().fetch_all(&mut *conn).await?;
+        let leased = rows.iter().map(leased_row).collect::<Result<Vec<_>>>()?;
         self.jobs_of_lease(&mut conn, leased, &token).await
     }
 
-    /// Leases up to `max_jobs` pending jobs inside a transaction (the caller has checked the worker):
-    /// one UPDATE marks them and returns them with their genomes' weights; the rest of each job
-    /// comes from its run's cached task template.
+    /// A worker's share of the pending jobs for a lease of up to `max_jobs` (see
+    /// [`evo::lease`]), from the counts as they are now on `conn`; `None` for an unknown worker.
+    async fn read_share(
+        &self,
+        conn: &mut sqlx::SqliteConnection,
+        worker_id: &str,
+        max_jobs: u32,
+        now: i64,
+    ) -> Result<Option<u64>> {
+        let mut query = QueryBuilder::<Sqlite>::new("");
+        push_share_counts(&mut query, worker_id, now, self.lease_ms);
+        let row = query.build().fetch_one(&mut *conn).await?;
+        Ok(share_of(&row, max_jobs)?.map(|demand| evo::lease::lease_share(&demand)))
+    }
+
+    /// Leases up to `max_jobs` pending jobs inside a transaction (the caller has checked the
+    /// worker): the share's counts, then one UPDATE that marks the jobs and returns them with
+    /// their genomes' weights; the rest of each job comes from its run's cached task template.
     async fn lease_in(
         &self,
         conn: &mut sqlx::SqliteConnection,
         worker_id: &str,
         max_jobs: u32,
         now: i64,
-    ) -> Result<Vec<pb::Job>> {
+    ) -> Result<Vec<LeasedJob>> {
+        let share = self
+            .read_share(conn, worker_id, max_jobs, now)
+            .await?
+            .unwrap_or(0);
         let token = random_token();
-        let mut query = QueryBuilder::<Sqlite>::new("");
-        push_lease(&mut query, worker_id, max_jobs, &token, now, self.lease_ms);
-        let rows = query.build().fetch_all(&mut *conn).await?;
-        let leased = rows.iter().map(leased_job).collect::<Result<Vec<_>>>()?;
+        let leased = self.lease_rows(conn, worker_id, share, &token, now).await?;
         self.jobs_of_lease(conn, leased, &token).await
+    }
+
+    /// Marks `share` pending jobs, oldest first (fewer if fewer are pending), as leased to a
+    /// worker under `token`; returns their rows.
+    async fn lease_rows(
+        &self,
+        conn: &mut sqlx::SqliteConnection,
+        worker_id: &str,
+        share: u64,
+        token: &str,
+        now: i64,
+    ) -> Result<Vec<LeasedRow>> {
+        if share == 0 {
+            return Ok(Vec::new());
+        }
+        let mut query = QueryBuilder::<Sqlite>::new("");
+        push_lease(&mut query, worker_id, share, token, now, self.lease_ms);
+        let rows = query.build().fetch_all(&mut *conn).await?;
+        rows.iter().map(leased_row).collect()
     }
 
     /// The jobs of a lease from its rows: each run's cached task with the job's genome.
     async fn jobs_of_lease(
         &self,
         conn: &mut sqlx::SqliteConnection,
-        mut leased: Vec<LeasedJob>,
+        mut leased: Vec<LeasedRow>,
         token: &str,
-    ) -> Result<Vec<pb::Job>> {
+    ) -> Result<Vec<LeasedJob>> {
         leased.sort_unstable_by_key(|l| l.job_id);
         let mut jobs = Vec::with_capacity(leased.len());
         for job in leased {
@@ -264,23 +297,22 @@ impl Store {
                 .await?;
             let mut task = template.task;
             match (&mut task, template.slot) {
-                (pb::job::Task::FitnessTrial(trial), _) => trial.weights = job.genes,
-                (pb::job::Task::ForagingTrial(trial), GenomeSlot::WallSeek) => {
+                (TaskSpec::Fitness(trial), _) => trial.weights = job.genes,
+                (TaskSpec::Foraging(trial), GenomeSlot::WallSeek) => {
                     trial.wall_seek_weights = job.genes
                 }
-                (pb::job::Task::ForagingTrial(trial), GenomeSlot::CornerSeek) => {
+                (TaskSpec::Foraging(trial), GenomeSlot::CornerSeek) => {
                     trial.corner_seek_weights = job.genes
                 }
-                (
-                    pb::job::Task::ForagingTrial(trial),
-                    GenomeSlot::Salience | GenomeSlot::Fitness,
-                ) => trial.salience_weights = job.genes,
+                (TaskSpec::Foraging(trial), GenomeSlot::Salience | GenomeSlot::Fitness) => {
+                    trial.salience_weights = job.genes
+                }
             }
-            jobs.push(pb::Job {
+            jobs.push(LeasedJob {
                 job_id: job.job_id,
                 lease_token: token.to_owned(),
                 seed: job.seed,
-                task: Some(task),
+                task,
             });
         }
         Ok(jobs)
@@ -293,7 +325,7 @@ impl Store {
     async fn task_template(
         &self,
         conn: &mut sqlx::SqliteConnection,
-        run_id: i64,
+        run_id: RunId,
         selection_round: bool,
     ) -> Result<TaskTemplate> {
         let key = (run_id, selection_round);
@@ -308,7 +340,7 @@ impl Store {
         Ok(template)
     }
 
-    fn cached_template(&self, key: (i64, bool)) -> Option<TaskTemplate> {
+    fn cached_template(&self, key: (RunId, bool)) -> Option<TaskTemplate> {
         self.templates
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
@@ -317,7 +349,7 @@ impl Store {
     }
 
     /// Extends every valid lease of a worker; returns the ids of the jobs it still holds.
-    pub async fn heartbeat(&self, worker_id: &str, now: i64) -> Result<Vec<i64>> {
+    pub async fn heartbeat(&self, worker_id: &str, now: i64) -> Result<Vec<JobId>> {
         let mut tx = self.writer.begin().await?;
         Self::touch_worker(&mut tx, worker_id, now).await?;
         sqlx::query(
@@ -338,11 +370,11 @@ impl Store {
         .fetch_all(&mut *tx)
         .await?;
         tx.commit().await?;
-        Ok(held)
+        Ok(held.into_iter().map(JobId).collect())
     }
 
     /// Hands jobs back to the queue; returns how many this worker held.
-    pub async fn release_jobs(&self, worker_id: &str, job_ids: &[i64], now: i64) -> Result<u32> {
+    pub async fn release_jobs(&self, worker_id: &str, job_ids: &[JobId], now: i64) -> Result<u32> {
         let mut tx = self.writer.begin().await?;
         Self::touch_worker(&mut tx, worker_id, now).await?;
         let mut released = 0;
@@ -351,7 +383,7 @@ impl Store {
                 "UPDATE jobs SET state = 'pending', lease_token = NULL, worker_id = NULL, \
                  deadline_unix_ms = NULL WHERE job_id = ? AND worker_id = ? AND state = 'leased'",
             )
-            .bind(job_id)
+            .bind(job_id.0)
             .bind(worker_id)
             .execute(&mut *tx)
             .await?
@@ -382,7 +414,7 @@ impl Store {
     pub async fn submit_results(
         &self,
         worker_id: &str,
-        results: &[pb::JobResult],
+        results: &[JobResult],
         now: i64,
     ) -> Result<SubmitOutcome> {
         self.submit_and_lease(worker_id, results, 0, now).await
@@ -393,14 +425,15 @@ impl Store {
     /// leases up to `lease_max_jobs` pending jobs to the worker, all in one transaction (so the
     /// jobs of a generation the batch completed are already offered).
     ///
-    /// The common case costs one UPDATE per chunk of results: it stores exactly the results that
-    /// are valid (current lease of this worker, not expired, a foraging summary for a foraging
-    /// trial). When it stores fewer than the batch, the transaction is rolled back and the batch
-    /// is checked result by result to say what is wrong.
+    /// The common case costs one call to SQLite's thread for the results and one for the lease:
+    /// one UPDATE per chunk of results stores exactly the results that are valid (current lease
+    /// of this worker, not expired, a foraging summary for a foraging trial). When it stores
+    /// fewer than the batch, the transaction is rolled back, nothing is leased and the batch is
+    /// checked result by result to say what is wrong.
     pub async fn submit_and_lease(
         &self,
         worker_id: &str,
-        results: &[pb::JobResult],
+        results: &[JobResult],
         lease_max_jobs: u32,
         now: i64,
     ) -> Result<SubmitOutcome> {
@@ -433,7 +466,7 @@ impl Store {
         let mut tx = self.writer.begin().await?;
         let token = random_token();
         let round_trip = self
-            .submission_round_trip(&mut tx, worker_id, results, lease_max_jobs, &token, now)
+            .submission_round_trip(&mut tx, worker_id, results, lease_max_jobs, now)
             .await?;
         if !round_trip.worker_known {
             return Err(unknown_worker(worker_id));
@@ -451,15 +484,16 @@ impl Store {
             }
             return Err(batch_error(problems));
         }
+        let leased = self
+            .lease_rows(&mut tx, worker_id, round_trip.share, &token, now)
+            .await?;
         let mut changes = Changes::default();
         for &(run_id, generation) in &round_trip.completed {
             changes
                 .runs
                 .extend(complete_generation(&mut tx, run_id, generation, now).await?);
         }
-        let mut jobs = self
-            .jobs_of_lease(&mut tx, round_trip.leased, &token)
-            .await?;
+        let mut jobs = self.jobs_of_lease(&mut tx, leased, &token).await?;
         let wanted = lease_max_jobs.min(MAX_JOBS_PER_LEASE) as usize;
         if !round_trip.completed.is_empty() && jobs.len() < wanted {
             // The generations this batch completed have new jobs now.
@@ -488,12 +522,12 @@ impl Store {
         }
     }
 
-    /// The whole common case of a submission in one call to SQLite's thread (each call is two
-    /// thread wake-ups, which cost more than the statements): the worker's counters, the
-    /// results (one multi-row UPDATE per chunk, every value bound so floats are stored
-    /// exactly), the counters of their generations and runs, and the lease of up to
-    /// `lease_max_jobs` pending jobs under `token`. The caller rolls it all back unless every
-    /// result was stored.
+    /// The whole common case of a submission but its lease in one call to SQLite's thread (each
+    /// call is two thread wake-ups, which cost more than the statements): the worker's counters,
+    /// the results (one multi-row UPDATE per chunk, every value bound so floats are stored
+    /// exactly), the counters of their generations and runs, and, when `lease_max_jobs` is not
+    /// zero, the counts the worker's share of a lease is computed from. The caller rolls it all
+    /// back unless every result was stored, and otherwise leases the share.
     ///
     /// The statements go as one query string whose rows are told apart by a tag in their first
     /// column; sqlx's SQLite driver runs the statements of one query in order, binding the
@@ -504,9 +538,8 @@ impl Store {
         &self,
         conn: &mut sqlx::SqliteConnection,
         worker_id: &str,
-        results: &[pb::JobResult],
+        results: &[JobResult],
         lease_max_jobs: u32,
-        token: &str,
         now: i64,
     ) -> Result<RoundTrip> {
         let mut query = QueryBuilder::<Sqlite>::new("UPDATE workers SET last_seen_unix_ms = ");
@@ -523,7 +556,7 @@ impl Store {
             );
             query.push_values(chunk, |mut row, result| {
                 let summary = result.foraging.as_ref();
-                row.push_bind(result.job_id)
+                row.push_bind(result.job_id.0)
                     .push_bind(result.lease_token.clone())
                     .push_bind(result.fitness)
                     .push_bind(i64::from(result.steps))
@@ -577,14 +610,7 @@ impl Store {
             query.push(")) GROUP BY run_id) AS b WHERE runs.run_id = b.run_id;");
         }
         if lease_max_jobs > 0 {
-            push_lease(
-                &mut query,
-                worker_id,
-                lease_max_jobs,
-                token,
-                now,
-                self.lease_ms,
-            );
+            push_share_counts(&mut query, worker_id, now, self.lease_ms);
         }
         let mut round_trip = RoundTrip::default();
         for row in query.build().fetch_all(&mut *conn).await? {
@@ -595,10 +621,15 @@ impl Store {
                 "generation" => {
                     if row.try_get::<bool, _>(3)? {
                         let generation = row.try_get::<i64, _>(2)? as u32;
-                        round_trip.completed.push((row.try_get(1)?, generation));
+                        round_trip
+                            .completed
+                            .push((RunId(row.try_get(1)?), generation));
                     }
                 }
-                "job" => round_trip.leased.push(leased_job(&row)?),
+                "share" => {
+                    round_trip.share = share_of(&row, lease_max_jobs)?
+                        .map_or(0, |demand| evo::lease::lease_share(&demand));
+                }
                 other => return Err(Error::Corrupt(format!("unexpected row {other:?}"))),
             }
         }
@@ -607,7 +638,7 @@ impl Store {
     }
 
     /// Workers seen since `since` (Unix ms), with the jobs they hold now.
-    pub async fn workers_seen_since(&self, since: i64, now: i64) -> Result<Vec<pb::WorkerInfo>> {
+    pub async fn workers_seen_since(&self, since: i64, now: i64) -> Result<Vec<WorkerSeen>> {
         let rows = sqlx::query(
             "SELECT w.worker_id, w.hostname, w.threads, w.last_seen_unix_ms, w.jobs_done, \
              (SELECT COUNT(*) FROM jobs j WHERE j.worker_id = w.worker_id AND j.state = 'leased' \
@@ -620,7 +651,7 @@ impl Store {
         .await?;
         rows.iter()
             .map(|row| {
-                Ok(pb::WorkerInfo {
+                Ok(WorkerSeen {
                     worker_id: row.try_get("worker_id")?,
                     hostname: row.try_get("hostname")?,
                     threads: row.try_get::<i64, _>("threads")? as u32,
@@ -632,19 +663,19 @@ impl Store {
             .collect()
     }
 
-    /// Counts of jobs by state: (pending, leased, done).
-    pub async fn job_counts(&self) -> Result<(u64, u64, u64)> {
+    /// Counts of jobs by state.
+    pub async fn job_counts(&self) -> Result<JobCounts> {
         let rows = sqlx::query("SELECT state, COUNT(*) AS n FROM jobs GROUP BY state")
             .fetch_all(&self.reader)
             .await?;
-        let mut counts = (0, 0, 0);
+        let mut counts = JobCounts::default();
         for row in rows {
             let state: String = row.try_get("state")?;
             let n = row.try_get::<i64, _>("n")? as u64;
             match parse_job_state(&state)? {
-                JobState::Pending => counts.0 = n,
-                JobState::Leased => counts.1 = n,
-                JobState::Done => counts.2 = n,
+                JobState::Pending => counts.pending = n,
+                JobState::Leased => counts.leased = n,
+                JobState::Done => counts.done = n,
             }
         }
         Ok(counts)
@@ -658,15 +689,16 @@ struct RoundTrip {
     /// Results stored.
     stored: usize,
     /// (run, generation) whose last job the batch was, in order.
-    completed: Vec<(i64, u32)>,
-    leased: Vec<LeasedJob>,
+    completed: Vec<(RunId, u32)>,
+    /// The worker's share of the pending jobs once the results are stored (0 without a lease).
+    share: u64,
 }
 
 /// One job a lease marked, as its UPDATE returned it.
-struct LeasedJob {
-    job_id: i64,
+struct LeasedRow {
+    job_id: JobId,
     seed: u64,
-    run_id: i64,
+    run_id: RunId,
     genes: Vec<f64>,
     /// The job belongs to its run's selection round.
     selection_round: bool,
@@ -688,7 +720,7 @@ pub(crate) enum GenomeSlot {
 /// A run's task with everything but the job's genome, and where that genome goes.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct TaskTemplate {
-    task: pb::job::Task,
+    task: TaskSpec,
     slot: GenomeSlot,
 }
 
@@ -702,63 +734,75 @@ fn unknown_worker(worker_id: &str) -> Error {
 }
 
 /// The batch's job ids as a JSON array (for `json_each`).
-fn json_ids(results: &[pb::JobResult]) -> String {
+fn json_ids(results: &[JobResult]) -> String {
     let ids: Vec<String> = results.iter().map(|r| r.job_id.to_string()).collect();
     format!("[{}]", ids.join(","))
 }
 
-/// Appends the statement that leases pending jobs (oldest first) to a registered worker under
-/// `token` for `lease_ms` from `now`, returning them tagged `'job'` with their genomes' weights.
-///
-/// It leases up to `max_jobs`, but while other workers are live (seen within `lease_ms`) no
-/// more than the worker's guided share [choice]: half of its part (by threads) of the jobs not
-/// yet done in the open generations, rounded up, and at least a job per thread, minus what it
-/// holds. While a generation has
-/// plenty of jobs left the share is larger than any batch; towards its end it halves with
-/// every lease, so the last jobs go out one or two at a time to whichever worker is free, and
-/// the workers finish the generation together although each keeps a large batch in hand (few
-/// calls) and although they run at different speeds (guided self-scheduling, Polychronopoulos
-/// and Kuck 1987). A worker holding nothing always gets a job if one is pending; an unknown
-/// worker gets none; a lone worker gets what it asks for.
+/// Appends the statement that reads, tagged `'share'`, the counts a worker's share of a lease
+/// is computed from (see [`share_of`]): its threads (NULL for an unknown worker), the threads of
+/// the live workers (seen within `lease_ms` of `now`) and its own, the jobs not yet done in the
+/// open generations, and the jobs it holds.
+fn push_share_counts(query: &mut QueryBuilder<Sqlite>, worker_id: &str, now: i64, lease_ms: i64) {
+    query.push("SELECT 'share', (SELECT threads FROM workers WHERE worker_id = ");
+    query.push_bind(worker_id.to_owned());
+    query.push("), coalesce((SELECT sum(threads) FROM workers WHERE worker_id = ");
+    query.push_bind(worker_id.to_owned());
+    query.push(" OR last_seen_unix_ms >= ");
+    query.push_bind(now - lease_ms);
+    query.push(
+        "), 0), (SELECT coalesce(sum(jobs_total - jobs_done), 0) FROM generations \
+         WHERE completed_unix_ms IS NULL), (SELECT count(*) FROM jobs \
+         WHERE state = 'leased' AND worker_id = ",
+    );
+    query.push_bind(worker_id.to_owned());
+    query.push(");");
+}
+
+/// The demand of a lease of up to `max_jobs` (capped at [`MAX_JOBS_PER_LEASE`]) from its
+/// `'share'` row; `None` for an unknown worker.
+fn share_of(row: &sqlx::sqlite::SqliteRow, max_jobs: u32) -> Result<Option<LeaseDemand>> {
+    let Some(threads) = row.try_get::<Option<i64>, _>(1)? else {
+        return Ok(None);
+    };
+    let count = |index: usize| -> Result<u64> {
+        let value: i64 = row.try_get(index)?;
+        u64::try_from(value).map_err(|_| Error::Corrupt(format!("a negative job count {value}")))
+    };
+    Ok(Some(LeaseDemand {
+        asked: u64::from(max_jobs.min(MAX_JOBS_PER_LEASE)),
+        threads: u64::try_from(threads)
+            .map_err(|_| Error::Corrupt(format!("a worker with {threads} threads")))?,
+        live_threads: count(2)?,
+        open_jobs: count(3)?,
+        held: count(4)?,
+    }))
+}
+
+/// Appends the statement that leases `share` pending jobs (oldest first; fewer if fewer are
+/// pending) to a worker under `token` for `lease_ms` from `now`, returning them tagged `'job'`
+/// with their genomes' weights.
 fn push_lease(
     query: &mut QueryBuilder<Sqlite>,
     worker_id: &str,
-    max_jobs: u32,
+    share: u64,
     token: &str,
     now: i64,
     lease_ms: i64,
 ) {
-    let (deadline, live_since) = (now + lease_ms, now - lease_ms);
     query.push("UPDATE jobs SET state = 'leased', lease_token = ");
     query.push_bind(token.to_owned());
     query.push(", worker_id = ");
     query.push_bind(worker_id.to_owned());
     query.push(", deadline_unix_ms = ");
-    query.push_bind(deadline);
+    query.push_bind(now + lease_ms);
     query.push(
         " WHERE job_id IN (SELECT job_id FROM jobs WHERE state = 'pending' ORDER BY job_id \
-         LIMIT (SELECT CASE WHEN s.live <= s.mine THEN s.asked ELSE min(s.asked, \
-         max(0, max((s.open * s.mine + 2 * s.live - 1) / (2 * s.live), s.mine) - s.held)) \
-         END FROM (SELECT ",
+         LIMIT ",
     );
-    query.push_bind(i64::from(max_jobs.min(MAX_JOBS_PER_LEASE)));
-    query.push(" AS asked, coalesce((SELECT threads FROM workers WHERE worker_id = ");
-    query.push_bind(worker_id.to_owned());
+    query.push_bind(i64::try_from(share).unwrap_or(i64::MAX));
     query.push(
-        "), 0) AS mine, max(1, coalesce((SELECT sum(threads) FROM workers \
-         WHERE worker_id = ",
-    );
-    query.push_bind(worker_id.to_owned());
-    query.push(" OR last_seen_unix_ms >= ");
-    query.push_bind(live_since);
-    query.push(
-        "), 0)) AS live, (SELECT coalesce(sum(jobs_total - jobs_done), 0) FROM generations \
-         WHERE completed_unix_ms IS NULL) AS open, (SELECT count(*) FROM jobs \
-         WHERE state = 'leased' AND worker_id = ",
-    );
-    query.push_bind(worker_id.to_owned());
-    query.push(
-        ") AS held) AS s)) RETURNING 'job', job_id, seed, run_id, \
+        ") RETURNING 'job', job_id, seed, run_id, \
          (SELECT weights FROM genomes g WHERE g.genome_id = jobs.genome_id), \
          (SELECT kind FROM generations n WHERE n.run_id = jobs.run_id \
          AND n.generation = jobs.generation);",
@@ -766,14 +810,14 @@ fn push_lease(
 }
 
 /// A leased job from its `'job'` row.
-fn leased_job(row: &sqlx::sqlite::SqliteRow) -> Result<LeasedJob> {
-    let job_id: i64 = row.try_get(1)?;
+fn leased_row(row: &sqlx::sqlite::SqliteRow) -> Result<LeasedRow> {
+    let job_id = JobId(row.try_get(1)?);
     let weights: Option<Vec<u8>> = row.try_get(4)?;
     let weights = weights.ok_or_else(|| Error::Corrupt(format!("job {job_id} has no genome")))?;
-    Ok(LeasedJob {
+    Ok(LeasedRow {
         job_id,
         seed: row.try_get::<i64, _>(2)? as u64,
-        run_id: row.try_get(3)?,
+        run_id: RunId(row.try_get(3)?),
         genes: weights_from_blob(&weights)?,
         selection_round: row.try_get::<Option<String>, _>(5)?.as_deref() == Some("selection"),
     })
@@ -785,7 +829,7 @@ fn leased_job(row: &sqlx::sqlite::SqliteRow) -> Result<LeasedJob> {
 async fn diagnose_batch(
     conn: &mut sqlx::SqliteConnection,
     worker_id: &str,
-    results: &[pb::JobResult],
+    results: &[JobResult],
     now: i64,
 ) -> Result<Vec<Problem>> {
     let mut problems = Vec::new();
@@ -797,7 +841,7 @@ async fn diagnose_batch(
             .collect::<Vec<_>>()
             .join(",")
     );
-    let mut found: BTreeMap<i64, sqlx::sqlite::SqliteRow> = BTreeMap::new();
+    let mut found: BTreeMap<JobId, sqlx::sqlite::SqliteRow> = BTreeMap::new();
     for row in sqlx::query(
         "SELECT j.job_id, j.state, j.lease_token, j.worker_id, j.deadline_unix_ms, \
          (r.behaviour = 'salience' OR (r.selection_in_foraging = 1 AND n.kind = 'selection')) \
@@ -809,7 +853,7 @@ async fn diagnose_batch(
     .fetch_all(&mut *conn)
     .await?
     {
-        found.insert(row.try_get("job_id")?, row);
+        found.insert(JobId(row.try_get("job_id")?), row);
     }
     for result in results {
         let Some(row) = found.get(&result.job_id) else {
@@ -855,7 +899,7 @@ async fn diagnose_batch(
 /// genome filled in, and the slot that genome fills.
 async fn task_template(
     conn: &mut sqlx::SqliteConnection,
-    run_id: i64,
+    run_id: RunId,
     selection_round: bool,
 ) -> Result<TaskTemplate> {
     let params = load_params(conn, run_id).await?;
@@ -863,8 +907,8 @@ async fn task_template(
         || (selection_round && params.selection_in_foraging);
     if !foraging {
         return Ok(TaskTemplate {
-            task: pb::job::Task::FitnessTrial(pb::FitnessTrial {
-                behaviour: proto_behaviour(params.behaviour) as i32,
+            task: TaskSpec::Fitness(FitnessTask {
+                behaviour: params.behaviour,
                 weights: Vec::new(),
                 control_steps: params.control_steps,
             }),
@@ -872,10 +916,11 @@ async fn task_template(
         });
     }
     let inputs = foraging_inputs_of(conn, run_id).await?;
-    let weights = async |conn: &mut sqlx::SqliteConnection, id: Option<i64>, what: &str| match id {
-        Some(id) => genome_weights(conn, id).await,
-        None => Err(Error::Corrupt(format!("run {run_id} has no {what} genome"))),
-    };
+    let weights =
+        async |conn: &mut sqlx::SqliteConnection, id: Option<GenomeId>, what: &str| match id {
+            Some(id) => genome_weights(conn, id).await,
+            None => Err(Error::Corrupt(format!("run {run_id} has no {what} genome"))),
+        };
     let (slot, wall_seek_weights, corner_seek_weights, salience_weights) = match params.behaviour {
         Behaviour::WallSeek => (
             GenomeSlot::WallSeek,
@@ -897,7 +942,7 @@ async fn task_template(
         ),
     };
     Ok(TaskTemplate {
-        task: pb::job::Task::ForagingTrial(pb::ForagingTrial {
+        task: TaskSpec::Foraging(ForagingTask {
             wall_seek_weights,
             corner_seek_weights,
             cylinder_seek_weights: weights(conn, inputs.cylinder_seek, "cylinder-seek").await?,
