@@ -22,7 +22,7 @@ use crate::{
 
 /// The number of threads to use when none is given: the number of cores.
 pub fn default_threads(threads: Option<usize>) -> usize {
-    threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    threads.unwrap_or_else(evolve_worker::cores)
 }
 
 /// Where the controllers of a foraging run come from.

@@ -6,14 +6,14 @@
 
 use anyhow::{Context, anyhow, bail};
 use clap::Args;
-use evo::{Behaviour, GenomeFile};
+use evo::{Behaviour, GenomeFile, RunId};
 use evolve_worker::connect::{ClientArgs, ClientConfig, ConnectError, UserClient};
 use proto::v1 as pb;
 use tonic::Code;
 
 use crate::{
     plot::GenerationPoint,
-    wire::{behaviour_from_proto, behaviour_to_proto},
+    wire::{self, behaviour_from_proto, behaviour_to_proto},
 };
 
 /// Flags of `status`, `watch` and `runs list`.
@@ -79,12 +79,12 @@ pub fn client_config(args: &ClientArgs) -> anyhow::Result<ClientConfig> {
 pub async fn fetch_best(
     config: &ClientConfig,
     behaviour: Behaviour,
-    run: Option<i64>,
+    run: Option<RunId>,
 ) -> anyhow::Result<Option<GenomeFile>> {
     let mut client = connect(config).await?;
     let request = pb::GetBestGenomeRequest {
         behaviour: behaviour_to_proto(behaviour) as i32,
-        run_id: run.unwrap_or(0),
+        run_id: wire::run_id_to_proto(run),
     };
     let genome = match client.get_best_genome(request).await {
         Ok(response) => response.into_inner(),
@@ -98,14 +98,8 @@ pub async fn fetch_best(
             config.server
         );
     }
-    let file = GenomeFile {
-        fitness: genome.fitness,
-        run_id: Some(genome.run_id),
-        generation: Some(genome.generation),
-        genome_id: Some(genome.genome_id),
-        note: Some(format!("best genome fetched from {}", config.server)),
-        ..GenomeFile::new(behaviour, genome.weights)
-    };
+    let note = format!("best genome fetched from {}", config.server);
+    let file = wire::genome_file(genome, behaviour, note);
     file.validate(&format!("the genome from {}", config.server))?;
     Ok(Some(file))
 }
@@ -168,13 +162,13 @@ pub async fn watch_progress(
 /// run is a message naming the server.
 pub async fn run_history(
     config: &ClientConfig,
-    run_id: i64,
+    run_id: RunId,
     include_genomes: bool,
 ) -> anyhow::Result<pb::RunHistory> {
     let mut client = connect(config).await?;
     Ok(client
         .get_run_history(pb::GetRunHistoryRequest {
-            run_id,
+            run_id: run_id.0,
             include_genomes,
         })
         .await
@@ -188,17 +182,13 @@ pub async fn run_history(
 /// Best and mean fitness per generation of run `run_id`, with the run itself.
 pub async fn fitness_history(
     config: &ClientConfig,
-    run_id: i64,
+    run_id: RunId,
 ) -> anyhow::Result<(pb::Run, Vec<GenerationPoint>)> {
     let history = run_history(config, run_id, false).await?;
     let points = history
         .generations
         .iter()
-        .map(|g| GenerationPoint {
-            generation: g.generation,
-            best: g.best_fitness,
-            mean: g.mean_fitness,
-        })
+        .map(wire::generation_point)
         .collect();
     Ok((history.run.unwrap_or_default(), points))
 }

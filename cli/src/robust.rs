@@ -7,12 +7,13 @@ use std::collections::BTreeSet;
 
 use anyhow::Context;
 use brain::mlp::Mlp;
+use evo::GenomeId;
 use sim::{TrialBehaviour, TrialOptions};
 
 /// A genome to re-evaluate, with what the run stored for it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Candidate {
-    pub genome_id: i64,
+    pub genome_id: GenomeId,
     pub generation: u32,
     pub weights: Vec<f64>,
     pub stored_fitness: f64,
@@ -122,7 +123,7 @@ mod tests {
 
     fn candidate(genome_id: i64, weights: Vec<f64>, stored_fitness: f64) -> Candidate {
         Candidate {
-            genome_id,
+            genome_id: GenomeId(genome_id),
             generation: genome_id as u32,
             weights,
             stored_fitness,
@@ -141,7 +142,7 @@ mod tests {
             candidate(5, vec![0.2; 40], 5.0),
         ];
         let top = top_candidates(genomes, 3);
-        let ids: Vec<i64> = top.iter().map(|c| c.genome_id).collect();
+        let ids: Vec<i64> = top.iter().map(|c| c.genome_id.0).collect();
         assert_eq!(ids, vec![2, 3, 5]);
     }
 
@@ -157,7 +158,7 @@ mod tests {
         let seeds = [1_000_000, 1_000_001, 1_000_002];
         let ranked = rank_on_held_out_seeds(TrialBehaviour::WallSeek, &candidates, &seeds, 600, 2)
             .expect("trials run");
-        assert_eq!(ranked[0].candidate.genome_id, 2, "{ranked:?}");
+        assert_eq!(ranked[0].candidate.genome_id, GenomeId(2), "{ranked:?}");
         assert!(ranked[0].held_out_mean > ranked[1].held_out_mean);
         // The same again on one thread: the same means, bit for bit.
         let again = rank_on_held_out_seeds(TrialBehaviour::WallSeek, &candidates, &seeds, 600, 1)

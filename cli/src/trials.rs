@@ -1,27 +1,19 @@
-//! Fitness trials as several commands use them: which trial scores a behaviour's genomes (the
-//! crate's one mapping from `evo::Behaviour` to `sim::TrialBehaviour`), a genome file read as a
-//! network, and a traced trial drawn as its arena and the robot's path. Runs no trial itself.
+//! Fitness trials as several commands use them: which trial scores a behaviour's genomes
+//! (`evolve_worker::fitness_trial`, the workspace's one mapping from `evo::Behaviour` to
+//! `sim::TrialBehaviour`, re-exported), a genome file read as a network, and a traced trial
+//! drawn as its arena and the robot's path. Runs no trial itself.
 
 use anyhow::Context;
 use brain::Mlp;
 use evo::{Behaviour, GenomeFile};
-use sim::{TrialBehaviour, TrialReport};
+use sim::TrialReport;
 
 use crate::{
     arena,
     plot::{self, TrajectoryData},
 };
 
-/// The fitness trial that scores genomes of `behaviour`: wall-seek and corner-seek have one;
-/// cylinder-seek is trained by backpropagation and salience weights are scored by foraging
-/// trials, so they have none.
-pub fn fitness_trial(behaviour: Behaviour) -> Option<TrialBehaviour> {
-    match behaviour {
-        Behaviour::WallSeek => Some(TrialBehaviour::WallSeek),
-        Behaviour::CornerSeek => Some(TrialBehaviour::CornerSeek),
-        Behaviour::CylinderSeek | Behaviour::Salience => None,
-    }
-}
+pub use evolve_worker::fitness_trial;
 
 /// Reads an MLP genome file; a genome of another MLP behaviour is accepted with a note on
 /// standard error (e.g. replaying a wall-seek genome in the corner-seek arena).
@@ -66,23 +58,4 @@ pub fn draw_trial(
         robot_radius: sim::robot::ROBOT_RADIUS,
     };
     plot::draw_trajectory(path, &data)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn only_wall_seek_and_corner_seek_have_a_fitness_trial() {
-        assert_eq!(
-            fitness_trial(Behaviour::WallSeek),
-            Some(TrialBehaviour::WallSeek)
-        );
-        assert_eq!(
-            fitness_trial(Behaviour::CornerSeek),
-            Some(TrialBehaviour::CornerSeek)
-        );
-        assert_eq!(fitness_trial(Behaviour::CylinderSeek), None);
-        assert_eq!(fitness_trial(Behaviour::Salience), None);
-    }
 }

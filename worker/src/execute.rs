@@ -1,7 +1,9 @@
 //! Running one job: a pure translation from the wire's [`Job`] to the model crates' trial
 //! functions (`sim::run_trial` for wall-seek and corner-seek fitness trials,
-//! `forage::try_run_foraging` for salience foraging trials) and back to a [`JobResult`]. Stateless (everything comes from the job), no I/O, no
-//! clock: the same job gives the same bits on any worker of the same build.
+//! `forage::try_run_foraging` for salience foraging trials) and back to a [`JobResult`].
+//! Stateless (everything comes from the job), no I/O, no clock: the same job gives the same bits
+//! on any worker of the same build. Also which fitness trial scores a behaviour
+//! ([`fitness_trial`]), the one such mapping of the workspace.
 //!
 //! Not the place for scheduling or networking ([`mod@crate::run`] does that). A job that cannot be
 //! run (wrong genome length, a behaviour that has no fitness trial) is an [`ExecuteError`], never
@@ -10,13 +12,14 @@
 
 use brain::SalienceWeights;
 use brain::mlp::Mlp;
+use evo::Behaviour;
 use evo::behaviour::{MLP_GENOME_LENGTH, SALIENCE_GENOME_LENGTH};
 use forage::{ForagingConfig, ForagingTermination};
-use proto::v1::{
-    Behaviour, FitnessTrial, ForagingSummary, ForagingTrial, Job, JobResult, job::Task,
-};
+use proto::v1::{FitnessTrial, ForagingSummary, ForagingTrial, Job, JobResult, job::Task};
 use sim::{Termination, TrialBehaviour, TrialOptions};
 use thiserror::Error;
+
+use crate::wire::behaviour_from_proto;
 
 /// Why a job cannot be run.
 #[derive(Debug, Error, PartialEq)]
@@ -47,7 +50,7 @@ pub fn execute(job: &Job) -> Result<JobResult, ExecuteError> {
     let job_id = job.job_id;
     let mut result = match &job.task {
         None => return Err(ExecuteError::NoTask { job_id }),
-        Some(Task::FitnessTrial(trial)) => fitness_trial(job_id, job.seed, trial)?,
+        Some(Task::FitnessTrial(trial)) => run_fitness_trial(job_id, job.seed, trial)?,
         Some(Task::ForagingTrial(trial)) => foraging_trial(job_id, job.seed, trial)?,
     };
     if !result.fitness.is_finite() {
@@ -96,23 +99,31 @@ fn termination_text(termination: Termination) -> String {
     }
 }
 
-fn fitness_trial(job_id: i64, seed: u64, trial: &FitnessTrial) -> Result<JobResult, ExecuteError> {
-    let behaviour = match Behaviour::try_from(trial.behaviour) {
-        Ok(Behaviour::WallSeek) => TrialBehaviour::WallSeek,
-        Ok(Behaviour::CornerSeek) => TrialBehaviour::CornerSeek,
-        Ok(other) => {
-            return Err(ExecuteError::NoFitnessTrial {
-                job_id,
-                behaviour: other.as_str_name().to_owned(),
-            });
-        }
-        Err(_) => {
-            return Err(ExecuteError::NoFitnessTrial {
-                job_id,
-                behaviour: format!("#{}", trial.behaviour),
-            });
-        }
-    };
+/// The fitness trial that scores genomes of `behaviour`: wall-seek and corner-seek have one;
+/// cylinder-seek is trained by backpropagation and salience weights are scored by foraging
+/// trials, so they have none. The one mapping from `evo::Behaviour` to `sim::TrialBehaviour`.
+pub fn fitness_trial(behaviour: Behaviour) -> Option<TrialBehaviour> {
+    match behaviour {
+        Behaviour::WallSeek => Some(TrialBehaviour::WallSeek),
+        Behaviour::CornerSeek => Some(TrialBehaviour::CornerSeek),
+        Behaviour::CylinderSeek | Behaviour::Salience => None,
+    }
+}
+
+fn run_fitness_trial(
+    job_id: i64,
+    seed: u64,
+    trial: &FitnessTrial,
+) -> Result<JobResult, ExecuteError> {
+    let behaviour = behaviour_from_proto(trial.behaviour)
+        .and_then(fitness_trial)
+        .ok_or_else(|| ExecuteError::NoFitnessTrial {
+            job_id,
+            behaviour: match proto::v1::Behaviour::try_from(trial.behaviour) {
+                Ok(wire) => wire.as_str_name().to_owned(),
+                Err(_) => format!("#{}", trial.behaviour),
+            },
+        })?;
     let controller = mlp(job_id, "the genome", &trial.weights)?;
     let options = TrialOptions {
         control_steps: if trial.control_steps == 0 {
@@ -204,7 +215,7 @@ mod tests {
             lease_token: "lease".to_owned(),
             seed,
             task: Some(Task::FitnessTrial(FitnessTrial {
-                behaviour: Behaviour::WallSeek as i32,
+                behaviour: proto::v1::Behaviour::WallSeek as i32,
                 weights,
                 control_steps: 300,
             })),
@@ -215,6 +226,20 @@ mod tests {
         (0..40)
             .map(|i| ((i * 37 % 17) as f64 - 8.0) / 8.0)
             .collect()
+    }
+
+    #[test]
+    fn only_wall_seek_and_corner_seek_have_a_fitness_trial() {
+        assert_eq!(
+            fitness_trial(Behaviour::WallSeek),
+            Some(TrialBehaviour::WallSeek)
+        );
+        assert_eq!(
+            fitness_trial(Behaviour::CornerSeek),
+            Some(TrialBehaviour::CornerSeek)
+        );
+        assert_eq!(fitness_trial(Behaviour::CylinderSeek), None);
+        assert_eq!(fitness_trial(Behaviour::Salience), None);
     }
 
     #[test]
@@ -273,7 +298,7 @@ mod tests {
         ));
         let mut salience = wall_seek_job(genome(), 1);
         if let Some(Task::FitnessTrial(trial)) = &mut salience.task {
-            trial.behaviour = Behaviour::Salience as i32;
+            trial.behaviour = proto::v1::Behaviour::Salience as i32;
         }
         assert!(matches!(
             execute(&salience),

@@ -21,6 +21,12 @@ use tokio::sync::mpsc;
 
 use crate::execute::ExecuteError;
 
+/// The number of cores available to this process (1 if unknown): the default size of every
+/// pool of trial threads (the worker's, the CLI's foraging and re-evaluation runs).
+pub fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
 /// A function that runs one job (the real one is [`crate::execute()`]; tests may inject another).
 pub type Executor = Arc<dyn Fn(&Job) -> Result<JobResult, ExecuteError> + Send + Sync>;
 

@@ -84,23 +84,18 @@ pub struct WorkerConfig {
 }
 
 impl WorkerConfig {
-    /// A configuration for `client` with one thread per available core ([`default_threads`]),
+    /// A configuration for `client` with one thread per available core ([`crate::cores`]),
     /// an adapted batch, no connect timeout, a 60 s drain timeout and this machine's host name.
     pub fn new(client: ClientConfig) -> WorkerConfig {
         WorkerConfig {
             client,
-            threads: default_threads(),
+            threads: crate::cores(),
             batch: None,
             connect_timeout: None,
             drain_timeout: Duration::from_secs(60),
             hostname: local_hostname(),
         }
     }
-}
-
-/// The number of cores available to this process (1 if unknown).
-pub fn default_threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 /// This machine's host name, for the server's worker list: `/proc/sys/kernel/hostname`, else

@@ -6,13 +6,14 @@ use std::path::PathBuf;
 
 use anyhow::anyhow;
 use clap::Args;
-use evo::{Behaviour, GenomeFile};
+use evo::{Behaviour, GenomeFile, RunId};
 use evolve_worker::connect::{ClientArgs, ClientConfig};
 
 use crate::{
     remote::{client_config, fetch_best, run_history, runtime},
     robust,
     trials::fitness_trial,
+    wire,
 };
 
 /// Flags of `fetch-best`.
@@ -46,7 +47,7 @@ pub struct FetchBestArgs {
 pub fn run(args: FetchBestArgs) -> anyhow::Result<()> {
     let config = client_config(&args.client)?;
     let file = runtime()?
-        .block_on(fetch_best(&config, args.behaviour, args.run))?
+        .block_on(fetch_best(&config, args.behaviour, args.run.map(RunId)))?
         .ok_or_else(|| match args.run {
             Some(run) => anyhow!(
                 "no {} genome in run {run} on {} yet (NOT_FOUND)",
@@ -97,7 +98,7 @@ async fn most_robust(
             args.behaviour
         )
     })?;
-    let run_id = best.run_id.unwrap_or_default();
+    let run_id = RunId(best.run_id.unwrap_or_default());
     let history = run_history(config, run_id, true).await?;
     let control_steps = history
         .run
@@ -105,20 +106,11 @@ async fn most_robust(
         .map(|p| p.control_steps)
         .filter(|&steps| steps > 0)
         .unwrap_or(sim::trial::DEFAULT_CONTROL_STEPS);
-    let genomes = history
-        .genomes
-        .into_iter()
-        .map(|g| robust::Candidate {
-            genome_id: g.genome_id,
-            generation: g.generation,
-            weights: g.weights,
-            stored_fitness: g.fitness.unwrap_or(f64::NAN),
-        })
-        .collect();
+    let genomes = history.genomes.into_iter().map(wire::candidate).collect();
     let candidates = robust::top_candidates(genomes, args.candidates as usize);
     let compared = candidates.len();
     let held_out: Vec<u64> = (0..u64::from(seeds)).map(|i| args.first_seed + i).collect();
-    let threads = std::thread::available_parallelism().map_or(1, usize::from);
+    let threads = evolve_worker::cores();
     eprintln!(
         "replaying the {} best genomes of run {run_id} on seeds {}..={} ({control_steps} steps \
          each, {threads} threads)",
@@ -146,9 +138,9 @@ async fn most_robust(
         .ok_or_else(|| anyhow!("run {run_id} has no evaluated genome to re-evaluate"))?;
     let file = GenomeFile {
         fitness: Some(chosen.candidate.stored_fitness),
-        run_id: Some(run_id),
+        run_id: Some(run_id.0),
         generation: Some(chosen.candidate.generation),
-        genome_id: Some(chosen.candidate.genome_id),
+        genome_id: Some(chosen.candidate.genome_id.0),
         note: Some(format!(
             "the best of run {run_id}'s {compared} best genomes on {seeds} held-out seeds from \
              {}: mean fitness {:.4} there (stored fitness {:.4}); fetched from {}",

@@ -33,7 +33,7 @@ use crate::{
     plot::{self, GenerationPoint},
     remote,
     trials::{draw_trial, fitness_trial},
-    wire::behaviour_from_proto,
+    wire::{self, behaviour_from_proto},
 };
 
 /// Runs every stage of the experiment on this machine and writes the results.
@@ -293,12 +293,14 @@ async fn evolve_everything(args: &PipelineArgs, out: &Path) -> anyhow::Result<St
         else {
             continue;
         };
-        if let Some(genome) = remote::fetch_best(&client, behaviour, Some(run.run_id)).await? {
+        if let Some(genome) =
+            remote::fetch_best(&client, behaviour, Some(wire::run_id(run))).await?
+        {
             genome.write(&genome_dir.join(format!("{behaviour}.json")))?;
             genomes.push(genome);
         }
         if behaviour != Behaviour::CylinderSeek {
-            let (_, points) = remote::fitness_history(&client, run.run_id).await?;
+            let (_, points) = remote::fitness_history(&client, wire::run_id(run)).await?;
             plot::draw_fitness_curve(
                 &figure_dir.join(format!("fitness-{behaviour}.png")),
                 &format!("{behaviour}: best and mean fitness per generation"),

@@ -6,13 +6,13 @@ use std::path::PathBuf;
 
 use anyhow::{anyhow, bail};
 use clap::{Args, Subcommand};
-use evo::{Behaviour, GenomeFile};
+use evo::{Behaviour, GenomeFile, RunId};
 use evolve_worker::connect::ClientArgs;
 
 use crate::{
     plot::{self, GenerationPoint},
     remote::{client_config, fitness_history, list_runs, runtime},
-    wire::{behaviour_name, behaviour_to_proto},
+    wire::{self, behaviour_name, behaviour_to_proto},
 };
 
 /// `plot` sub-actions.
@@ -63,7 +63,7 @@ fn fitness(args: PlotFitnessArgs) -> anyhow::Result<()> {
     let config = client_config(&args.client)?;
     let runtime = runtime()?;
     let run_id = match (args.run, args.behaviour) {
-        (Some(run), _) => run,
+        (Some(run), _) => RunId(run),
         (None, Some(behaviour)) => {
             let runs = runtime.block_on(list_runs(&config))?;
             runs.iter()
@@ -71,7 +71,7 @@ fn fitness(args: PlotFitnessArgs) -> anyhow::Result<()> {
                     r.parameters.unwrap_or_default().behaviour
                         == behaviour_to_proto(behaviour) as i32
                 })
-                .map(|r| r.run_id)
+                .map(wire::run_id)
                 .max()
                 .ok_or_else(|| anyhow!("no {behaviour} run on {} yet", config.server))?
         }

@@ -36,7 +36,7 @@ use evo::{Behaviour, GenomeFile};
 use evolve_server::experiment::ExperimentConfig;
 use evolve_server::params::RunParams;
 use forage::ForagingConfig;
-use sim::{TrialBehaviour, TrialOptions};
+use sim::TrialOptions;
 
 struct Settings {
     sets: Vec<u64>,
@@ -51,7 +51,7 @@ struct Settings {
 fn parse_args() -> Result<Settings> {
     let mut settings = Settings {
         sets: (101..=112).collect(),
-        threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
+        threads: evolve_worker::cores(),
         config: None,
         foraging_seeds: 20,
         first_foraging_seed: 1_000_000,
@@ -132,10 +132,8 @@ fn evolve_network(
     inputs: Option<(&Mlp, &Mlp)>,
     threads: usize,
 ) -> Result<RunRecord> {
-    let behaviour = match params.behaviour {
-        Behaviour::WallSeek => TrialBehaviour::WallSeek,
-        Behaviour::CornerSeek => TrialBehaviour::CornerSeek,
-        other => bail!("{other} has no fitness trial"),
+    let Some(behaviour) = evolve_worker::fitness_trial(params.behaviour) else {
+        bail!("{} has no fitness trial", params.behaviour);
     };
     let plan = params.plan();
     let options = TrialOptions {
