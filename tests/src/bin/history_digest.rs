@@ -14,7 +14,11 @@
 //! Reals are printed as their bits. Each table's rows are sorted, so the digest does not depend
 //! on row ids either. `--dump` prints the rows themselves (to compare two databases with `diff`).
 
-use std::{collections::BTreeMap, path::PathBuf};
+use std::{
+    collections::BTreeMap,
+    io::{BufWriter, Write},
+    path::PathBuf,
+};
 
 use anyhow::{Context, Result, bail};
 use sha2::{Digest, Sha256};
@@ -68,6 +72,7 @@ async fn main() -> Result<()> {
     .fetch_all(&pool)
     .await?;
 
+    let mut out = BufWriter::new(std::io::stdout().lock());
     let mut total = Sha256::new();
     for table in &tables {
         let rows = sqlx::query(sqlx::AssertSqlSafe(format!("SELECT * FROM \"{table}\"")))
@@ -84,20 +89,18 @@ async fn main() -> Result<()> {
             digest.update(text.as_bytes());
             total.update(text.as_bytes());
             if dump {
-                print!("{text}");
+                out.write_all(text.as_bytes())?;
             }
         }
         if !dump {
-            println!(
-                "{table:<12} {:>7} rows  {}",
-                lines.len(),
-                hex(&digest.finalize())
-            );
+            let digest = hex(&digest.finalize());
+            writeln!(out, "{table:<12} {:>7} rows  {digest}", lines.len())?;
         }
     }
     if !dump {
-        println!("history      {}", hex(&total.finalize()));
+        writeln!(out, "history      {}", hex(&total.finalize()))?;
     }
+    out.flush()?;
     pool.close().await;
     Ok(())
 }
