@@ -59,6 +59,18 @@
 //!    wall alongside on the left). The price: a cylinder seen first by the left side sensor alone
 //!    is given up.
 //!
+//! # The one number the rules leave open \[choice\]
+//!
+//! Rule 1 fixes the shape of the blind sweep but not its radius. It is chosen by a
+//! cylinder-seek-only benchmark, without any foraging run, basal ganglia or other behaviour
+//! (`cargo run --release -p evolve-tests --bin cylinder_seek_search -- --starts 100`): the
+//! network, trained with each candidate "nothing near" target, drives alone in the foraging
+//! arena from 100 starts (half as a foraging trial draws them, half in a corner facing out, as
+//! after a deposit) until cylinder-detect fires with a cylinder in the gripper's reach. With the
+//! left target at 0.84, right targets 0.72 and 0.73 find a cylinder from 96 of the 100 starts
+//! (median 13 s); 0.74–0.76 from 82–85; 0.70 and below, or 0.78 and above (straighter paths
+//! that run along the walls), from 28 or fewer. The default is 0.73.
+//!
 //! On the 49 untrained inputs the spin right follows from the large weights the side sensors
 //! get (tested on all 64 in this module); inputs with readings on both sides at once (e.g. 1 and
 //! 4) turn right more weakly while moving forward. Spin targets stay at 0.9 / 0.1 (±16 units)

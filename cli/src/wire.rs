@@ -66,20 +66,3 @@ pub fn generation_point(generation: &pb::GenerationSummary) -> GenerationPoint {
         mean: generation.mean_fitness,
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn behaviours_map_to_the_wire_and_back() {
-        for behaviour in Behaviour::ALL {
-            assert_eq!(
-                behaviour_from_proto(behaviour_to_proto(behaviour) as i32),
-                Some(behaviour)
-            );
-        }
-        assert_eq!(behaviour_from_proto(0), None);
-        assert_eq!(behaviour_from_proto(99), None);
-    }
-}

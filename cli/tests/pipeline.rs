@@ -21,6 +21,8 @@ population = 12
 generations = 3
 selection_candidates = 4
 selection_trials = 2
+selection_finalists = 2
+selection_final_trials = 2
 foraging_duration_seconds = 20
 [experiment.salience]
 population = 6
@@ -29,6 +31,8 @@ trials_per_genome = 1
 foraging_duration_seconds = 20
 selection_candidates = 3
 selection_trials = 2
+selection_finalists = 2
+selection_final_trials = 2
 ";
 
 fn pipeline(out: &Path, config: &Path) -> Command {

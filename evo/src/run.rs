@@ -547,7 +547,12 @@ pub struct SelectionOutcome {
 
 /// Chooses the run's output from the candidates' held-out trials (`trials[rank][trial]`).
 pub fn choose_output(plan: &RunPlan, trials: &[Vec<f64>]) -> Result<SelectionOutcome, RunError> {
-    let held_out_fitness = fitness_means(trials, plan.selection.trials as usize)?;
+    best_mean(trials, plan.selection.trials as usize)
+}
+
+/// Each genome's mean over `expected` trials, and the best of them (the earlier on ties).
+fn best_mean(trials: &[Vec<f64>], expected: usize) -> Result<SelectionOutcome, RunError> {
+    let held_out_fitness = fitness_means(trials, expected)?;
     let chosen = statistics(&held_out_fitness).best_index;
     Ok(SelectionOutcome {
         held_out_fitness,
@@ -600,12 +605,7 @@ pub fn after_selection(
 /// Chooses the run's output from the finalists' trials in the final (`trials[finalist][trial]`,
 /// finalists in the order [`after_selection`] gave): the best mean, the earlier finalist on ties.
 pub fn choose_final(plan: &RunPlan, trials: &[Vec<f64>]) -> Result<SelectionOutcome, RunError> {
-    let held_out_fitness = fitness_means(trials, plan.selection.final_trials as usize)?;
-    let chosen = statistics(&held_out_fitness).best_index;
-    Ok(SelectionOutcome {
-        held_out_fitness,
-        chosen,
-    })
+    best_mean(trials, plan.selection.final_trials as usize)
 }
 
 /// The final of a driven run.

@@ -6,10 +6,10 @@
 //! - **fear** starts at [`MotivationParameters::fear_initial`] (high) and decays exponentially
 //!   with the time spent exploring the arena: `fear ← fear · exp(−dt / τ_fear)` on every step in
 //!   which the robot explores. The foraging loop counts every step as exploring: the whole run is
-//!   time spent in the arena. (Counting only steps with a behaviour selected froze fear during
-//!   "None" stalls — cylinder-seek and corner-seek tied at a corner, observed for 13 s — and
-//!   prolonged them.) Exponential decay keeps fear in (0, 1] without clamping and makes the initial
-//!   avoidance bout last a few time constants' worth of fear advantage.
+//!   time spent in the arena. (Counting only steps with a behaviour selected would freeze fear
+//!   during "None" stalls — cylinder-seek and corner-seek tied at a corner, observed for 13 s —
+//!   and prolong them.) Exponential decay keeps fear in (0, 1] without clamping and makes the
+//!   initial avoidance bout last a few time constants' worth of fear advantage.
 //! - **hunger** starts at [`MotivationParameters::hunger_initial`] (low), rises linearly at
 //!   [`MotivationParameters::hunger_rate_per_second`] (saturating at 1), and drops by the fixed
 //!   [`MotivationParameters::hunger_drop_per_deposit`] (not below 0) each time a cylinder is
@@ -21,7 +21,7 @@
 //! corner-seek bids `0.8·fear` against cylinder-seek's 0.645, so it takes over only while fear is
 //! above ≈ 0.81: fear's time constant of 40 s keeps it there for the first ≈ 8 s, the time the
 //! robot needs to reach a wall from the middle among the cylinders (≈ 3–7 s observed; with 30 s
-//! two of 20 runs arrived too late and skipped corner-seek), and hands the arena to foraging at
+//! two of 20 runs would arrive too late and skip corner-seek), and hands the arena to foraging at
 //! the first corner after that. Hunger's slow rise (0.004 /s, +0.72 over a 180 s
 //! run) and a drop of 0.05 per deposit keep cylinder-seek ahead of the fear-driven behaviours for
 //! the rest of the run, while keeping hunger visibly varying in the ethogram.

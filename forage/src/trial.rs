@@ -38,8 +38,8 @@
 //! A completed pickup that holds nothing (the grasp missed) starts again at once if it is still
 //! selected and cylinder-detect still sees a cylinder (the stimulus is still there: try again);
 //! any other completed pattern stands still with busy 0 until it loses the selection, which its
-//! released persistence soon makes it do. (Retrying without the stimulus kept a pickup busy,
-//! and so selected, forever: observed.)
+//! released persistence soon makes it do. (Retrying without the stimulus would keep a pickup
+//! busy, and so selected, forever.)
 //!
 //! # \[choice\] the start and the corners
 //! The robot starts near the middle of the arena, among the cylinders (the paper's set-up):

@@ -32,7 +32,7 @@ pub struct RunParams {
     /// Held-out trials per candidate in the selection round.
     pub selection_trials: u32,
     /// How many of the selection round's best candidates go on to a final on fresh seeds (0: no
-    /// final; the round's best is the output).
+    /// final; the round's best is the output; more than the round's candidates: all of them).
     pub selection_finalists: u32,
     /// Fresh trials per finalist in the final.
     pub selection_final_trials: u32,
@@ -213,12 +213,6 @@ impl RunParams {
                 self.selection_finalists, self.selection_final_trials
             ));
         }
-        if self.selection_finalists > self.selection_candidates {
-            return bad(format!(
-                "selection_finalists ({}) must not exceed selection_candidates ({})",
-                self.selection_finalists, self.selection_candidates
-            ));
-        }
         if let Some(target) = self.target_fitness
             && !target.is_finite()
         {
@@ -342,6 +336,22 @@ pub const EXPERIMENT_FORAGING_SECONDS: f64 = 180.0;
 pub const EXPERIMENT_SALIENCE_SELECTION_CANDIDATES: u32 = 6;
 /// Held-out foraging trials per candidate of the salience stage's selection round.
 pub const EXPERIMENT_SALIENCE_SELECTION_TRIALS: u32 = 20;
+/// The default experiment's corner-seek final [choice]: the selection round's 5 best candidates,
+/// each in 30 more foraging trials on fresh seeds (`evo::run`, "the final"). Measured on the
+/// tuning sets 1–5: the round's best of 30 candidates on 10 trials scores 3.6–4.0 there and
+/// 2.4–3.6 in the final; with the final the evolved robot deposits 3.70 of 4 on average (worst
+/// set 3.10) against 3.51 (worst 2.55) without, and 3.60 (worst 2.55) with all 30 candidates on
+/// 30 trials instead.
+pub const EXPERIMENT_CORNER_SEEK_FINALISTS: u32 = 5;
+/// Foraging trials per finalist of corner-seek's final.
+pub const EXPERIMENT_CORNER_SEEK_FINAL_TRIALS: u32 = 30;
+/// The default experiment's salience final [choice]: the round's 3 best candidates (the
+/// hand-picked table kept among them), each in 40 more foraging trials. On tuning set 3 the
+/// round's choice (3.5 on its 20 trials) deposited 2.55 of 4 on the held-out seeds, below the
+/// hand-picked table's 3.10; the final's choice deposited 3.10.
+pub const EXPERIMENT_SALIENCE_FINALISTS: u32 = 3;
+/// Foraging trials per finalist of the salience stage's final.
+pub const EXPERIMENT_SALIENCE_FINAL_TRIALS: u32 = 40;
 
 /// The parameters of a run of the **default experiment** [choice]: [`RunParams::defaults`]
 /// (the paper's GA), except that wall-seek and corner-seek start from genes uniform in (−4, 4)
@@ -390,6 +400,8 @@ pub fn experiment_defaults(behaviour: Behaviour, paper_ga: bool) -> RunParams {
             generations: 25,
             selection_candidates: EXPERIMENT_CORNER_SEEK_SELECTION_CANDIDATES,
             selection_trials: EXPERIMENT_CORNER_SEEK_SELECTION_TRIALS,
+            selection_finalists: EXPERIMENT_CORNER_SEEK_FINALISTS,
+            selection_final_trials: EXPERIMENT_CORNER_SEEK_FINAL_TRIALS,
             selection_in_foraging: true,
             foraging_duration_seconds: EXPERIMENT_FORAGING_SECONDS,
             islands: EXPERIMENT_CORNER_SEEK_ISLANDS,
@@ -398,6 +410,8 @@ pub fn experiment_defaults(behaviour: Behaviour, paper_ga: bool) -> RunParams {
         Behaviour::Salience => RunParams {
             selection_candidates: EXPERIMENT_SALIENCE_SELECTION_CANDIDATES,
             selection_trials: EXPERIMENT_SALIENCE_SELECTION_TRIALS,
+            selection_finalists: EXPERIMENT_SALIENCE_FINALISTS,
+            selection_final_trials: EXPERIMENT_SALIENCE_FINAL_TRIALS,
             foraging_duration_seconds: EXPERIMENT_FORAGING_SECONDS,
             ..paper
         },
@@ -478,6 +492,8 @@ mod tests {
             RunParams {
                 selection_candidates: 0,
                 selection_trials: 0,
+                selection_finalists: 0,
+                selection_final_trials: 0,
                 foraging_duration_seconds: 120.0,
                 ..salience.clone()
             },
@@ -489,9 +505,11 @@ mod tests {
             (
                 salience.selection_candidates,
                 salience.selection_trials,
+                salience.selection_finalists,
+                salience.selection_final_trials,
                 salience.foraging_duration_seconds
             ),
-            (6, 20, 180.0)
+            (6, 20, 3, 40, 180.0)
         );
         salience.validate().unwrap();
     }

@@ -172,10 +172,12 @@ async fn the_default_experiment_runs_every_stage_in_order() {
             .await
             .unwrap();
     }
-    // Two generations of 6 genomes × 3 trials, then the selection round's 6 candidates × 20.
-    assert_eq!(foraging_jobs, 6 * 3 * 2 + 6 * 20);
-    // 3 islands of 4 genomes × 3 generations evolved: at most 30 candidates × 10 foraging trials.
-    assert!(corner_selection_jobs > 0 && corner_selection_jobs <= 30 * 10);
+    // Two generations of 6 genomes × 3 trials, the selection round's 6 candidates × 20, then the
+    // final's 3 × 40.
+    assert_eq!(foraging_jobs, 6 * 3 * 2 + 6 * 20 + 3 * 40);
+    // 3 islands of 4 genomes × 3 generations evolved: at most 30 candidates × 10 foraging trials,
+    // then 5 finalists × 30.
+    assert!(corner_selection_jobs > 5 * 30 && corner_selection_jobs <= 30 * 10 + 5 * 30);
     assert_eq!(corner_selection_jobs % 10, 0);
     let runs = users
         .list_runs(pb::ListRunsRequest {})

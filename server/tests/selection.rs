@@ -100,13 +100,13 @@ async fn the_store_persists_the_engines_selection_round_and_final() {
 }
 
 #[tokio::test]
-async fn a_final_without_its_trials_or_larger_than_the_round_is_refused() {
+async fn a_final_without_its_trials_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let server = TestServer::start(test_config(dir.path().join("evolve.db"))).await;
     let mut users = server.users().await;
     for (finalists, final_trials, expected) in [
         (2, 0, "selection_final_trials"),
-        (6, 3, "must not exceed selection_candidates"),
+        (0, 3, "selection_finalists"),
     ] {
         let mut request = tiny_run(6, 3, 2, 41);
         let wire = request.parameters.as_mut().unwrap();

@@ -26,6 +26,8 @@ control_steps = 300
 islands = 2
 selection_candidates = 2
 selection_trials = 1
+selection_finalists = 2
+selection_final_trials = 1
 foraging_duration_seconds = 6.0
 
 [experiment.salience]
@@ -35,6 +37,8 @@ trials_per_genome = 1
 foraging_duration_seconds = 6.0
 selection_candidates = 2
 selection_trials = 1
+selection_finalists = 2
+selection_final_trials = 1
 "#;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -90,11 +94,14 @@ async fn foraging_jobs_carry_everything_a_worker_needs() {
             .unwrap_or_else(|| panic!("a {behaviour:?} run"))
     };
     let salience = run_of(Behaviour::Salience);
-    // Two generations of 4, then the selection round: 2 candidates × 1 held-out trial.
-    assert_eq!(salience.jobs_done, 4 * 2 + 2);
+    // Two generations of 4, the selection round (2 candidates × 1 held-out trial), the final
+    // (2 × 1 more).
+    assert_eq!(salience.jobs_done, 4 * 2 + 2 + 2);
     let corner = run_of(Behaviour::CornerSeek);
-    // Two islands of 6 for two generations, then 2 candidates in one foraging trial each.
-    assert_eq!(corner.jobs_done, 2 * 6 * 2 + 2);
+    // Two islands of 6 for two generations, then 2 candidates in one foraging trial each, and
+    // the final's one more each.
+    assert_eq!(corner.jobs_done, 2 * 6 * 2 + 2 + 2);
+    assert_eq!(corner.evolved_generations, 2);
     assert!(corner.selection_round && corner.output_genome_id.is_some());
     assert_eq!(
         std::fs::read_dir(empty.path()).expect("folder").count(),

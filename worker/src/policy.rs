@@ -56,8 +56,8 @@ pub const IDLE_POLLS_BEFORE_BACKOFF: u32 = 20;
 pub const LONG_POLL: Duration = Duration::from_secs(1);
 /// The trial time a batch of jobs in hand covers per thread beyond a lease's round trip
 /// [choice]: with trials of a few milliseconds a call every ~50 ms per thread, so the
-/// coordinator's share of the cores stays small (measured with two workers on two cores: its
-/// CPU per 500 wall-seek trials 0.09 s at 50 ms, 0.07 s at 100 ms; see `Policy::target_in_hand`).
+/// coordinator's share of the cores stays small (its CPU per evaluation: `server/README.md`,
+/// Throughput; see `Policy::target_in_hand`).
 pub const BATCH_WORK: Duration = Duration::from_millis(100);
 /// The longest a finished result is held to be submitted with others, counted from the moment
 /// its trial thread left it (the submission itself may wait further for a call in flight).

@@ -51,9 +51,9 @@ pub const WRITER_AUTOCHECKPOINT_PAGES: u32 = 10_000;
 
 /// How often the server checkpoints the WAL in the background [choice]: every second. A page a
 /// second's transactions changed many times (a generation's counters, a worker's row, the
-/// pages of the jobs being leased) is copied back once, not once per quarter second (the
-/// checkpoint's CPU per evaluation fell by about 60 % from 250 ms), and the WAL stays a few
-/// megabytes. What a power loss can roll back is at most about this much of committed work.
+/// pages of the jobs being leased) is copied back once per checkpoint, so a longer interval
+/// copies less, and at a second the WAL stays a few megabytes. What a power loss can roll back
+/// is at most about this much of committed work.
 pub const CHECKPOINT_INTERVAL: Duration = Duration::from_secs(1);
 
 /// The coordinator's database.
@@ -164,9 +164,8 @@ impl Store {
 /// Turns on SQLite's query planner stability guarantee (`SQLITE_DBCONFIG_ENABLE_QPSG`) for a
 /// connection. Without it SQLite plans some statements with the values bound to their
 /// parameters (a `LIMIT ?`, a comparison that a partial index's condition might match) and so
-/// compiles them again each time new values are bound: measured, every lease, every submission
-/// and every generation's read was compiled anew, about 30 % of the coordinator's CPU per
-/// evaluation (470 µs → 330 µs with two workers on two cores). With it, a statement's plan is
+/// compiles them again each time new values are bound: every lease, every submission and every
+/// generation's read would be compiled anew at each execution. With it, a statement's plan is
 /// fixed when it is first prepared, and sqlx's statement cache does its job.
 async fn stable_query_plans(conn: &mut SqliteConnection) -> std::result::Result<(), sqlx::Error> {
     match query_planner_stability(conn, 1).await? {
@@ -183,9 +182,9 @@ async fn stable_query_plans(conn: &mut SqliteConnection) -> std::result::Result<
 /// SQLite refuses it and nothing changes). Every page cache, and so every temporary b-tree a
 /// statement builds (an `IN (SELECT …)`, a materialised `VALUES`, the rows of a `RETURNING`),
 /// otherwise starts with a ~90 kB allocation that is given back when the statement ends: on
-/// glibc that memory goes back to the kernel and is faulted in again for the next statement.
-/// Measured, with two workers on two cores, these page faults were a quarter of the SQLite
-/// thread's time. Without the bulk allocation, pages are allocated one by one as used.
+/// glibc that memory goes back to the kernel and is faulted in again for the next statement,
+/// page faults that would take a large share of the SQLite thread's time. Without the bulk
+/// allocation, pages are allocated one by one as used.
 pub fn no_bulk_page_cache() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
