@@ -215,14 +215,7 @@ async fn the_default_experiment_runs_every_stage_in_order() {
         if run.parameters.unwrap().behaviour != B::CylinderSeek as i32 {
             assert!(run.selection_round, "{run:?}");
             assert!(run.output_genome_id.is_some(), "{run:?}");
-            let history = users
-                .get_run_history(pb::GetRunHistoryRequest {
-                    run_id: run.run_id,
-                    include_genomes: true,
-                })
-                .await
-                .unwrap()
-                .into_inner();
+            let history = history_with_genomes(&mut users, run.run_id).await;
             assert_eq!(history.generations.len() as u32, run.evolved_generations);
             assert!(
                 history

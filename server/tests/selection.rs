@@ -26,12 +26,8 @@ async fn the_store_persists_the_engines_selection_round_and_final() {
     // Three generations of 6 × 2 trials, the round's 5 candidates × 2, the final's 3 × 4.
     assert_eq!(evaluated, 3 * 6 * 2 + 5 * 2 + 3 * 4);
 
-    let finished = users
-        .list_runs(pb::ListRunsRequest {})
+    let finished = all_runs(&mut users)
         .await
-        .unwrap()
-        .into_inner()
-        .runs
         .into_iter()
         .find(|r| r.run_id == run.run_id)
         .unwrap();
@@ -66,14 +62,7 @@ async fn the_store_persists_the_engines_selection_round_and_final() {
     let last = record.final_round.as_ref().expect("the plan has a final");
     assert_eq!(last.finalists.len(), 3);
 
-    let history = users
-        .get_run_history(pb::GetRunHistoryRequest {
-            run_id: run.run_id,
-            include_genomes: true,
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let history = history_with_genomes(&mut users, run.run_id).await;
     let bests: Vec<f64> = history.generations.iter().map(|g| g.best_fitness).collect();
     let engine_bests: Vec<f64> = record.stats.iter().map(|s| s.best).collect();
     assert_eq!(bests, engine_bests);
@@ -118,12 +107,9 @@ async fn a_final_without_its_trials_is_refused() {
         assert_eq!(status.code(), tonic::Code::InvalidArgument);
         assert!(status.message().contains(expected), "{}", status.message());
     }
-    let runs = users
-        .list_runs(pb::ListRunsRequest {})
-        .await
-        .unwrap()
-        .into_inner()
-        .runs;
-    assert!(runs.is_empty(), "a refused run stores nothing");
+    assert!(
+        all_runs(&mut users).await.is_empty(),
+        "a refused run stores nothing"
+    );
     server.stop().await.unwrap();
 }

@@ -161,6 +161,31 @@ pub async fn register(workers: &mut WorkerServiceClient<Channel>) -> String {
         .worker_id
 }
 
+/// Every run, as `ListRuns` gives them.
+pub async fn all_runs(users: &mut UserServiceClient<Channel>) -> Vec<pb::Run> {
+    users
+        .list_runs(pb::ListRunsRequest {})
+        .await
+        .unwrap()
+        .into_inner()
+        .runs
+}
+
+/// A run's history with its genomes.
+pub async fn history_with_genomes(
+    users: &mut UserServiceClient<Channel>,
+    run_id: i64,
+) -> pb::RunHistory {
+    users
+        .get_run_history(pb::GetRunHistoryRequest {
+            run_id,
+            include_genomes: true,
+        })
+        .await
+        .unwrap()
+        .into_inner()
+}
+
 /// Leases and submits until no job is left; returns how many were evaluated.
 pub async fn work_until_idle(
     workers: &mut WorkerServiceClient<Channel>,
