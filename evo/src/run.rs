@@ -426,6 +426,13 @@ pub fn statistics(fitness: &[f64]) -> GenerationStats {
     }
 }
 
+/// A completed generation: its statistics and what follows it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GenerationOutcome {
+    pub stats: GenerationStats,
+    pub after: AfterGeneration,
+}
+
 /// What follows a completed generation.
 #[derive(Clone, Debug, PartialEq)]
 pub enum AfterGeneration {
@@ -451,7 +458,7 @@ pub fn complete_generation(
     plan: &RunPlan,
     generation: u32,
     scored: &[(Vec<f64>, f64)],
-) -> Result<(GenerationStats, AfterGeneration), RunError> {
+) -> Result<GenerationOutcome, RunError> {
     if scored.is_empty() {
         return Err(RunError::EmptyGeneration);
     }
@@ -463,12 +470,15 @@ pub fn complete_generation(
         } else {
             AfterGeneration::Finished
         };
-        return Ok((stats, after));
+        return Ok(GenerationOutcome { stats, after });
     }
     let islands = plan.islands.max(1) as usize;
     if islands == 1 {
         let offspring = next_generation(&plan.ga, scored, breeding_seed(plan.seed, generation))?;
-        return Ok((stats, AfterGeneration::Next(offspring)));
+        return Ok(GenerationOutcome {
+            stats,
+            after: AfterGeneration::Next(offspring),
+        });
     }
     if scored.len() != islands * plan.ga.population {
         return Err(RunError::WrongIslandSize {
@@ -493,7 +503,10 @@ pub fn complete_generation(
                 }),
         );
     }
-    Ok((stats, AfterGeneration::Next(offspring)))
+    Ok(GenerationOutcome {
+        stats,
+        after: AfterGeneration::Next(offspring),
+    })
 }
 
 /// A genome of the run's history, as the selection round sees it.
@@ -671,7 +684,10 @@ pub fn drive(
             results.chunks(trials.max(1)).map(<[f64]>::to_vec).collect();
         let fitness = genome_fitnesses(plan, &per_genome)?;
         let scored: Vec<(Vec<f64>, f64)> = genomes.into_iter().zip(fitness).collect();
-        let (generation_stats, after) = complete_generation(plan, generation, &scored)?;
+        let GenerationOutcome {
+            stats: generation_stats,
+            after,
+        } = complete_generation(plan, generation, &scored)?;
         stats.push(generation_stats);
         generations.push(scored);
         match after {
@@ -851,17 +867,17 @@ mod tests {
         let scored: Vec<(Vec<f64>, f64)> =
             (0..10).map(|i| (vec![i as f64; 3], f64::from(i))).collect();
         let plain = plan(SelectionPlan::default());
-        let (stats, after) = complete_generation(&plain, 0, &scored).unwrap();
+        let GenerationOutcome { stats, after } = complete_generation(&plain, 0, &scored).unwrap();
         assert_eq!((stats.best, stats.worst, stats.best_index), (9.0, 0.0, 9));
         assert!(matches!(after, AfterGeneration::Next(ref next) if next.len() == 10));
-        let (_, after) = complete_generation(&plain, 3, &scored).unwrap();
+        let after = complete_generation(&plain, 3, &scored).unwrap().after;
         assert_eq!(after, AfterGeneration::Finished);
         let targeted = RunPlan {
             target_fitness: Some(9.0),
             ..plain.clone()
         };
         assert_eq!(
-            complete_generation(&targeted, 0, &scored).unwrap().1,
+            complete_generation(&targeted, 0, &scored).unwrap().after,
             AfterGeneration::Finished
         );
         let selecting = RunPlan {
@@ -873,7 +889,7 @@ mod tests {
             ..plain
         };
         assert_eq!(
-            complete_generation(&selecting, 3, &scored).unwrap().1,
+            complete_generation(&selecting, 3, &scored).unwrap().after,
             AfterGeneration::Select
         );
     }
@@ -987,12 +1003,14 @@ mod tests {
             .enumerate()
             .map(|(i, g)| (g.clone(), (i % 10) as f64))
             .collect();
-        let AfterGeneration::Next(next) = complete_generation(&three, 0, &scored).unwrap().1 else {
+        let AfterGeneration::Next(next) = complete_generation(&three, 0, &scored).unwrap().after
+        else {
             panic!("the run goes on");
         };
         assert_eq!(next.len(), 30);
-        let AfterGeneration::Next(plain) =
-            complete_generation(&single, 0, &scored[..10]).unwrap().1
+        let AfterGeneration::Next(plain) = complete_generation(&single, 0, &scored[..10])
+            .unwrap()
+            .after
         else {
             panic!("the run goes on");
         };

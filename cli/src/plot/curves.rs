@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::style::{DrawResult, FONT, finish, padded_range};
+use super::style::{DrawResult, FONT, draw_legend_and_save, finish, line_swatch, padded_range};
 
 /// Best and mean fitness of one generation.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -60,7 +60,7 @@ fn fitness_curve(path: &Path, title: &str, points: &[GenerationPoint]) -> DrawRe
             best.stroke_width(3),
         ))?
         .label("best")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 25, y)], best.stroke_width(3)));
+        .legend(line_swatch(best.stroke_width(3)));
     chart.draw_series(
         points
             .iter()
@@ -74,16 +74,8 @@ fn fitness_curve(path: &Path, title: &str, points: &[GenerationPoint]) -> DrawRe
             mean.stroke_width(2),
         ))?
         .label("mean")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 25, y)], mean.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 18))
-        .draw()?;
-    root.present()?;
-    Ok(())
+        .legend(line_swatch(mean.stroke_width(2)));
+    draw_legend_and_save(&root, &mut chart, SeriesLabelPosition::LowerRight, 18)
 }
 
 /// Draws the total training error per iteration (`errors[0]` before the first step) on a logarithmic axis, with the stopping
@@ -141,7 +133,7 @@ fn error_curve(path: &Path, title: &str, errors: &[f64], target: Option<f64>) ->
             "total error ({} iterations)",
             errors.len().saturating_sub(1)
         ))
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 25, y)], line.stroke_width(2)));
+        .legend(line_swatch(line.stroke_width(2)));
     if let Some(target) = target {
         let red = RGBColor(214, 39, 40);
         chart
@@ -152,15 +144,7 @@ fn error_curve(path: &Path, title: &str, errors: &[f64], target: Option<f64>) ->
                 red.stroke_width(2),
             ))?
             .label(format!("stop below {target}"))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 25, y)], red.stroke_width(2)));
+            .legend(line_swatch(red.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 18))
-        .draw()?;
-    root.present()?;
-    Ok(())
+    draw_legend_and_save(&root, &mut chart, SeriesLabelPosition::UpperRight, 18)
 }

@@ -6,7 +6,8 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::style::{
-    CHANNEL_NAMES, DrawResult, FONT, channel_colour, channel_name, finish, padded_range,
+    CHANNEL_NAMES, DrawResult, FONT, channel_colour, channel_name, draw_legend_and_save, finish,
+    line_swatch, padded_range,
 };
 
 /// One foraging run's selection over time.
@@ -116,23 +117,15 @@ fn ethogram(path: &Path, data: &EthogramData) -> DrawResult {
             fear.stroke_width(2),
         ))?
         .label("fear")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 25, y)], fear.stroke_width(2)));
+        .legend(line_swatch(fear.stroke_width(2)));
     chart
         .draw_series(LineSeries::new(
             data.times.iter().copied().zip(data.hunger.iter().copied()),
             hunger.stroke_width(2),
         ))?
         .label("hunger")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 25, y)], hunger.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()?;
-    root.present()?;
-    Ok(())
+        .legend(line_swatch(hunger.stroke_width(2)));
+    draw_legend_and_save(&root, &mut chart, SeriesLabelPosition::UpperRight, 16)
 }
 
 /// Draws, per channel, its salience (left column) and GPi output (right column) over time.

@@ -3,7 +3,10 @@
 
 use std::path::Path;
 
-use plotters::style::RGBColor;
+use plotters::chart::{ChartContext, SeriesLabelPosition};
+use plotters::coord::{CoordTranslate, Shift};
+use plotters::prelude::{BLACK, BitMapBackend, Color, DrawingArea, PathElement, WHITE};
+use plotters::style::{RGBColor, ShapeStyle};
 
 /// Names of the five basal ganglia channels in channel order, then "None" (SPEC conventions).
 pub const CHANNEL_NAMES: [&str; 6] = [
@@ -92,4 +95,28 @@ mod tests {
         assert_eq!(channel_name(Some(2)), "wall-seek");
         assert_eq!(channel_colour(Some(9)), CHANNEL_COLOURS[5]);
     }
+}
+
+/// A legend swatch for a line series: a 25-pixel stroke of `style` (`.legend(line_swatch(s))`).
+pub(super) fn line_swatch(style: ShapeStyle) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 25, y)], style)
+}
+
+/// Draws the chart's legend (framed, on white, labels of `font_size`) at `position`, then writes
+/// the figure's file.
+pub(super) fn draw_legend_and_save<'a, CT: CoordTranslate>(
+    root: &DrawingArea<BitMapBackend<'a>, Shift>,
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
+    position: SeriesLabelPosition,
+    font_size: u32,
+) -> DrawResult {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, font_size))
+        .draw()?;
+    root.present()?;
+    Ok(())
 }

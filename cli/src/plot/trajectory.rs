@@ -6,7 +6,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::style::{DrawResult, FONT, channel_colour, channel_name, finish};
+use super::style::{DrawResult, FONT, channel_colour, channel_name, draw_legend_and_save, finish};
 
 /// A disc in arena coordinates (metres).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -231,15 +231,7 @@ fn trajectory(path: &Path, data: &TrajectoryData) -> DrawResult {
             .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 7, red.filled()));
     }
 
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()?;
-    root.present()?;
-    Ok(())
+    draw_legend_and_save(&root, &mut chart, SeriesLabelPosition::UpperRight, 16)
 }
 
 #[cfg(test)]

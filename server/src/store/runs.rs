@@ -519,7 +519,7 @@ async fn start_run(conn: &mut SqliteConnection, run_id: RunId, now: i64) -> Resu
         .map_err(|e| Error::InvalidArgument(e.to_string()))?;
     let genomes = genomes
         .into_iter()
-        .map(|genes| (genes, None, None))
+        .map(|genes| NewGenome::new(genes, None, None))
         .collect::<Vec<_>>();
     insert_generation(conn, run_id, &params, 0, &genomes, now).await
 }
@@ -544,6 +544,24 @@ async fn behaviour_inputs(
     Ok(found)
 }
 
+/// A genome about to be stored: its genes and the stored genomes it came from (an elite or a
+/// selection candidate has only `parent_a`, its original; a first-generation genome neither).
+struct NewGenome {
+    genes: Vec<f64>,
+    parent_a: Option<GenomeId>,
+    parent_b: Option<GenomeId>,
+}
+
+impl NewGenome {
+    fn new(genes: Vec<f64>, parent_a: Option<GenomeId>, parent_b: Option<GenomeId>) -> Self {
+        NewGenome {
+            genes,
+            parent_a,
+            parent_b,
+        }
+    }
+}
+
 /// Writes generation `generation` of a run: its genomes (with parents), one job per trial, and
 /// the run's counters.
 async fn insert_generation(
@@ -551,7 +569,7 @@ async fn insert_generation(
     run_id: RunId,
     params: &RunParams,
     generation: u32,
-    genomes: &[(Vec<f64>, Option<GenomeId>, Option<GenomeId>)],
+    genomes: &[NewGenome],
     now: i64,
 ) -> Result<()> {
     let plan = params.plan();
@@ -600,7 +618,7 @@ async fn insert_round(
     run_id: RunId,
     generation: u32,
     kind: GenerationKind,
-    genomes: &[(Vec<f64>, Option<GenomeId>, Option<GenomeId>)],
+    genomes: &[NewGenome],
     trial_jobs: &[evo::run::TrialJob],
     now: i64,
 ) -> Result<()> {
@@ -622,17 +640,14 @@ async fn insert_round(
         let mut insert = QueryBuilder::<Sqlite>::new(
             "INSERT INTO genomes (run_id, generation, idx, weights, parent_a, parent_b) ",
         );
-        insert.push_values(
-            chunk.iter().enumerate(),
-            |mut row, (i, (genes, parent_a, parent_b))| {
-                row.push_bind(run_id.0)
-                    .push_bind(i64::from(generation))
-                    .push_bind((chunk_index * INSERT_CHUNK + i) as i64)
-                    .push_bind(weights_to_blob(genes))
-                    .push_bind(parent_a.map(|id| id.0))
-                    .push_bind(parent_b.map(|id| id.0));
-            },
-        );
+        insert.push_values(chunk.iter().enumerate(), |mut row, (i, genome)| {
+            row.push_bind(run_id.0)
+                .push_bind(i64::from(generation))
+                .push_bind((chunk_index * INSERT_CHUNK + i) as i64)
+                .push_bind(weights_to_blob(&genome.genes))
+                .push_bind(genome.parent_a.map(|id| id.0))
+                .push_bind(genome.parent_b.map(|id| id.0));
+        });
         insert.push(" RETURNING idx, genome_id");
         for row in insert.build().fetch_all(&mut *conn).await? {
             let index: i64 = row.try_get("idx")?;
@@ -809,7 +824,13 @@ pub(crate) async fn complete_generation(
             AfterSelection::Final(finalists) => {
                 let copies = finalists
                     .iter()
-                    .map(|&rank| Ok((genomes[rank].genes.clone(), Some(original_of(rank)?), None)))
+                    .map(|&rank| {
+                        Ok(NewGenome::new(
+                            genomes[rank].genes.clone(),
+                            Some(original_of(rank)?),
+                            None,
+                        ))
+                    })
                     .collect::<Result<Vec<_>>>()?;
                 let jobs = evo::run::final_jobs(&plan, &finalists);
                 insert_round(
@@ -831,18 +852,20 @@ pub(crate) async fn complete_generation(
         .zip(fitness)
         .map(|(genome, fitness)| (genome.genes, fitness))
         .collect();
-    let (_, after) = evo::run::complete_generation(&plan, generation, &scored).map_err(corrupt)?;
-    match after {
+    let outcome = evo::run::complete_generation(&plan, generation, &scored).map_err(corrupt)?;
+    match outcome.after {
         AfterGeneration::Finished => changed.extend(finish_run(conn, run_id, now).await?),
         AfterGeneration::Select => {
             start_selection_round(conn, run_id, &plan, generation + 1, now).await?;
         }
         AfterGeneration::Next(offspring) => {
-            let next: Vec<(Vec<f64>, Option<GenomeId>, Option<GenomeId>)> = offspring
+            let next: Vec<NewGenome> = offspring
                 .into_iter()
                 .map(|child| match child.parents {
-                    Parentage::Elite(i) => (child.genes, Some(ids[i]), None),
-                    Parentage::Bred(a, b) => (child.genes, Some(ids[a]), Some(ids[b])),
+                    Parentage::Elite(i) => NewGenome::new(child.genes, Some(ids[i]), None),
+                    Parentage::Bred(a, b) => {
+                        NewGenome::new(child.genes, Some(ids[a]), Some(ids[b]))
+                    }
                 })
                 .collect();
             insert_generation(conn, run_id, &params, generation + 1, &next, now).await?;
@@ -863,6 +886,13 @@ async fn finish_run(conn: &mut SqliteConnection, run_id: RunId, now: i64) -> Res
     start_waiting_runs(conn, now).await
 }
 
+/// An evolved genome of the run as the selection round reads it.
+struct EvolvedGenome {
+    genome_id: GenomeId,
+    genes: Vec<f64>,
+    fitness: f64,
+}
+
 /// Writes the selection round as generation `round`: the engine's candidates from every
 /// evolved genome of the run, copied with their original as parent, and their held-out jobs.
 async fn start_selection_round(
@@ -880,27 +910,36 @@ async fn start_selection_round(
     .bind(run_id.0)
     .fetch_all(&mut *conn)
     .await?;
-    let mut evolved: Vec<(GenomeId, Vec<f64>, f64)> = Vec::with_capacity(rows.len());
+    let mut evolved: Vec<EvolvedGenome> = Vec::with_capacity(rows.len());
     for row in &rows {
         let genome_id = GenomeId(row.try_get("genome_id")?);
         let blob: Vec<u8> = row.try_get("weights")?;
         let fitness: Option<f64> = row.try_get("fitness")?;
         let fitness = fitness
             .ok_or_else(|| Error::Corrupt(format!("evolved genome {genome_id} has no fitness")))?;
-        evolved.push((genome_id, weights_from_blob(&blob)?, fitness));
+        evolved.push(EvolvedGenome {
+            genome_id,
+            genes: weights_from_blob(&blob)?,
+            fitness,
+        });
     }
     let history: Vec<Scored<'_>> = evolved
         .iter()
-        .map(|(_, genes, fitness)| Scored {
-            genes,
-            fitness: *fitness,
+        .map(|genome| Scored {
+            genes: &genome.genes,
+            fitness: genome.fitness,
         })
         .collect();
-    let candidates: Vec<(Vec<f64>, Option<GenomeId>, Option<GenomeId>)> =
-        evo::run::selection_candidates(plan, &history)
-            .into_iter()
-            .map(|index| (evolved[index].1.clone(), Some(evolved[index].0), None))
-            .collect();
+    let candidates: Vec<NewGenome> = evo::run::selection_candidates(plan, &history)
+        .into_iter()
+        .map(|index| {
+            NewGenome::new(
+                evolved[index].genes.clone(),
+                Some(evolved[index].genome_id),
+                None,
+            )
+        })
+        .collect();
     let jobs = evo::run::selection_jobs(plan, candidates.len());
     insert_round(
         conn,

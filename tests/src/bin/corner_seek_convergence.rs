@@ -262,7 +262,7 @@ fn evolve(
             break;
         }
         let scored: Vec<(Vec<f64>, f64)> = genomes.into_iter().zip(fitness).collect();
-        match run::complete_generation(&plan, generation, &scored)?.1 {
+        match run::complete_generation(&plan, generation, &scored)?.after {
             AfterGeneration::Next(offspring) => {
                 genomes = offspring.into_iter().map(|child| child.genes).collect();
             }
