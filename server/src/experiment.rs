@@ -2,21 +2,21 @@
 //! weights, the salience stage's initial population, and the hook that trains cylinder-seek.
 //!
 //! The default experiment is the paper's pipeline, in this order of run ids:
-//! 1. **wall-seek**, evolved ([`crate::params::experiment_defaults`]: 100 genomes, 2 trials
-//!    each, genes from (−4, 4), per-gene mutation 0.03, at most 30 generations, finished early
-//!    when the best fitness reaches 2000), its output chosen by a selection round of 10
-//!    candidates on 10 held-out fitness trials;
+//! 1. **wall-seek**, evolved ([`crate::params::experiment_defaults`]: three islands of 100
+//!    genomes, 2 trials each, genes from (−4, 4), per-gene mutation 0.03, at most 30
+//!    generations, finished early when the best fitness reaches 2000), its output chosen by a
+//!    selection round of 10 candidates on 10 held-out fitness trials;
 //! 2. **cylinder-seek**, trained by backpropagation on the server when the experiment is created
 //!    and stored as a finished run holding one genome (its fitness is left empty: it was never
 //!    evaluated in a trial);
 //! 3. **corner-seek**, WAITING until 1 and 2 have finished; then evolved (three islands of 100
 //!    genomes, 2 trials, genes from (−4, 4), per-gene mutation 0.2, 25 generations), its output
-//!    chosen among 30 candidates in 10 held-out foraging trials each (180 s, with 1's output,
-//!    2 and the hand-picked salience weights);
+//!    chosen among 100 candidates in 10 held-out foraging trials each (180 s, with 1's output,
+//!    2 and the hand-picked salience weights), then among the best 10 in 30 more;
 //! 4. **salience**, WAITING until 1–3 have finished; then it starts, each job a foraging trial
 //!    of 180 s carrying the outputs of 1–3 and one salience genome (30 genomes, 3 seeds each,
 //!    8 generations), its output chosen among 6 candidates (the hand-picked table always one of
-//!    them) on 20 held-out foraging trials.
+//!    them) on 20 held-out foraging trials, then among the best 3 on 40 more.
 
 use evo::Behaviour;
 use serde::Deserialize;

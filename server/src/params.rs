@@ -321,11 +321,23 @@ pub const EXPERIMENT_WALL_SEEK_TARGET_FITNESS: f64 = 2000.0;
 pub const EXPERIMENT_SELECTION_CANDIDATES: u32 = 10;
 /// Held-out trials per candidate of wall-seek's and corner-seek's selection round.
 pub const EXPERIMENT_SELECTION_TRIALS: u32 = 10;
-/// The default experiment's selection round for corner-seek: the run's 30 best distinct genomes
-/// (of its three islands), each scored in 10 full foraging trials (`selection_in_foraging`).
-pub const EXPERIMENT_CORNER_SEEK_SELECTION_CANDIDATES: u32 = 30;
+/// The default experiment's selection round for corner-seek [choice]: the run's 100 best distinct
+/// genomes (of its three islands), each scored in 10 full foraging trials
+/// (`selection_in_foraging`). Measured on the tuning sets 1–5 (with a final of 10): 4.00, 3.85,
+/// 3.30, 3.65, 3.85 deposited of 4 (mean 3.73, worst 3.30) against 3.70 and 3.10 with the top 30
+/// and a final of 5, and every corner-seek output a coherent wall follower (5/5 against 3/5):
+/// eq. 2 ranks the followers that forage well below the top 30 in some runs. A foraging trial
+/// costs about 0.1 s, so the round adds about 50 s on two cores.
+pub const EXPERIMENT_CORNER_SEEK_SELECTION_CANDIDATES: u32 = 100;
 /// The default experiment's corner-seek islands: three independent populations of 100.
 pub const EXPERIMENT_CORNER_SEEK_ISLANDS: u32 = 3;
+/// The default experiment's wall-seek islands [choice]: three independent populations of 100; the
+/// run stops when any of them reaches the criterion. In diagnosis set 301 a one-island wall-seek
+/// run stayed at eq. 1 fitness 1322 for all 30 generations (its output sought walls in 4 of 10
+/// replays and the robot built on it deposited 1.05 of 4); with three islands it reaches the
+/// criterion in generation 11 and the robot deposits 4.00. Tuning sets 1–5 with both wider
+/// rounds: 4.00, 3.85, 3.50, 3.60, 4.00 (mean 3.79, worst 3.50).
+pub const EXPERIMENT_WALL_SEEK_ISLANDS: u32 = 3;
 /// Foraging trials per candidate of corner-seek's selection round.
 pub const EXPERIMENT_CORNER_SEEK_SELECTION_TRIALS: u32 = 10;
 /// The default experiment's foraging trials (corner-seek's selection round, the salience stage):
@@ -336,13 +348,13 @@ pub const EXPERIMENT_FORAGING_SECONDS: f64 = 180.0;
 pub const EXPERIMENT_SALIENCE_SELECTION_CANDIDATES: u32 = 6;
 /// Held-out foraging trials per candidate of the salience stage's selection round.
 pub const EXPERIMENT_SALIENCE_SELECTION_TRIALS: u32 = 20;
-/// The default experiment's corner-seek final [choice]: the selection round's 5 best candidates,
+/// The default experiment's corner-seek final [choice]: the selection round's 10 best candidates,
 /// each in 30 more foraging trials on fresh seeds (`evo::run`, "the final"). Measured on the
-/// tuning sets 1–5: the round's best of 30 candidates on 10 trials scores 3.6–4.0 there and
-/// 2.4–3.6 in the final; with the final the evolved robot deposits 3.70 of 4 on average (worst
+/// tuning sets 1–5 with a round of 30: the round's best on 10 trials scores 3.6–4.0 there and
+/// 2.4–3.6 in the final; with a final of 5 the evolved robot deposits 3.70 of 4 on average (worst
 /// set 3.10) against 3.51 (worst 2.55) without, and 3.60 (worst 2.55) with all 30 candidates on
-/// 30 trials instead.
-pub const EXPERIMENT_CORNER_SEEK_FINALISTS: u32 = 5;
+/// 30 trials instead. With the round of 100 the final takes its best 10.
+pub const EXPERIMENT_CORNER_SEEK_FINALISTS: u32 = 10;
 /// Foraging trials per finalist of corner-seek's final.
 pub const EXPERIMENT_CORNER_SEEK_FINAL_TRIALS: u32 = 30;
 /// The default experiment's salience final [choice]: the round's 3 best candidates (the
@@ -373,13 +385,13 @@ pub const EXPERIMENT_SALIENCE_FINAL_TRIALS: u32 = 40;
 /// conditions (a wall beside the robot, starts beside a wall; `sim::trial`).
 ///
 /// **Selection rounds, islands and foraging trials** (`docs/MODEL.md` gives the measurements):
-/// wall-seek's output is the best of its 10 best distinct genomes on 10 held-out fitness
-/// trials; corner-seek evolves three islands of 100 and its output is the best of its 30 best
-/// distinct genomes in 10 held-out foraging trials of 180 s (with wall-seek's output, the
-/// trained cylinder-seek and the hand-picked salience weights: eq. 2 does not tell the
-/// followers that forage from those that do not); the salience stage forages for 180 s and
-/// its output is the best of 6 candidates (the hand-picked table among them) on 20 held-out
-/// foraging trials.
+/// wall-seek evolves three islands of 100 and its output is the best of its 10 best distinct
+/// genomes on 10 held-out fitness trials; corner-seek evolves three islands of 100, its 100 best
+/// distinct genomes are scored in 10 held-out foraging trials of 180 s (with wall-seek's output,
+/// the trained cylinder-seek and the hand-picked salience weights: eq. 2 does not tell the
+/// followers that forage from those that do not) and the best 10 of them in a final of 30 more;
+/// the salience stage forages for 180 s and its output is chosen from 6 candidates (the
+/// hand-picked table among them) on 20 held-out foraging trials and a final of its best 3 on 40.
 pub fn experiment_defaults(behaviour: Behaviour, paper_ga: bool) -> RunParams {
     let paper = RunParams::defaults(behaviour);
     if paper_ga {
@@ -392,6 +404,7 @@ pub fn experiment_defaults(behaviour: Behaviour, paper_ga: bool) -> RunParams {
             target_fitness: Some(EXPERIMENT_WALL_SEEK_TARGET_FITNESS),
             selection_candidates: EXPERIMENT_SELECTION_CANDIDATES,
             selection_trials: EXPERIMENT_SELECTION_TRIALS,
+            islands: EXPERIMENT_WALL_SEEK_ISLANDS,
             ..paper
         },
         Behaviour::CornerSeek => RunParams {
@@ -530,7 +543,7 @@ mod tests {
         assert!(corner.selection_in_foraging);
         assert_eq!(corner.foraging_duration_seconds, 180.0);
         assert_eq!(corner.islands, 3);
-        assert_eq!(wall.islands, 1);
+        assert_eq!(wall.islands, 3);
         let plan = corner.plan();
         assert!(plan.selection.is_active());
         // The paper's GA has no selection round.

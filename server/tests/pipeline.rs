@@ -175,9 +175,13 @@ async fn the_default_experiment_runs_every_stage_in_order() {
     // Two generations of 6 genomes × 3 trials, the selection round's 6 candidates × 20, then the
     // final's 3 × 40.
     assert_eq!(foraging_jobs, 6 * 3 * 2 + 6 * 20 + 3 * 40);
-    // 3 islands of 4 genomes × 3 generations evolved: at most 30 candidates × 10 foraging trials,
-    // then 5 finalists × 30.
-    assert!(corner_selection_jobs > 5 * 30 && corner_selection_jobs <= 30 * 10 + 5 * 30);
+    // 3 islands of 4 genomes × 3 generations evolved: between 12 (the first generation) and 36
+    // distinct candidates (the round takes up to 100) × 10 foraging trials, then 10 finalists ×
+    // 30.
+    assert!(
+        (12 * 10 + 10 * 30..=36 * 10 + 10 * 30).contains(&corner_selection_jobs),
+        "{corner_selection_jobs}"
+    );
     assert_eq!(corner_selection_jobs % 10, 0);
     let runs = users
         .list_runs(pb::ListRunsRequest {})
@@ -320,9 +324,13 @@ async fn the_default_experiment_has_the_documented_parameters() {
             params[2].selection_in_foraging,
             params[2].foraging_duration_seconds
         ),
-        (30, 10, true, 180.0)
+        (100, 10, true, 180.0)
     );
-    assert_eq!((wall.islands, params[2].islands), (1, 3));
+    assert_eq!(
+        (params[2].selection_finalists, params[2].selection_final_trials),
+        (10, 30)
+    );
+    assert_eq!((wall.islands, params[2].islands), (3, 3));
     let salience = params[3];
     assert_eq!(
         (
@@ -337,6 +345,6 @@ async fn the_default_experiment_has_the_documented_parameters() {
         (salience.selection_candidates, salience.selection_trials),
         (6, 20)
     );
-    assert_eq!(runs[0].generation_jobs_total, 200);
+    assert_eq!(runs[0].generation_jobs_total, 3 * 100 * 2);
     server.stop().await.unwrap();
 }

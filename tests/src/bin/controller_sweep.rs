@@ -6,14 +6,14 @@
 //!
 //! ```text
 //! cargo build --release -p evolve-tests --bin controller_sweep
-//! target/release/controller_sweep [--sets 101-112 | --sets 1,4] [--threads 2]
-//!     [--config FILE.toml] [--foraging-seeds 20] [--first-foraging-seed 1000000]
+//! target/release/controller_sweep [--sets 401-412 | --sets 1,4] [--threads 2]
+//!     [--config FILE.toml] [--foraging-seeds 20] [--first-foraging-seed 4000000]
 //!     [--out DIR] [--quiet]
 //! ```
 //!
 //! A seed set k runs the default experiment (with `--config`'s `[experiment]` table applied)
 //! with wall-seek seed `k`, corner-seek seed `1000 + k` and salience seed `2000 + k`
-//! (docs/MODEL.md, "Tuning and evaluation seeds": sets 1–5 are for tuning, 101–112 for
+//! (docs/MODEL.md, "Tuning and evaluation seeds": sets 1–5 are for tuning, 401–412 for
 //! reporting). Each set: wall-seek and corner-seek evolved and their outputs chosen by their
 //! selection rounds, cylinder-seek trained, the salience stage evolved with them and its output
 //! chosen the same way; then foraging runs of the salience stage's duration on the held-out
@@ -50,11 +50,11 @@ struct Settings {
 
 fn parse_args() -> Result<Settings> {
     let mut settings = Settings {
-        sets: (101..=112).collect(),
+        sets: (401..=412).collect(),
         threads: evolve_worker::cores(),
         config: None,
         foraging_seeds: 20,
-        first_foraging_seed: 1_000_000,
+        first_foraging_seed: 4_000_000,
         out: None,
         quiet: false,
     };
