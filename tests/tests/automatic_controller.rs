@@ -47,13 +47,11 @@ fn the_automatic_controller_forages_on_held_out_seeds() {
         .map(|&seed| run_foraging(&automatic(seed)).cylinders_deposited)
         .collect();
     let mean = f64::from(deposited.iter().sum::<u32>()) / deposited.len() as f64;
-    // Measured: 2.67 of 4 on these seeds, half the runs with at least 3 (the pipeline's own
-    // comparison: 2.90 over its 20 seeds).
-    assert!(mean >= 2.5, "deposited {deposited:?}");
-    assert!(
-        deposited.iter().filter(|&&d| d >= 3).count() >= 3,
-        "deposited {deposited:?}"
-    );
+    println!("deposited {deposited:?}, mean {mean:.2}");
+    // Measured: 4 of 4 on every one of these seeds (the pipeline's own comparison: 3.80 over
+    // its 20 seeds, at least 3 in each).
+    assert!(mean >= 3.5, "deposited {deposited:?}");
+    assert!(deposited.iter().all(|&d| d >= 3), "deposited {deposited:?}");
 }
 
 #[test]
@@ -94,9 +92,8 @@ fn the_automatic_controller_forages_in_the_papers_order_and_deterministically() 
 
 #[test]
 fn the_fixtures_evolved_networks_reach_walls_and_follow_them() {
-    // Wall-seek reaches a wall within 5 s and keeps moving in every held-out replay; in 6 of
-    // them it pushes against a wall for over a second before it turns away (measured: 4 of 10
-    // replays pass the whole criterion, `sim::wall_seeking`).
+    // Wall-seek reaches a wall within 5 s and keeps moving in every held-out replay (measured:
+    // 9 of 10 replays pass the whole criterion, `sim::wall_seeking`).
     let wall = sim::wall_seeking::assess(&network(Behaviour::WallSeek)).unwrap();
     for replay in &wall.replays {
         assert!(
@@ -107,17 +104,26 @@ fn the_fixtures_evolved_networks_reach_walls_and_follow_them() {
         );
         assert!(replay.moving_fraction >= 0.9, "{replay:?}");
     }
-    assert!(wall.passed() >= 3, "{:?}", wall.replays);
+    println!("wall-seek: {} of 10 replays seek walls", wall.passed());
+    assert!(wall.robust(), "{:?}", wall.replays);
+    // Corner-seek's output was chosen in foraging trials, not by this criterion: measured, 6 of
+    // 10 held-out replays follow walls, and it keeps moving in every replay (no parker).
     let corner = sim::wall_following::assess(&network(Behaviour::CornerSeek)).unwrap();
+    let moving: Vec<f64> = corner
+        .replays
+        .iter()
+        .map(|r| r.metrics.moving_fraction)
+        .collect();
     println!(
-        "corner-seek: {} of 10 replays follow walls",
+        "corner-seek: {} of 10 replays follow walls, moving {moving:.2?}",
         corner.passed()
     );
     assert!(
-        corner.coherent(),
+        corner.passed() >= 5,
         "{} replays follow walls",
         corner.passed()
     );
+    assert!(moving.iter().all(|&m| m >= 0.9), "moving {moving:?}");
 }
 
 #[test]

@@ -11,7 +11,7 @@
 //! ```text
 //! cargo build --release -p evolve-server
 //! cargo run --release -p evolve-tests --bin coordinator_load -- [--workers 200] [--seconds 20] \
-//!     [--batch 64] [--population 5000]
+//!     [--batch 64] [--population 20000]
 //! ```
 //!
 //! The simulated workers live in this file as plain functions ([`run_load`],
