@@ -327,7 +327,10 @@ async fn the_default_experiment_has_the_documented_parameters() {
         (100, 10, true, 180.0)
     );
     assert_eq!(
-        (params[2].selection_finalists, params[2].selection_final_trials),
+        (
+            params[2].selection_finalists,
+            params[2].selection_final_trials
+        ),
         (10, 30)
     );
     assert_eq!((wall.islands, params[2].islands), (3, 3));
