@@ -7,9 +7,10 @@
 //! [`store`] (SQLite, every state change, in the coordinator's own types), [`wire`] (those types
 //! to and from the protocol's messages), [`service`] (the gRPC services), [`params`] (run
 //! parameters and their defaults), [`experiment`] (the default experiment), [`auth`],
-//! [`config`], [`clock`].
+//! [`config`], [`clock`]; [`certificates`] makes the TLS files `evolve-server tls init` writes.
 
 pub mod auth;
+pub mod certificates;
 pub mod clock;
 pub mod config;
 pub mod error;

@@ -1,11 +1,13 @@
-//! `evolve-server`: parses flags, sets up tracing and runs the coordinator.
+//! `evolve-server`: parses flags, sets up tracing and runs the coordinator, or makes its TLS
+//! files (`tls init`).
 
-use std::{net::SocketAddr, path::PathBuf};
+use std::{io::IsTerminal, net::SocketAddr, path::PathBuf, time::SystemTime};
 
 use anyhow::{Context, bail};
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use evolve_server::{
     FileConfig, ServerConfig,
+    certificates::{self, TlsInit},
     config::{self, DEFAULT_DB, DEFAULT_LEASE_SECONDS, DEFAULT_LISTEN, TlsPem},
 };
 
@@ -24,6 +26,35 @@ struct Cli {
 enum Command {
     /// Serve until SIGINT or SIGTERM.
     Start(StartArgs),
+    /// TLS files for the server.
+    #[command(subcommand)]
+    Tls(TlsCommand),
+}
+
+#[derive(Subcommand)]
+enum TlsCommand {
+    /// Make a CA certificate (ca.pem, for the clients' --tls-ca) and a server certificate signed
+    /// by it with its key (server.pem, server.key, for --tls-cert and --tls-key). The
+    /// certificate is for the names given and localhost, 127.0.0.1 and ::1; the CA's key is not
+    /// kept.
+    Init(TlsInitArgs),
+}
+
+#[derive(clap::Args)]
+struct TlsInitArgs {
+    /// Host names and IP addresses clients will connect to, comma-separated (e.g.
+    /// coordinator.example,10.0.0.5).
+    #[arg(long, value_delimiter = ',', value_name = "NAMES")]
+    names: Vec<String>,
+    /// The folder to write ca.pem, server.pem and server.key into (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Days the certificates are valid.
+    #[arg(long, default_value_t = certificates::DEFAULT_DAYS)]
+    days: u32,
+    /// Replace the files if they exist.
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(clap::Args)]
@@ -62,22 +93,71 @@ struct StartArgs {
     lease_seconds: Option<u32>,
 }
 
+/// Parses the command line; every flag that takes a value takes a negative number too
+/// (`--lease-seconds -1` is an invalid value, not an unknown flag).
+fn parse_command_line() -> Cli {
+    fn negative_numbers(command: clap::Command) -> clap::Command {
+        command
+            .allow_negative_numbers(true)
+            .mut_subcommands(negative_numbers)
+    }
+    let matches = negative_numbers(Cli::command()).get_matches();
+    Cli::from_arg_matches(&matches).unwrap_or_else(|error| error.exit())
+}
+
+/// Whether log lines on standard error get ANSI colours: only on a terminal, and not when
+/// `NO_COLOR` is set to anything but the empty string (no-color.org).
+fn colour_logs() -> bool {
+    std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty())
+}
+
 fn main() -> std::process::ExitCode {
-    let cli = Cli::parse();
-    let runtime = match tokio::runtime::Runtime::new() {
-        Ok(runtime) => runtime,
-        Err(error) => {
-            eprintln!("error: cannot start the async runtime: {error}");
-            return std::process::ExitCode::FAILURE;
-        }
+    let cli = parse_command_line();
+    let outcome = match cli.command {
+        Command::Start(args) => match tokio::runtime::Runtime::new() {
+            Ok(runtime) => runtime.block_on(start(args)),
+            Err(error) => Err(anyhow::Error::new(error).context("cannot start the async runtime")),
+        },
+        Command::Tls(TlsCommand::Init(args)) => tls_init(args),
     };
-    match runtime.block_on(start(cli)) {
+    match outcome {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("error: {}", one_line(&error));
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// `tls init`: writes the three files and says what to do with them.
+fn tls_init(args: TlsInitArgs) -> anyhow::Result<()> {
+    let request = TlsInit {
+        names: args.names,
+        out: args.out,
+        days: args.days,
+        force: args.force,
+    };
+    let written = certificates::init(&request, SystemTime::now())?;
+    println!(
+        "wrote {} (the CA: give it to every worker and client, --tls-ca)",
+        written.ca.display()
+    );
+    println!(
+        "wrote {} and {} (the server's certificate and its key, readable by you only)",
+        written.cert.display(),
+        written.key.display()
+    );
+    println!(
+        "the certificate is for {}; it expires on {} (UTC)",
+        written.names.join(", "),
+        written.valid_until
+    );
+    println!(
+        "serve with: evolve-server start --tls-cert {} --tls-key {} ...",
+        written.cert.display(),
+        written.key.display()
+    );
+    Ok(())
 }
 
 /// The error and its causes on one line, leaving out a cause its parent's message already says.
@@ -95,15 +175,15 @@ fn one_line(error: &anyhow::Error) -> String {
     line
 }
 
-async fn start(cli: Cli) -> anyhow::Result<()> {
+async fn start(args: StartArgs) -> anyhow::Result<()> {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(colour_logs())
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .init();
-    let Command::Start(args) = cli.command;
     let file = match &args.config {
         Some(path) => FileConfig::load(path)?,
         None => FileConfig::default(),
