@@ -10,6 +10,9 @@
 //! - TLS: an `https://` URL uses TLS and needs `--tls-ca PEM` (the CA the server's certificate is
 //!   signed by; no system roots are built in) and optionally `--tls-domain NAME` (default: the
 //!   URL's host).
+//!
+//! A connection that fails for a reason the user can fix (a scheme the server does not speak, a
+//! certificate the client cannot trust) fails with that reason in words ([`diagnose`]).
 
 use std::{path::PathBuf, time::Duration};
 
@@ -24,8 +27,13 @@ use tonic::{
     transport::{Certificate, Channel, ClientTlsConfig, Endpoint, Uri},
 };
 
+use crate::diagnose::{self, ConnectionProblem};
+
 /// The default coordinator address.
 pub const DEFAULT_SERVER: &str = "http://127.0.0.1:50051";
+
+/// How a PEM certificate begins (a CA file without one trusts nothing).
+const CERTIFICATE_PEM_LABEL: &[u8] = b"-----BEGIN CERTIFICATE-----";
 
 /// Largest gRPC message a client decodes (a run history with every genome can be large).
 pub const MAX_MESSAGE_BYTES: usize = 64 * 1024 * 1024;
@@ -53,6 +61,10 @@ pub enum ConnectError {
         #[source]
         source: std::io::Error,
     },
+    #[error(
+        "{path} holds no PEM certificate (\"-----BEGIN CERTIFICATE-----\"): --tls-ca takes the CA's certificate, e.g. the ca.pem of `evolve-server tls init`"
+    )]
+    NoCaCertificate { path: PathBuf },
     #[error("the token is empty")]
     EmptyToken,
     #[error("the token contains characters not allowed in a gRPC header")]
@@ -64,6 +76,11 @@ pub enum ConnectError {
         url: String,
         #[source]
         source: tonic::transport::Error,
+    },
+    #[error("cannot connect to {url}: {problem}")]
+    Refused {
+        url: String,
+        problem: ConnectionProblem,
     },
 }
 
@@ -240,6 +257,14 @@ impl ClientConfig {
                 path: ca_path.clone(),
                 source,
             })?;
+            if !pem
+                .windows(CERTIFICATE_PEM_LABEL.len())
+                .any(|window| window == CERTIFICATE_PEM_LABEL)
+            {
+                return Err(ConnectError::NoCaCertificate {
+                    path: ca_path.clone(),
+                });
+            }
             let domain = match &self.tls_domain {
                 Some(domain) => domain.clone(),
                 None => uri
@@ -256,16 +281,32 @@ impl ClientConfig {
         Ok(endpoint)
     }
 
-    /// Opens a connection (fails at once if the server cannot be reached). The channel
+    /// Opens a connection (fails at once if the server cannot be reached; when the reason is
+    /// one the user can fix, with that reason: [`ConnectError::Refused`]). The channel
     /// reconnects by itself afterwards when the server goes away and comes back.
     pub async fn channel(&self) -> Result<Channel, ConnectError> {
-        self.endpoint()?
-            .connect()
-            .await
-            .map_err(|source| ConnectError::Connect {
-                url: self.server.clone(),
-                source,
-            })
+        match self.endpoint()?.connect().await {
+            Ok(channel) => Ok(channel),
+            Err(source) => Err(match self.diagnose(&source).await {
+                Some(problem) => ConnectError::Refused {
+                    url: self.server.clone(),
+                    problem,
+                },
+                None => ConnectError::Connect {
+                    url: self.server.clone(),
+                    source,
+                },
+            }),
+        }
+    }
+
+    /// What a failed connection to this server, or a failed call on it (a [`Status`] is an
+    /// error too), says the user must change; `None` when it is something else.
+    pub async fn diagnose(
+        &self,
+        error: &(dyn std::error::Error + Send + Sync + 'static),
+    ) -> Option<ConnectionProblem> {
+        diagnose::diagnose(&self.server, self.tls_ca.as_ref(), error).await
     }
 
     /// A channel that connects on first use (never fails here; calls fail while the server is

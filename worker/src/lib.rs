@@ -3,25 +3,32 @@
 //! owns the run. [`connect`] is also the CLI's way of reaching the coordinator.
 //!
 //! - [`connect`]: server URL, bearer token, TLS trust → channel and typed clients.
+//! - [`diagnose`]: why a connection failed, when the user can fix it (a scheme the server does
+//!   not speak, a server certificate the client cannot trust), in a sentence that says how.
 //! - [`execute()`]: one job → one result, a pure call into `sim` / `forage`; also which fitness
 //!   trial scores a behaviour ([`fitness_trial`]), for every crate that runs trials.
 //! - [`wire`]: the behaviour enum to and from the wire.
 //! - [`cores`]: the number of cores, which sizes every thread pool by default.
+//! - [`terminal`]: negative numbers as flag values and log colours only on a terminal, for this
+//!   crate's binary and the CLI's.
 //! - [`run()`]: the worker loop (register, lease, heartbeat, submit, release at shutdown).
 //! - `pool` (private): the trial threads and their queue.
 //! - `policy` (private): the pure batching and backoff decisions the loop follows (its
 //!   constants are public as `run::BATCH_WORK` and the like).
 
 pub mod connect;
+pub mod diagnose;
 pub mod execute;
 mod policy;
 mod pool;
 pub mod run;
+pub mod terminal;
 pub mod wire;
 
 pub use connect::{
     AuthInterceptor, ClientArgs, ClientConfig, ConnectError, UserClient, WorkerClient,
 };
+pub use diagnose::ConnectionProblem;
 pub use execute::{ExecuteError, execute, fitness_trial};
 pub use pool::cores;
 pub use run::{Executor, WorkerConfig, WorkerError, WorkerSummary, run, run_with};

@@ -6,7 +6,10 @@ use std::{process::ExitCode, time::Duration};
 
 use anyhow::Context;
 use clap::Parser;
-use evolve_worker::{ClientArgs, WorkerConfig};
+use evolve_worker::{
+    ClientArgs, WorkerConfig,
+    terminal::{colour_logs, parse_command_line},
+};
 use tracing_subscriber::EnvFilter;
 
 /// Leases trials from an evolve server and runs them on this machine's cores.
@@ -50,8 +53,9 @@ async fn shutdown_signal() {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli: Cli = parse_command_line();
     tracing_subscriber::fmt()
+        .with_ansi(colour_logs())
         .with_env_filter(
             EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
         )

@@ -30,6 +30,9 @@
 //!   is not model code) and the threads keep working through the queue. If the server no longer
 //!   knows the worker (`NOT_FOUND` on a heartbeat or lease, e.g. after a restart on a new
 //!   database) the worker registers again.
+//! - A first registration that fails because the URL's scheme is not what the server speaks, or
+//!   because the server's certificate cannot be trusted, stops the worker with that reason in
+//!   words (`crate::diagnose`): waiting would not mend it.
 //! - Shutdown: jobs not started are released at once; the running ones finish (bounded by
 //!   [`WorkerConfig::drain_timeout`]) and are submitted; then [`run`] returns.
 
@@ -317,6 +320,14 @@ impl Worker {
                 Err(
                     Failure::Retry(status) | Failure::Unknown(status) | Failure::Rejected(status),
                 ) => {
+                    // A scheme the server does not speak or a certificate this worker cannot
+                    // trust will not mend by waiting: say so and stop.
+                    if let Some(problem) = self.config.client.diagnose(&status).await {
+                        return Err(WorkerError::Config(ConnectError::Refused {
+                            url: self.config.client.server.clone(),
+                            problem,
+                        }));
+                    }
                     let last_error = status.message().to_owned();
                     let delay = self.retry_delay();
                     warn!(
