@@ -10,13 +10,15 @@
 //! - `foraging`: a foraging run's controllers, configuration and output files; `comparison`:
 //!   two salience weight sets on the same seeds (`forage compare` and `pipeline`).
 //! - `plot`: figures as PNG files from plain data; `arena`: an arena as the figures' shapes;
-//!   `run_table`: the run table of `status` and `runs list`.
+//!   `run_table`: the run table of `status` and `runs list`; `progress`: a run's progress as
+//!   a line of text (`watch` and `pipeline` off a terminal).
 
 mod arena;
 mod commands;
 mod comparison;
 mod foraging;
 mod plot;
+mod progress;
 mod remote;
 mod robust;
 mod run_table;

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use evolve_cli::Command;
+use evolve_worker::terminal::{colour_logs, parse_command_line};
 
 /// Evolutionary robotics with a basal ganglia action-selection model: replay evolved genomes,
 /// run foraging trials, explore the basal ganglia, and manage runs on an evolve server.
@@ -16,27 +17,55 @@ struct Cli {
     command: Command,
 }
 
-/// Restores the default SIGPIPE action, so `evolve-cli ... | head` ends quietly like other
-/// command-line tools instead of failing on a closed standard output.
-fn default_sigpipe() {
+/// Ends the process quietly on SIGPIPE when standard output or standard error is a pipe whose
+/// reader has gone, so `evolve-cli ... | head` stops like other command-line tools instead of
+/// failing on a closed standard output. A SIGPIPE from a network socket the server closed is
+/// ignored instead: the write fails with EPIPE and the connection code reports what happened.
+fn quiet_on_closed_pipe() {
     #[cfg(unix)]
-    // SAFETY: called first thing in main, before any other thread exists; it only resets the
-    // disposition of one signal to its default.
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    {
+        extern "C" fn on_sigpipe(_: libc::c_int) {
+            let mut streams = [1, 2].map(|fd| libc::pollfd {
+                fd,
+                events: 0,
+                revents: 0,
+            });
+            // SAFETY: poll, signal and raise are async-signal-safe, and `streams` lives on this
+            // stack for the call. On Linux a pipe's write end polls POLLERR once its reader has
+            // closed it.
+            unsafe {
+                if libc::poll(streams.as_mut_ptr(), 2, 0) > 0
+                    && streams.iter().any(|s| s.revents & libc::POLLERR != 0)
+                {
+                    libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+                    libc::raise(libc::SIGPIPE);
+                }
+            }
+        }
+        // SAFETY: called first thing in main, before any other thread exists; the handler only
+        // makes async-signal-safe calls.
+        unsafe {
+            libc::signal(
+                libc::SIGPIPE,
+                on_sigpipe as extern "C" fn(libc::c_int) as libc::sighandler_t,
+            );
+        }
     }
 }
 
 fn main() -> ExitCode {
-    default_sigpipe();
+    quiet_on_closed_pipe();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(colour_logs())
         .init();
-    match evolve_cli::run(Cli::parse().command) {
+    // Every flag that takes a value takes a negative number (`--first-seed -1`).
+    let cli: Cli = parse_command_line();
+    match evolve_cli::run(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("error: {error:#}");

@@ -1,8 +1,12 @@
 //! The client side of the evolve server's user service: the connection flags, one function per
 //! gRPC call (each opens its own connection, 5 s connect timeout), and the translation of each
 //! answer into what the commands use (a genome file, fitness points) or into a one-line error
-//! that names the server. Connection flags (address, token, TLS) are the worker crate's
+//! that names the server; a connection that is wrong in a way the user can fix (a scheme the
+//! server does not speak, a certificate the client cannot trust) fails with what to change (the
+//! worker crate's `diagnose`). Connection flags (address, token, TLS) are the worker crate's
 //! `ClientArgs`, shared by every client. Nothing here evaluates a genome or prints.
+
+use std::future::Future;
 
 use anyhow::{Context, anyhow, bail};
 use clap::Args;
@@ -45,6 +49,34 @@ pub fn status_error(server: &str, what: &str, status: tonic::Status) -> anyhow::
     }
 }
 
+/// A one-line error for a failed call `what` on `config`'s server: when the connection itself
+/// failed because of something the user can fix, that and how; otherwise as [`status_error`].
+pub async fn call_error(config: &ClientConfig, what: &str, status: tonic::Status) -> anyhow::Error {
+    if matches!(
+        status.code(),
+        Code::Unavailable | Code::Internal | Code::Unknown
+    ) && let Some(problem) = config.diagnose(&status).await
+    {
+        return anyhow!(
+            "cannot connect to the server at {}: {problem}",
+            config.server
+        );
+    }
+    status_error(&config.server, what, status)
+}
+
+/// The answer of a call `what`, or the error [`call_error`] makes of its failure.
+async fn answer<T>(
+    config: &ClientConfig,
+    what: &str,
+    call: impl Future<Output = Result<tonic::Response<T>, tonic::Status>>,
+) -> anyhow::Result<T> {
+    match call.await {
+        Ok(response) => Ok(response.into_inner()),
+        Err(status) => Err(call_error(config, what, status).await),
+    }
+}
+
 /// A runtime for one command (the CLI makes a handful of calls; one thread is enough).
 pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_current_thread()
@@ -64,6 +96,9 @@ pub async fn connect(config: &ClientConfig) -> anyhow::Result<UserClient> {
                 root = next;
             }
             Err(anyhow!("cannot connect to the server at {url}: {root}"))
+        }
+        Err(ConnectError::Refused { url, problem }) => {
+            Err(anyhow!("cannot connect to the server at {url}: {problem}"))
         }
         Err(error) => Err(error.into()),
     }
@@ -89,7 +124,7 @@ pub async fn fetch_best(
     let genome = match client.get_best_genome(request).await {
         Ok(response) => response.into_inner(),
         Err(status) if status.code() == Code::NotFound => return Ok(None),
-        Err(status) => return Err(status_error(&config.server, "GetBestGenome", status)),
+        Err(status) => return Err(call_error(config, "GetBestGenome", status).await),
     };
     let found = behaviour_from_proto(genome.behaviour).unwrap_or(behaviour);
     if found != behaviour {
@@ -107,11 +142,12 @@ pub async fn fetch_best(
 /// The server's runs, live workers and evaluation rate (GetStatus).
 pub async fn server_status(config: &ClientConfig) -> anyhow::Result<pb::GetStatusResponse> {
     let mut client = connect(config).await?;
-    client
-        .get_status(pb::GetStatusRequest {})
-        .await
-        .map(tonic::Response::into_inner)
-        .map_err(|status| status_error(&config.server, "GetStatus", status))
+    answer(
+        config,
+        "GetStatus",
+        client.get_status(pb::GetStatusRequest {}),
+    )
+    .await
 }
 
 /// Creates a run (CreateRun) and returns it as the server stored it.
@@ -120,22 +156,17 @@ pub async fn create_run(
     request: pb::CreateRunRequest,
 ) -> anyhow::Result<pb::Run> {
     let mut client = connect(config).await?;
-    client
-        .create_run(request)
-        .await
-        .map(tonic::Response::into_inner)
-        .map_err(|status| status_error(&config.server, "CreateRun", status))
+    answer(config, "CreateRun", client.create_run(request)).await
 }
 
 /// Every run on the server.
 pub async fn list_runs(config: &ClientConfig) -> anyhow::Result<Vec<pb::Run>> {
     let mut client = connect(config).await?;
-    Ok(client
-        .list_runs(pb::ListRunsRequest {})
-        .await
-        .map_err(|status| status_error(&config.server, "ListRuns", status))?
-        .into_inner()
-        .runs)
+    Ok(
+        answer(config, "ListRuns", client.list_runs(pb::ListRunsRequest {}))
+            .await?
+            .runs,
+    )
 }
 
 /// Every run on the server and the progress stream that follows them (ListRuns, then
@@ -144,17 +175,15 @@ pub async fn watch_progress(
     config: &ClientConfig,
 ) -> anyhow::Result<(Vec<pb::Run>, tonic::Streaming<pb::ProgressEvent>)> {
     let mut client = connect(config).await?;
-    let runs = client
-        .list_runs(pb::ListRunsRequest {})
-        .await
-        .map_err(|status| status_error(&config.server, "ListRuns", status))?
-        .into_inner()
+    let runs = answer(config, "ListRuns", client.list_runs(pb::ListRunsRequest {}))
+        .await?
         .runs;
-    let stream = client
-        .watch_progress(pb::WatchProgressRequest {})
-        .await
-        .map_err(|status| status_error(&config.server, "WatchProgress", status))?
-        .into_inner();
+    let stream = answer(
+        config,
+        "WatchProgress",
+        client.watch_progress(pb::WatchProgressRequest {}),
+    )
+    .await?;
     Ok((runs, stream))
 }
 
@@ -166,17 +195,17 @@ pub async fn run_history(
     include_genomes: bool,
 ) -> anyhow::Result<pb::RunHistory> {
     let mut client = connect(config).await?;
-    Ok(client
-        .get_run_history(pb::GetRunHistoryRequest {
-            run_id: run_id.0,
-            include_genomes,
-        })
-        .await
-        .map_err(|status| match status.code() {
-            Code::NotFound => anyhow!("no run {run_id} on {}", config.server),
-            _ => status_error(&config.server, "GetRunHistory", status),
-        })?
-        .into_inner())
+    let request = pb::GetRunHistoryRequest {
+        run_id: run_id.0,
+        include_genomes,
+    };
+    match client.get_run_history(request).await {
+        Ok(response) => Ok(response.into_inner()),
+        Err(status) if status.code() == Code::NotFound => {
+            Err(anyhow!("no run {run_id} on {}", config.server))
+        }
+        Err(status) => Err(call_error(config, "GetRunHistory", status).await),
+    }
 }
 
 /// Best and mean fitness per generation of run `run_id`, with the run itself.

@@ -45,7 +45,7 @@ pub struct ModelArgs {
     #[arg(long, default_value_t = 1.0 / 150.0)]
     pub dt: f64,
     /// Dopamine level λ.
-    #[arg(long, default_value_t = 0.2, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 0.2)]
     pub dopamine: f64,
     /// The circuit: the intrinsic GPR model or with the thalamo-cortical loop.
     #[arg(long, value_enum, default_value_t = VariantArg::Intrinsic)]
@@ -58,12 +58,12 @@ pub struct ModelArgs {
 /// Flags of `bg` without a sub-action.
 #[derive(Debug, Args)]
 pub struct BgRunArgs {
-    /// One salience per channel, comma-separated (e.g. 0.4,0.6,0,0,0).
+    /// One salience per channel, comma-separated (e.g. 0.4,0.6,0,0,0 or -0.3,0.5,0,0,0).
     #[arg(
         long,
         value_delimiter = ',',
         required = true,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     pub saliences: Vec<f64>,
     #[command(flatten)]

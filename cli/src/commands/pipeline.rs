@@ -8,10 +8,15 @@
 //! that is interrupted (Ctrl-C, a crash, `kill -9`) and started again on the same folder goes on
 //! where it stopped. The figures and tables are written again from the stored results at the end.
 //! This module does no evaluation of its own until the coordinator has finished.
+//!
+//! The coordinator listens on a free loopback port with a fresh random token, which is written to
+//! `OUT/token` (owner-only) so that `evolve-cli status`, `watch` and `fetch-best` can look in
+//! while it runs; the exact commands are printed at start. Off a terminal (a log file, CI) the
+//! bars become one line per run and generation.
 
 use std::{
     fmt::Write as _,
-    io::Read,
+    io::{Read, Write as _},
     path::{Path, PathBuf},
     process::{Child, Command, Stdio},
     time::{Duration, Instant},
@@ -31,6 +36,7 @@ use crate::{
     comparison::compare_weights,
     foraging::{self, Controllers},
     plot::{self, GenerationPoint},
+    progress::{self, GenerationLines},
     remote,
     trials::{draw_trial, fitness_trial},
     wire::{self, behaviour_from_proto},
@@ -195,18 +201,54 @@ impl StageBars {
     }
 }
 
-/// Follows the coordinator until every run has finished.
+/// Follows the coordinator until every run has finished: bars on a terminal, otherwise a line
+/// on standard error per run and generation.
 async fn follow_until_finished(config: &ClientConfig) -> anyhow::Result<Vec<pb::Run>> {
     let mut bars = StageBars::new();
+    let mut lines = progress::as_lines().then(GenerationLines::default);
     loop {
-        let runs = remote::list_runs(config).await?;
-        for run in &runs {
+        let status = remote::server_status(config).await?;
+        for run in &status.runs {
             bars.update(run);
+            if let Some(line) = lines
+                .as_mut()
+                .and_then(|lines| lines.line(run, status.evaluations_per_second))
+            {
+                eprintln!("evolve: {line}");
+            }
         }
-        if !runs.is_empty() && runs.iter().all(finished) {
-            return Ok(runs);
+        if !status.runs.is_empty() && status.runs.iter().all(finished) {
+            return Ok(status.runs);
         }
         tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+}
+
+/// Writes the coordinator's token to `path`, readable and writable by the owner only (also when
+/// the file is left from an earlier start).
+fn write_token_file(path: &Path, token: &str) -> anyhow::Result<()> {
+    use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(path)
+        .with_context(|| format!("cannot write the token file {}", path.display()))?;
+    file.set_permissions(std::fs::Permissions::from_mode(0o600))
+        .and_then(|()| writeln!(file, "{token}"))
+        .with_context(|| format!("cannot write the token file {}", path.display()))
+}
+
+/// `path` as one word for a POSIX shell: as it is when it has only safe characters, otherwise in
+/// single quotes.
+fn shell_word(path: &Path) -> String {
+    let text = path.display().to_string();
+    let safe = |c: char| c.is_ascii_alphanumeric() || "/._-+,:@%=".contains(c);
+    if !text.is_empty() && text.chars().all(safe) {
+        text
+    } else {
+        format!("'{}'", text.replace('\'', "'\\''"))
     }
 }
 
@@ -245,6 +287,9 @@ async fn evolve_everything(args: &PipelineArgs, out: &Path) -> anyhow::Result<St
     }));
     let url = format!("http://{address}");
     let client = ClientConfig::new(url.clone()).with_token(token.clone());
+    let token_file = std::path::absolute(out.join("token"))
+        .with_context(|| format!("cannot resolve {}", out.display()))?;
+    write_token_file(&token_file, &token)?;
 
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
@@ -253,6 +298,14 @@ async fn evolve_everything(args: &PipelineArgs, out: &Path) -> anyhow::Result<St
         "evolve: coordinator on {url} (database {}), {} local workers",
         database.display(),
         args.workers
+    );
+    let token_file = shell_word(&token_file);
+    eprintln!(
+        "evolve: to look in from another shell: evolve-cli status --server {url} --token-file \
+         {token_file}"
+    );
+    eprintln!(
+        "evolve: or follow every run: evolve-cli watch --server {url} --token-file {token_file}"
     );
 
     let followed = tokio::select! {

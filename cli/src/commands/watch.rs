@@ -2,29 +2,16 @@
 //! until all have finished, the stream closes or Ctrl-C: a bar per run on a terminal, one line
 //! per event otherwise.
 
-use std::{collections::BTreeMap, io::IsTerminal, time::Duration};
+use std::{collections::BTreeMap, time::Duration};
 
 use anyhow::Context;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use proto::v1 as pb;
 
 use crate::{
-    remote::{ConnectionArgs, client_config, runtime, status_error, watch_progress},
-    run_table::fitness_text,
-    wire::{behaviour_name, run_state_name},
+    progress::{self, progress_line, run_summary},
+    remote::{ConnectionArgs, call_error, client_config, runtime, watch_progress},
 };
-
-fn bar_message(run: &pb::Run) -> String {
-    format!(
-        "{} [{}] best {} mean {} | jobs {}/{}",
-        run_state_name(run.state),
-        behaviour_name(run.parameters.unwrap_or_default().behaviour),
-        fitness_text(run.best_fitness),
-        fitness_text(run.mean_fitness),
-        run.generation_jobs_done,
-        run.generation_jobs_total,
-    )
-}
 
 fn update_bar(bar: &ProgressBar, run: &pb::Run) {
     let budget = u64::from(run.parameters.unwrap_or_default().generations.max(1));
@@ -35,7 +22,7 @@ fn update_bar(bar: &ProgressBar, run: &pb::Run) {
     } else {
         u64::from(run.generation).min(budget)
     });
-    bar.set_message(bar_message(run));
+    bar.set_message(run_summary(run));
     if finished {
         bar.finish();
     }
@@ -51,7 +38,7 @@ pub fn run(args: ConnectionArgs) -> anyhow::Result<()> {
                 .context("cannot listen for Ctrl-C")?;
         let (runs, mut stream) = watch_progress(&config).await?;
         // Progress bars on a terminal; one plain line per event otherwise (logs, pipes).
-        let plain = !std::io::stderr().is_terminal();
+        let plain = progress::as_lines();
         let progress = MultiProgress::new();
         let style = ProgressStyle::with_template(
             "{prefix:<28} [{bar:30.cyan/blue}] gen {pos:>3}/{len:<3} {msg}",
@@ -96,9 +83,12 @@ pub fn run(args: ConnectionArgs) -> anyhow::Result<()> {
                     return Ok(());
                 }
                 event = stream.message() => {
-                    let event = event.map_err(|status| {
-                        status_error(&config.server, "WatchProgress", status)
-                    })?;
+                    let event = match event {
+                        Ok(event) => event,
+                        Err(status) => {
+                            return Err(call_error(&config, "WatchProgress", status).await);
+                        }
+                    };
                     let Some(event) = event else {
                         rate.finish_with_message("the server closed the progress stream");
                         if plain {
@@ -112,15 +102,7 @@ pub fn run(args: ConnectionArgs) -> anyhow::Result<()> {
                     ));
                     if let Some(run) = &event.run {
                         if plain {
-                            println!(
-                                "run {} {:?}: generation {}/{} {} ({:.1} evaluations/s)",
-                                run.run_id,
-                                run.name,
-                                run.generation,
-                                run.parameters.unwrap_or_default().generations,
-                                bar_message(run),
-                                event.evaluations_per_second
-                            );
+                            println!("{}", progress_line(run, event.evaluations_per_second));
                         }
                         add(run, &mut bars);
                     }
