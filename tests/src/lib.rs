@@ -160,6 +160,29 @@ pub struct TlsFiles {
 }
 
 impl TlsFiles {
+    /// Makes the files as the README says, with `evolve-server tls init --names NAMES --out
+    /// DIR` (`names` comma-separated; empty: the loopback names only), into `dir`.
+    pub fn init(dir: &Path, names: &str) -> Result<TlsFiles> {
+        let mut command = Command::new(binary("evolve-server"));
+        command.args(["tls", "init", "--out"]).arg(dir);
+        if !names.is_empty() {
+            command.args(["--names", names]);
+        }
+        let output = command.output().context("run evolve-server tls init")?;
+        if !output.status.success() {
+            bail!(
+                "evolve-server tls init failed with {}: {}",
+                output.status,
+                String::from_utf8_lossy(&output.stderr)
+            );
+        }
+        Ok(TlsFiles {
+            ca: dir.join("ca.pem"),
+            cert: dir.join("server.pem"),
+            key: dir.join("server.key"),
+        })
+    }
+
     /// Makes a fresh CA and a certificate for `localhost` and `127.0.0.1` signed by it, and
     /// writes the three PEM files into `dir` (names prefixed with `prefix`).
     pub fn generate(dir: &Path, prefix: &str) -> Result<TlsFiles> {
@@ -201,15 +224,40 @@ pub struct ServerProcess {
 impl ServerProcess {
     /// Starts a server with its database in `dir` and waits until it answers.
     pub async fn start(dir: &Path, options: ServerOptions) -> Result<ServerProcess> {
-        let mut server = ServerProcess {
+        let mut server = ServerProcess::new(dir, options);
+        server.spawn().await?;
+        Ok(server)
+    }
+
+    /// Starts a server with its database in `dir` and waits only until its port accepts
+    /// connections (for servers whose certificate no client trusts).
+    pub async fn start_listening(dir: &Path, options: ServerOptions) -> Result<ServerProcess> {
+        let mut server = ServerProcess::new(dir, options);
+        server.spawn_child()?;
+        let port = server.port;
+        let listening = wait_for(
+            "the server's port to accept connections",
+            Duration::from_secs(20),
+            || async move {
+                tokio::net::TcpStream::connect(("127.0.0.1", port))
+                    .await
+                    .ok()
+                    .map(drop)
+            },
+        )
+        .await;
+        listening.with_context(|| format!("log:\n{}", server.log()))?;
+        Ok(server)
+    }
+
+    fn new(dir: &Path, options: ServerOptions) -> ServerProcess {
+        ServerProcess {
             child: None,
             port: free_port(),
             db_path: dir.join("evolve.db"),
             log_path: dir.join("server.log"),
             options,
-        };
-        server.spawn().await?;
-        Ok(server)
+        }
     }
 
     /// The command line after `evolve-server`.
@@ -244,6 +292,11 @@ impl ServerProcess {
     }
 
     async fn spawn(&mut self) -> Result<()> {
+        self.spawn_child()?;
+        self.wait_ready(Duration::from_secs(20)).await
+    }
+
+    fn spawn_child(&mut self) -> Result<()> {
         if self.options.empty {
             std::fs::write(self.config_path(), "[experiment]\nskip = true\n")?;
         }
@@ -257,7 +310,7 @@ impl ServerProcess {
             .spawn()
             .context("start evolve-server")?;
         self.child = Some(child);
-        self.wait_ready(Duration::from_secs(20)).await
+        Ok(())
     }
 
     /// Waits until the server answers a status request.
