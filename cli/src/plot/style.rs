@@ -76,27 +76,6 @@ pub(super) fn padded_range(values: impl IntoIterator<Item = f64>, pad: f64) -> (
     (low - margin, high + margin)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn ranges_are_padded_and_never_empty() {
-        assert_eq!(padded_range([], 0.1), (0.0, 1.0));
-        let (low, high) = padded_range([2.0, 2.0], 0.1);
-        assert!(low < 2.0 && high > 2.0);
-        let (low, high) = padded_range([0.0, 10.0, f64::NAN], 0.1);
-        assert!((low + 1.0).abs() < 1e-12 && (high - 11.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn channel_names_and_colours_cover_none() {
-        assert_eq!(channel_name(None), "None");
-        assert_eq!(channel_name(Some(2)), "wall-seek");
-        assert_eq!(channel_colour(Some(9)), CHANNEL_COLOURS[5]);
-    }
-}
-
 /// A legend swatch for a line series: a 25-pixel stroke of `style` (`.legend(line_swatch(s))`).
 pub(super) fn line_swatch(style: ShapeStyle) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
     move |(x, y)| PathElement::new(vec![(x, y), (x + 25, y)], style)
@@ -119,4 +98,25 @@ pub(super) fn draw_legend_and_save<'a, CT: CoordTranslate>(
         .draw()?;
     root.present()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges_are_padded_and_never_empty() {
+        assert_eq!(padded_range([], 0.1), (0.0, 1.0));
+        let (low, high) = padded_range([2.0, 2.0], 0.1);
+        assert!(low < 2.0 && high > 2.0);
+        let (low, high) = padded_range([0.0, 10.0, f64::NAN], 0.1);
+        assert!((low + 1.0).abs() < 1e-12 && (high - 11.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn channel_names_and_colours_cover_none() {
+        assert_eq!(channel_name(None), "None");
+        assert_eq!(channel_name(Some(2)), "wall-seek");
+        assert_eq!(channel_colour(Some(9)), CHANNEL_COLOURS[5]);
+    }
 }
