@@ -32,15 +32,22 @@ pub fn run_summary(run: &pb::Run) -> String {
     )
 }
 
-/// One log line for a run: its id, name, generation of its budget, [`run_summary`] and the
-/// server's evaluation rate.
+/// One log line for a run: its id, name, generation of its budget (or its selection round),
+/// [`run_summary`] and the server's evaluation rate.
 pub fn progress_line(run: &pb::Run, evaluations_per_second: f64) -> String {
+    let stage = if run.selection_round {
+        format!("selection round (generation {})", run.generation)
+    } else {
+        format!(
+            "generation {}/{}",
+            run.generation,
+            run.parameters.unwrap_or_default().generations
+        )
+    };
     format!(
-        "run {} {:?}: generation {}/{} {} ({:.1} evaluations/s)",
+        "run {} {:?}: {stage} {} ({:.1} evaluations/s)",
         run.run_id,
         run.name,
-        run.generation,
-        run.parameters.unwrap_or_default().generations,
         run_summary(run),
         evaluations_per_second
     )

@@ -15,6 +15,7 @@
 //! bars become one line per run and generation.
 
 use std::{
+    collections::BTreeMap,
     fmt::Write as _,
     io::{Read, Write as _},
     path::{Path, PathBuf},
@@ -201,27 +202,40 @@ impl StageBars {
     }
 }
 
-/// Follows the coordinator until every run has finished: bars on a terminal, otherwise a line
-/// on standard error per run and generation.
+/// Follows the coordinator's progress stream until every run has finished: bars on a terminal,
+/// otherwise a line on standard error per run and generation.
 async fn follow_until_finished(config: &ClientConfig) -> anyhow::Result<Vec<pb::Run>> {
     let mut bars = StageBars::new();
     let mut lines = progress::as_lines().then(GenerationLines::default);
-    loop {
-        let status = remote::server_status(config).await?;
-        for run in &status.runs {
-            bars.update(run);
-            if let Some(line) = lines
-                .as_mut()
-                .and_then(|lines| lines.line(run, status.evaluations_per_second))
-            {
-                eprintln!("evolve: {line}");
-            }
+    let mut show = |run: &pb::Run, evaluations_per_second: f64| {
+        bars.update(run);
+        if let Some(line) = lines
+            .as_mut()
+            .and_then(|lines| lines.line(run, evaluations_per_second))
+        {
+            eprintln!("evolve: {line}");
         }
-        if !status.runs.is_empty() && status.runs.iter().all(finished) {
-            return Ok(status.runs);
-        }
-        tokio::time::sleep(Duration::from_millis(500)).await;
+    };
+    let (runs, mut stream) = remote::watch_progress(config).await?;
+    let mut latest: BTreeMap<i64, pb::Run> = BTreeMap::new();
+    for run in runs {
+        show(&run, 0.0);
+        latest.insert(run.run_id, run);
     }
+    // The stream starts with every run and then sends each change of state or generation, and
+    // every second the runs whose job counts moved (after a lag, every run that differs).
+    while latest.is_empty() || !latest.values().all(finished) {
+        let event = match stream.message().await {
+            Ok(Some(event)) => event,
+            Ok(None) => bail!("the coordinator closed the progress stream"),
+            Err(status) => return Err(remote::call_error(config, "WatchProgress", status).await),
+        };
+        if let Some(run) = event.run {
+            show(&run, event.evaluations_per_second);
+            latest.insert(run.run_id, run);
+        }
+    }
+    Ok(latest.into_values().collect())
 }
 
 /// Writes the coordinator's token to `path`, readable and writable by the owner only (also when
