@@ -112,6 +112,77 @@ fn bg_prints_the_spec_check_values() {
 }
 
 #[test]
+fn number_and_list_flags_take_negative_values() {
+    let output = cli(&[
+        "bg",
+        "--saliences",
+        "-0.3,0.5,0,0,0",
+        "--dopamine",
+        "-0.2",
+        "--steps",
+        "30",
+        "--json",
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let report: serde_json::Value = serde_json::from_str(&stdout(&output)).expect("JSON");
+    assert_eq!(
+        report["saliences"],
+        serde_json::json!([-0.3, 0.5, 0.0, 0.0, 0.0])
+    );
+    assert_eq!(report["dopamine"], serde_json::json!(-0.2));
+    // A negative value the command refuses is its own message, not clap's "unexpected argument".
+    let output = cli(&["bg", "--saliences", "0.4,0.6", "--dt", "-0.1"]);
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("--dt must be a positive number"),
+        "{}",
+        stderr(&output)
+    );
+    let output = cli(&[
+        "fetch-best",
+        "--behaviour",
+        "wall-seek",
+        "--first-seed",
+        "-1",
+    ]);
+    assert_eq!(output.status.code(), Some(2), "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("invalid value '-1' for '--first-seed"),
+        "{}",
+        stderr(&output)
+    );
+}
+
+#[test]
+fn a_closed_standard_output_ends_the_command_quietly() {
+    use std::io::Read;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_evolve-cli"))
+        .args(["bg", "--saliences", "0.4,0.6,0,0,0", "--trace"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("the binary runs");
+    let mut first = [0u8; 16];
+    child
+        .stdout
+        .take()
+        .expect("stdout")
+        .read_exact(&mut first)
+        .expect("a first line");
+    let status = child.wait().expect("exits");
+    let mut message = String::new();
+    child
+        .stderr
+        .take()
+        .expect("stderr")
+        .read_to_string(&mut message)
+        .expect("stderr");
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(status.signal(), Some(libc::SIGPIPE), "{status}: {message}");
+    assert_eq!(message, "");
+}
+
+#[test]
 fn bg_sweep_draws_the_map() {
     let dir = tempfile::tempdir().expect("temp dir");
     let path = dir.path().join("map.png");

@@ -61,3 +61,14 @@ fn an_unreachable_server_is_an_error_after_the_connect_timeout() {
     assert!(stderr.contains("did not answer"), "{stderr}");
     assert!(stderr.contains("waiting for the server"), "{stderr}");
 }
+
+#[test]
+fn a_negative_number_is_a_bad_value_not_an_unknown_flag() {
+    let output = worker(&["--threads", "-2"]);
+    assert_eq!(output.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("invalid value '-2' for '--threads"),
+        "{stderr}"
+    );
+}
