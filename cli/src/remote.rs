@@ -52,11 +52,7 @@ pub fn status_error(server: &str, what: &str, status: tonic::Status) -> anyhow::
 /// A one-line error for a failed call `what` on `config`'s server: when the connection itself
 /// failed because of something the user can fix, that and how; otherwise as [`status_error`].
 pub async fn call_error(config: &ClientConfig, what: &str, status: tonic::Status) -> anyhow::Error {
-    if matches!(
-        status.code(),
-        Code::Unavailable | Code::Internal | Code::Unknown
-    ) && let Some(problem) = config.diagnose(&status).await
-    {
+    if let Some(problem) = config.diagnose_call(&status).await {
         return anyhow!(
             "cannot connect to the server at {}: {problem}",
             config.server

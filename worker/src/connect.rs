@@ -62,7 +62,8 @@ pub enum ConnectError {
         source: std::io::Error,
     },
     #[error(
-        "{path} holds no PEM certificate (\"-----BEGIN CERTIFICATE-----\"): --tls-ca takes the CA's certificate, e.g. the ca.pem of `evolve-server tls init`"
+        "{path} holds no PEM certificate (\"-----BEGIN CERTIFICATE-----\"): --tls-ca takes the \
+         CA's certificate, e.g. the ca.pem of `evolve-server tls init`"
     )]
     NoCaCertificate { path: PathBuf },
     #[error("the token is empty")]
@@ -265,14 +266,7 @@ impl ClientConfig {
                     path: ca_path.clone(),
                 });
             }
-            let domain = match &self.tls_domain {
-                Some(domain) => domain.clone(),
-                None => uri
-                    .host()
-                    .unwrap_or_default()
-                    .trim_matches(['[', ']'])
-                    .to_owned(),
-            };
+            let domain = self.server_name().unwrap_or_default();
             let tls = ClientTlsConfig::new()
                 .ca_certificate(Certificate::from_pem(pem))
                 .domain_name(domain);
@@ -300,13 +294,31 @@ impl ClientConfig {
         }
     }
 
-    /// What a failed connection to this server, or a failed call on it (a [`Status`] is an
-    /// error too), says the user must change; `None` when it is something else.
+    /// What a failed connection to this server says the user must change; `None` when it is
+    /// something else.
     pub async fn diagnose(
         &self,
         error: &(dyn std::error::Error + Send + Sync + 'static),
     ) -> Option<ConnectionProblem> {
-        diagnose::diagnose(&self.server, self.tls_ca.as_ref(), error).await
+        diagnose::diagnose(self, error).await
+    }
+
+    /// What a failed call on this server says the user must change; `None` when it is something
+    /// else, such as a request the server refused.
+    pub async fn diagnose_call(&self, status: &Status) -> Option<ConnectionProblem> {
+        diagnose::diagnose_call(self, status).await
+    }
+
+    /// The name the server's certificate is checked against: `--tls-domain`, else the URL's
+    /// host (without an IPv6 address's brackets).
+    pub fn server_name(&self) -> Option<String> {
+        match &self.tls_domain {
+            Some(domain) => Some(domain.clone()),
+            None => {
+                let uri = self.uri().ok()?;
+                Some(uri.host()?.trim_matches(['[', ']']).to_owned())
+            }
+        }
     }
 
     /// A channel that connects on first use (never fails here; calls fail while the server is
@@ -470,6 +482,33 @@ mod tests {
             .with_token("fine")
             .validate()
             .expect("valid");
+    }
+
+    #[test]
+    fn a_ca_file_without_a_certificate_is_refused_before_connecting() {
+        let dir = std::env::temp_dir().join(format!("evolve-connect-ca-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let key = dir.join("server.key");
+        std::fs::write(
+            &key,
+            "-----BEGIN PRIVATE KEY-----\nAAAA\n-----END PRIVATE KEY-----\n",
+        )
+        .expect("write");
+        let config = ClientConfig {
+            tls_ca: Some(key.clone()),
+            ..ClientConfig::new("https://127.0.0.1:1")
+        };
+        let error = config.endpoint().expect_err("no certificate in the file");
+        assert!(
+            matches!(&error, ConnectError::NoCaCertificate { path } if *path == key),
+            "{error}"
+        );
+        assert!(
+            error
+                .to_string()
+                .contains("--tls-ca takes the CA's certificate")
+        );
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

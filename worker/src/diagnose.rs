@@ -3,7 +3,7 @@
 //! server certificate the client cannot trust (found in the TLS error). Shared by the worker and
 //! the CLI. This module explains failures; it does not retry or decide whether to give up.
 
-use std::{error::Error, path::PathBuf, time::Duration};
+use std::{error::Error, time::Duration};
 
 use rustls::CertificateError;
 use thiserror::Error;
@@ -11,7 +11,9 @@ use tokio::{
     io::{AsyncReadExt, AsyncWriteExt},
     net::TcpStream,
 };
-use tonic::transport::Uri;
+use tonic::{Code, Status, transport::Uri};
+
+use crate::connect::ClientConfig;
 
 /// How `evolve-server tls init` is named in advice (the command that makes a CA and a server
 /// certificate signed by it).
@@ -64,17 +66,16 @@ pub enum ConnectionProblem {
     NotValidYet { until: String },
 }
 
-/// What `error`, a failed connection to `server` or call on it, says the user must change:
-/// `tls_ca` is the CA file the client trusted (https only). `None` when it is something else
-/// (the server is down, or refused a request), and the error speaks for itself.
+/// What `error`, a failed connection to `config`'s server, says the user must change; `None`
+/// when it is something else (the server is down, say), and the error speaks for itself.
 pub async fn diagnose(
-    server: &str,
-    tls_ca: Option<&PathBuf>,
+    config: &ClientConfig,
     error: &(dyn Error + Send + Sync + 'static),
 ) -> Option<ConnectionProblem> {
-    if let Some(problem) = certificate_problem(tls_ca, error) {
+    if let Some(problem) = certificate_problem(config, error) {
         return Some(problem);
     }
+    let server = config.server.as_str();
     let uri: Uri = server.parse().ok()?;
     let https = uri.scheme_str() == Some("https");
     match (https, probe(&uri).await?) {
@@ -88,9 +89,25 @@ pub async fn diagnose(
     }
 }
 
+/// What a failed call's `status` says the user must change, as [`diagnose`]; `None` also for
+/// every status the server itself answered (a refused request is no connection problem).
+pub async fn diagnose_call(config: &ClientConfig, status: &Status) -> Option<ConnectionProblem> {
+    if may_be_transport_failure(status.code()) {
+        diagnose(config, status).await
+    } else {
+        None
+    }
+}
+
+/// Whether a call that failed with `code` may have failed on the way (what tonic makes of no
+/// connection or a broken HTTP/2 stream) rather than been answered by the server.
+fn may_be_transport_failure(code: Code) -> bool {
+    matches!(code, Code::Unavailable | Code::Internal | Code::Unknown)
+}
+
 /// The certificate problem a TLS error in `error`'s chain names, if any.
 fn certificate_problem(
-    tls_ca: Option<&PathBuf>,
+    config: &ClientConfig,
     error: &(dyn Error + 'static),
 ) -> Option<ConnectionProblem> {
     let rustls::Error::InvalidCertificate(certificate) = find_tls_error(error)? else {
@@ -98,7 +115,10 @@ fn certificate_problem(
     };
     let problem = match certificate {
         CertificateError::UnknownIssuer => ConnectionProblem::UnknownCa {
-            ca: tls_ca.map_or_else(|| "--tls-ca".to_owned(), |p| p.display().to_string()),
+            ca: config
+                .tls_ca
+                .as_ref()
+                .map_or_else(|| "--tls-ca".to_owned(), |p| p.display().to_string()),
         },
         CertificateError::NotValidForNameContext {
             expected,
@@ -116,7 +136,7 @@ fn certificate_problem(
             },
         },
         CertificateError::NotValidForName => ConnectionProblem::NameMismatch {
-            name: "the URL's host or --tls-domain".to_owned(),
+            name: config.server_name().unwrap_or_default(),
             presented: "other names".to_owned(),
         },
         CertificateError::ExpiredContext { not_after, .. } => ConnectionProblem::Expired {
@@ -279,12 +299,31 @@ mod tests {
     }
 
     #[test]
+    fn only_failures_on_the_way_are_looked_into() {
+        for code in [Code::Unavailable, Code::Internal, Code::Unknown] {
+            assert!(may_be_transport_failure(code), "{code:?}");
+        }
+        for code in [
+            Code::InvalidArgument,
+            Code::Unauthenticated,
+            Code::NotFound,
+            Code::FailedPrecondition,
+            Code::DeadlineExceeded,
+        ] {
+            assert!(!may_be_transport_failure(code), "{code:?}");
+        }
+    }
+
+    #[test]
     fn tls_errors_are_found_inside_io_errors() {
         let tls = rustls::Error::InvalidCertificate(CertificateError::UnknownIssuer);
         let io = std::io::Error::new(std::io::ErrorKind::InvalidData, tls);
-        let ca = PathBuf::from("ca.pem");
+        let config = ClientConfig {
+            tls_ca: Some("ca.pem".into()),
+            ..ClientConfig::new("https://127.0.0.1:1")
+        };
         assert_eq!(
-            certificate_problem(Some(&ca), &io),
+            certificate_problem(&config, &io),
             Some(ConnectionProblem::UnknownCa {
                 ca: "ca.pem".to_owned()
             })
@@ -294,6 +333,6 @@ mod tests {
         assert_eq!(presented_name("IpAddress(10.0.0.5)"), "10.0.0.5");
         assert_eq!(presented_name("IpAddress(0::1)"), "::1");
         assert_eq!(presented_name("DirectoryName"), "DirectoryName");
-        assert_eq!(certificate_problem(Some(&ca), &plain), None);
+        assert_eq!(certificate_problem(&config, &plain), None);
     }
 }

@@ -322,7 +322,7 @@ impl Worker {
                 ) => {
                     // A scheme the server does not speak or a certificate this worker cannot
                     // trust will not mend by waiting: say so and stop.
-                    if let Some(problem) = self.config.client.diagnose(&status).await {
+                    if let Some(problem) = self.config.client.diagnose_call(&status).await {
                         return Err(WorkerError::Config(ConnectError::Refused {
                             url: self.config.client.server.clone(),
                             problem,
