@@ -10,6 +10,9 @@
 //! - TLS: an `https://` URL uses TLS and needs `--tls-ca PEM` (the CA the server's certificate is
 //!   signed by; no system roots are built in) and optionally `--tls-domain NAME` (default: the
 //!   URL's host).
+//!
+//! A connection that fails for a reason the user can fix (a scheme the server does not speak, a
+//! certificate the client cannot trust) fails with that reason in words ([`diagnose`]).
 
 use std::{path::PathBuf, time::Duration};
 
@@ -24,8 +27,13 @@ use tonic::{
     transport::{Certificate, Channel, ClientTlsConfig, Endpoint, Uri},
 };
 
+use crate::diagnose::{self, ConnectionProblem};
+
 /// The default coordinator address.
 pub const DEFAULT_SERVER: &str = "http://127.0.0.1:50051";
+
+/// How a PEM certificate begins (a CA file without one trusts nothing).
+const CERTIFICATE_PEM_LABEL: &[u8] = b"-----BEGIN CERTIFICATE-----";
 
 /// Largest gRPC message a client decodes (a run history with every genome can be large).
 pub const MAX_MESSAGE_BYTES: usize = 64 * 1024 * 1024;
@@ -53,6 +61,11 @@ pub enum ConnectError {
         #[source]
         source: std::io::Error,
     },
+    #[error(
+        "{path} holds no PEM certificate (\"-----BEGIN CERTIFICATE-----\"): --tls-ca takes the \
+         CA's certificate, e.g. the ca.pem of `evolve-server tls init`"
+    )]
+    NoCaCertificate { path: PathBuf },
     #[error("the token is empty")]
     EmptyToken,
     #[error("the token contains characters not allowed in a gRPC header")]
@@ -64,6 +77,11 @@ pub enum ConnectError {
         url: String,
         #[source]
         source: tonic::transport::Error,
+    },
+    #[error("cannot connect to {url}: {problem}")]
+    Refused {
+        url: String,
+        problem: ConnectionProblem,
     },
 }
 
@@ -240,14 +258,15 @@ impl ClientConfig {
                 path: ca_path.clone(),
                 source,
             })?;
-            let domain = match &self.tls_domain {
-                Some(domain) => domain.clone(),
-                None => uri
-                    .host()
-                    .unwrap_or_default()
-                    .trim_matches(['[', ']'])
-                    .to_owned(),
-            };
+            if !pem
+                .windows(CERTIFICATE_PEM_LABEL.len())
+                .any(|window| window == CERTIFICATE_PEM_LABEL)
+            {
+                return Err(ConnectError::NoCaCertificate {
+                    path: ca_path.clone(),
+                });
+            }
+            let domain = self.server_name().unwrap_or_default();
             let tls = ClientTlsConfig::new()
                 .ca_certificate(Certificate::from_pem(pem))
                 .domain_name(domain);
@@ -256,16 +275,50 @@ impl ClientConfig {
         Ok(endpoint)
     }
 
-    /// Opens a connection (fails at once if the server cannot be reached). The channel
+    /// Opens a connection (fails at once if the server cannot be reached; when the reason is
+    /// one the user can fix, with that reason: [`ConnectError::Refused`]). The channel
     /// reconnects by itself afterwards when the server goes away and comes back.
     pub async fn channel(&self) -> Result<Channel, ConnectError> {
-        self.endpoint()?
-            .connect()
-            .await
-            .map_err(|source| ConnectError::Connect {
-                url: self.server.clone(),
-                source,
-            })
+        match self.endpoint()?.connect().await {
+            Ok(channel) => Ok(channel),
+            Err(source) => Err(match self.diagnose(&source).await {
+                Some(problem) => ConnectError::Refused {
+                    url: self.server.clone(),
+                    problem,
+                },
+                None => ConnectError::Connect {
+                    url: self.server.clone(),
+                    source,
+                },
+            }),
+        }
+    }
+
+    /// What a failed connection to this server says the user must change; `None` when it is
+    /// something else.
+    pub async fn diagnose(
+        &self,
+        error: &(dyn std::error::Error + Send + Sync + 'static),
+    ) -> Option<ConnectionProblem> {
+        diagnose::diagnose(self, error).await
+    }
+
+    /// What a failed call on this server says the user must change; `None` when it is something
+    /// else, such as a request the server refused.
+    pub async fn diagnose_call(&self, status: &Status) -> Option<ConnectionProblem> {
+        diagnose::diagnose_call(self, status).await
+    }
+
+    /// The name the server's certificate is checked against: `--tls-domain`, else the URL's
+    /// host (without an IPv6 address's brackets).
+    pub fn server_name(&self) -> Option<String> {
+        match &self.tls_domain {
+            Some(domain) => Some(domain.clone()),
+            None => {
+                let uri = self.uri().ok()?;
+                Some(uri.host()?.trim_matches(['[', ']']).to_owned())
+            }
+        }
     }
 
     /// A channel that connects on first use (never fails here; calls fail while the server is
@@ -429,6 +482,33 @@ mod tests {
             .with_token("fine")
             .validate()
             .expect("valid");
+    }
+
+    #[test]
+    fn a_ca_file_without_a_certificate_is_refused_before_connecting() {
+        let dir = std::env::temp_dir().join(format!("evolve-connect-ca-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let key = dir.join("server.key");
+        std::fs::write(
+            &key,
+            "-----BEGIN PRIVATE KEY-----\nAAAA\n-----END PRIVATE KEY-----\n",
+        )
+        .expect("write");
+        let config = ClientConfig {
+            tls_ca: Some(key.clone()),
+            ..ClientConfig::new("https://127.0.0.1:1")
+        };
+        let error = config.endpoint().expect_err("no certificate in the file");
+        assert!(
+            matches!(&error, ConnectError::NoCaCertificate { path } if *path == key),
+            "{error}"
+        );
+        assert!(
+            error
+                .to_string()
+                .contains("--tls-ca takes the CA's certificate")
+        );
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]
