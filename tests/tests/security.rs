@@ -9,7 +9,7 @@
 use std::{
     os::unix::fs::PermissionsExt,
     path::Path,
-    process::{Command, Output},
+    process::{Child, Command, Output},
     time::{Duration, SystemTime},
 };
 
@@ -54,7 +54,13 @@ async fn worker_exit(flags: &[&str]) -> (Option<i32>, String) {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("worker starts");
-    let status = wait_exit(&mut child, Duration::from_secs(20))
+    exit_and_stderr(&mut child).await
+}
+
+/// Waits (at most 20 s) for a worker started with its standard error piped: its exit code and
+/// standard error.
+async fn exit_and_stderr(child: &mut Child) -> (Option<i32>, String) {
+    let status = wait_exit(child, Duration::from_secs(20))
         .await
         .expect("worker exits");
     let mut stderr = String::new();
@@ -247,13 +253,8 @@ async fn a_worker_with_a_wrong_or_no_token_stops_and_changes_nothing() {
             command.arg("--token").arg(token);
         }
         let mut child = command.spawn().expect("worker starts");
-        let status = wait_exit(&mut child, Duration::from_secs(20))
-            .await
-            .expect("worker exits");
-        let mut stderr = String::new();
-        std::io::Read::read_to_string(&mut child.stderr.take().expect("stderr"), &mut stderr)
-            .expect("read stderr");
-        assert_eq!(status.code(), Some(1), "token {token:?}: {stderr}");
+        let (code, stderr) = exit_and_stderr(&mut child).await;
+        assert_eq!(code, Some(1), "token {token:?}: {stderr}");
         assert!(stderr.contains("credentials"), "token {token:?}: {stderr}");
     }
     // https:// against the plain-text server: the CLI and a worker say to use http://.
