@@ -36,6 +36,13 @@
 //! fresh seeds, and the output is the finalist with the best mean over the final's trials alone
 //! ([`choose_final`]), which no earlier choice has biased. A final is also kind
 //! [`Round::Selection`]: the same trials, on other seeds.
+//!
+//! # \[choice\] bounded fitness
+//! A trial's fitness must be finite and at most [`MAX_FITNESS_MAGNITUDE`] (10¹²) in magnitude;
+//! the coordinator refuses any other result at submission. With at most 2000 trials per genome
+//! and 100 000 genomes per generation every sum these functions form (a genome's mean, a
+//! generation's mean, a candidate's held-out mean) stays below 10¹⁸, far from overflow, so no
+//! accepted result can make a mean infinite and a generation impossible to complete.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -355,6 +362,12 @@ fn seeded_population(
         })
         .collect()
 }
+
+/// The largest fitness magnitude a trial may report (see the module doc, "bounded fitness"):
+/// eq. 1 and eq. 2 add at most 1 per control step (a run has at most 10⁶) and a foraging trial scores
+/// its deposits plus less than 1, so the bound refuses only values no trial computes, and keeps
+/// every sum of accepted values finite.
+pub const MAX_FITNESS_MAGNITUDE: f64 = 1e12;
 
 /// A genome's fitness: the sum of its trials in trial order, divided by their number (so the
 /// bits do not depend on the order in which the results arrived).

@@ -62,6 +62,14 @@ fn check_result_fields(result: &JobResult) -> Option<String> {
             result.job_id, result.fitness
         ));
     }
+    if result.fitness.abs() > evo::run::MAX_FITNESS_MAGNITUDE {
+        return Some(format!(
+            "job {}: fitness {:e} exceeds the bound of ±{:e} on a trial's fitness",
+            result.job_id,
+            result.fitness,
+            evo::run::MAX_FITNESS_MAGNITUDE
+        ));
+    }
     if result.lease_token.is_empty() {
         return Some(format!("job {}: lease_token is empty", result.job_id));
     }
