@@ -7,6 +7,17 @@ use serde::Deserialize;
 
 use crate::error::{Error, Result};
 
+/// Most generations a run may evolve (the default experiment evolves 30).
+pub const MAX_GENERATIONS: u32 = 100_000;
+/// Most jobs one generation may hold: islands × population × trials per genome (the default
+/// experiment's largest generation holds 3 × 100 × 2 = 600), so that a generation's jobs are
+/// written in one bounded transaction.
+pub const MAX_JOBS_PER_GENERATION: u64 = 1_000_000;
+/// Widest initial gene range (genes start uniform in (−range, range); the default experiment
+/// uses 4, the paper's GA 1): wider starts saturate every sigmoid of the networks and would only
+/// make the model's arithmetic fragile.
+pub const MAX_INITIAL_RANGE: f64 = 1000.0;
+
 /// Everything that defines a run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunParams {
@@ -167,20 +178,39 @@ impl RunParams {
         if self.behaviour == Behaviour::CylinderSeek {
             return Ok(());
         }
-        if self.generations == 0 {
-            return bad("generations must be at least 1".into());
+        if self.generations == 0 || self.generations > MAX_GENERATIONS {
+            return bad(format!(
+                "generations must be in 1..={MAX_GENERATIONS}, got {}",
+                self.generations
+            ));
         }
-        if self.trials_per_genome == 0 {
-            return bad("trials_per_genome must be at least 1".into());
+        if self.trials_per_genome == 0 || self.trials_per_genome > 1000 {
+            return bad(format!(
+                "trials_per_genome must be in 1..=1000, got {}",
+                self.trials_per_genome
+            ));
         }
-        if self.trials_per_genome > 1000 || self.population > 100_000 {
-            return bad("population is limited to 100000 and trials_per_genome to 1000".into());
+        if self.population == 0 || self.population > 100_000 {
+            return bad(format!(
+                "population must be in 1..=100000, got {}",
+                self.population
+            ));
         }
         if self.islands == 0 || u64::from(self.islands) * u64::from(self.population) > 100_000 {
             return bad(format!(
                 "islands must be at least 1, with islands × population at most 100000, got {} \
                  islands of {}",
                 self.islands, self.population
+            ));
+        }
+        let jobs = u64::from(self.islands)
+            * u64::from(self.population)
+            * u64::from(self.trials_per_genome);
+        if jobs > MAX_JOBS_PER_GENERATION {
+            return bad(format!(
+                "islands × population × trials_per_genome is limited to \
+                 {MAX_JOBS_PER_GENERATION} jobs per generation, got {} × {} × {} = {jobs}",
+                self.islands, self.population, self.trials_per_genome
             ));
         }
         if self.behaviour == Behaviour::Salience && self.islands != 1 {
@@ -217,6 +247,36 @@ impl RunParams {
             && !target.is_finite()
         {
             return bad(format!("target_fitness must be finite, got {target}"));
+        }
+        if let Some(target) = self.target_fitness
+            && target.abs() > evo::run::MAX_FITNESS_MAGNITUDE
+        {
+            return bad(format!(
+                "target_fitness must be at most {:e} in magnitude (no trial can score more), \
+                 got {target:e}",
+                evo::run::MAX_FITNESS_MAGNITUDE
+            ));
+        }
+        if !(self.initial_range.is_finite()
+            && self.initial_range > 0.0
+            && self.initial_range <= MAX_INITIAL_RANGE)
+        {
+            return bad(format!(
+                "initial_range must be in (0, {MAX_INITIAL_RANGE}], got {:e}",
+                self.initial_range
+            ));
+        }
+        if self.elites > self.population {
+            return bad(format!(
+                "elites ({}) must not exceed the population ({})",
+                self.elites, self.population
+            ));
+        }
+        if self.tournament_size < 2 {
+            return bad(format!(
+                "tournament_size must be at least 2, got {}",
+                self.tournament_size
+            ));
         }
         if self.selection_in_foraging
             && (self.behaviour == Behaviour::Salience || self.selection_candidates == 0)

@@ -1002,6 +1002,10 @@ async fn create_run_in(
             "cylinder-seek is trained, not evolved: create it with create_trained_run".into(),
         ));
     }
+    // A run that waits for its inputs makes its first generation only when the last of them
+    // finishes, inside that run's submission: it must be known to succeed now (pure and cheap).
+    evo::run::first_generation(&params.plan())
+        .map_err(|e| Error::InvalidArgument(format!("invalid run parameters: {e}")))?;
     for &dependency in depends_on {
         let exists: Option<i64> = sqlx::query_scalar("SELECT run_id FROM runs WHERE run_id = ?")
             .bind(dependency.0)
