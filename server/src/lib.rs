@@ -15,6 +15,7 @@ pub mod clock;
 pub mod config;
 pub mod error;
 pub mod experiment;
+pub mod lock;
 pub mod oversized;
 pub mod params;
 pub mod service;
@@ -51,6 +52,8 @@ pub enum ServerError {
     Config(#[from] ConfigError),
     #[error("database {path}: {source}")]
     Store { path: String, source: Error },
+    #[error(transparent)]
+    Lock(#[from] lock::LockError),
     #[error("cannot set up the default experiment: {0}")]
     Experiment(Error),
     #[error("TLS or transport error: {0}")]
@@ -73,6 +76,8 @@ pub async fn run(
         path: db.clone(),
         source,
     };
+    // Held until this function returns or its future is dropped: one coordinator per database.
+    let _lock = lock::DatabaseLock::acquire(&config.db_path)?;
     let store = Store::open(&config.db_path, config.lease_seconds)
         .await
         .map_err(store_error)?;
