@@ -19,16 +19,7 @@ async fn a_fitness_that_would_overflow_a_mean_is_refused_and_the_run_completes()
         .unwrap()
         .into_inner();
     let worker = register(&mut workers).await;
-    let jobs = workers
-        .lease_jobs(pb::LeaseJobsRequest {
-            worker_id: worker.clone(),
-            max_jobs: 8,
-            wait_ms: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .jobs;
+    let jobs = lease(&mut workers, &worker, 8).await;
     assert_eq!(jobs.len(), 8);
     let before = all_runs(&mut users).await;
 

@@ -6,25 +6,8 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use proto::v1::{self as pb, worker_service_client::WorkerServiceClient};
-use tonic::{Code, transport::Channel};
-
-async fn lease(
-    workers: &mut WorkerServiceClient<Channel>,
-    worker: &str,
-    max_jobs: u32,
-) -> Vec<pb::Job> {
-    workers
-        .lease_jobs(pb::LeaseJobsRequest {
-            worker_id: worker.into(),
-            max_jobs,
-            wait_ms: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .jobs
-}
+use proto::v1 as pb;
+use tonic::Code;
 
 #[tokio::test]
 async fn a_stalled_workers_jobs_are_reaped_and_its_late_results_refused() {

@@ -148,6 +148,24 @@ pub fn result_for(job: &pb::Job) -> pb::JobResult {
     }
 }
 
+/// Leases up to `max_jobs` jobs for `worker` without waiting.
+pub async fn lease(
+    workers: &mut WorkerServiceClient<Channel>,
+    worker: &str,
+    max_jobs: u32,
+) -> Vec<pb::Job> {
+    workers
+        .lease_jobs(pb::LeaseJobsRequest {
+            worker_id: worker.into(),
+            max_jobs,
+            wait_ms: 0,
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .jobs
+}
+
 pub async fn register(workers: &mut WorkerServiceClient<Channel>) -> String {
     workers
         .register(pb::RegisterRequest {
