@@ -11,12 +11,7 @@ use tonic::{Code, Request, transport::Channel};
 
 /// Everything a request could have changed.
 async fn fingerprint(users: &mut UserServiceClient<Channel>) -> Vec<pb::Run> {
-    users
-        .list_runs(pb::ListRunsRequest {})
-        .await
-        .unwrap()
-        .into_inner()
-        .runs
+    all_runs(users).await
 }
 
 fn submit(worker_id: &str, results: Vec<pb::JobResult>) -> pb::SubmitResultsRequest {

@@ -10,16 +10,7 @@ use common::*;
 use proto::v1 as pb;
 
 async fn history(server: &TestServer, run_id: i64) -> pb::RunHistory {
-    server
-        .users()
-        .await
-        .get_run_history(pb::GetRunHistoryRequest {
-            run_id,
-            include_genomes: true,
-        })
-        .await
-        .unwrap()
-        .into_inner()
+    history_with_genomes(&mut server.users().await, run_id).await
 }
 
 /// Evaluates `batches` lease-and-submit rounds (or fewer if the queue runs dry), leaving a last
