@@ -164,10 +164,7 @@ impl Comparison {
     pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         self.draw(&dir.join("comparison.png"))?;
-        let write = |name: &str, text: String| {
-            let path = dir.join(name);
-            std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
-        };
+        let write = |name: &str, text: String| crate::output::write_file(&dir.join(name), text);
         write("comparison.md", self.to_markdown())?;
         write(
             "comparison.json",

@@ -291,10 +291,7 @@ pub fn write_outputs(
             robot_radius: sim::robot::ROBOT_RADIUS,
         },
     )?;
-    let write = |name: &str, text: String| {
-        let path = dir.join(name);
-        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
-    };
+    let write = |name: &str, text: String| crate::output::write_file(&dir.join(name), text);
     write("table1.md", report.table1.to_markdown())?;
     write("table1.csv", report.table1.to_csv())?;
     write("trace.csv", forage::trace_to_csv(trace))?;

@@ -17,6 +17,7 @@ mod arena;
 mod commands;
 mod comparison;
 mod foraging;
+mod output;
 mod plot;
 mod progress;
 mod remote;

@@ -70,6 +70,16 @@ pub async fn run(
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
+    serve(config, listener, Box::pin(shutdown)).await
+}
+
+/// [`run`] for one type of shutdown signal: the coordinator's whole service stack is compiled
+/// once, here, not again in every crate that starts a coordinator.
+async fn serve(
+    config: ServerConfig,
+    listener: TcpListener,
+    shutdown: std::pin::Pin<Box<dyn Future<Output = ()> + Send>>,
+) -> Result<(), ServerError> {
     config.validate()?;
     let db = config.db_path.display().to_string();
     let store_error = |source| ServerError::Store {

@@ -1,7 +1,7 @@
 //! Leases against the real server: the reaper re-queues what a stalled worker held, a late or
 //! repeated result never counts twice, and a run with several workers completes exactly.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

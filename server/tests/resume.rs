@@ -2,7 +2,7 @@
 //! nothing completed is lost or evaluated twice, and the history is the one an uninterrupted run
 //! with the same seed produces.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

@@ -3,7 +3,7 @@
 //!
 //! If a deliberate model change moves these values, re-pin them and say why in the commit.
 
-mod common;
+use crate::common;
 
 use brain::body::{GripperCommand, MotorCommand};
 use common::{arbitrary, avoider, wall_follower};

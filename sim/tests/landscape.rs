@@ -1,7 +1,7 @@
 //! Fitness-landscape sanity: hand-designed controllers score where they should against random
 //! genomes (issue 2, point 7). The controllers are in `common`.
 
-mod common;
+use crate::common;
 
 use brain::mlp::{Mlp, WEIGHT_COUNT};
 use common::{avoider, wall_follower};

@@ -2,7 +2,7 @@
 //! physics never diverges in the built-in arenas, and bad input gives a typed error or a
 //! diverged report — never a panic.
 
-mod common;
+use crate::common;
 
 use brain::body::{GripperCommand, binary_inputs};
 use brain::mlp::{Mlp, WEIGHT_COUNT};

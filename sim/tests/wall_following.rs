@@ -2,7 +2,7 @@
 //! right-hand wall follower passes it on the held-out seeds; a parked robot, a robot that pushes
 //! against the first wall it meets, circling robots and an obstacle avoider fail it.
 
-mod common;
+use crate::common;
 
 use brain::mlp::{Mlp, WEIGHT_COUNT};
 use common::{avoider, wall_follower};

@@ -6,10 +6,10 @@
 //! Not a test itself, and not a client library (the tests use `evolve_worker::connect` for that).
 //!
 //! The binaries are taken from the test executable's own profile folder (`target/<profile>/`).
-//! `cargo test --workspace` builds all three first (each binary's package has an integration test
-//! of its own, which makes cargo build the binary); after `cargo test -p evolve-tests` alone they
-//! may be missing or stale, so build them with `cargo build -p evolve-server -p evolve-worker -p
-//! evolve-cli` first. Servers run with `[experiment] skip = true` (no default experiment) unless
+//! `cargo test --workspace [--release]` builds all three first (each binary's package has
+//! integration tests of its own, which makes cargo build the binary); after `cargo test -p
+//! evolve-tests` alone they may be missing or stale, so build them with `cargo build [--release]
+//! -p evolve-server -p evolve-worker -p evolve-cli` first. Servers run with `[experiment] skip = true` (no default experiment) unless
 //! told otherwise, a token ([`TEST_TOKEN`]) and short leases, on a port picked free just before.
 
 use std::{
@@ -52,8 +52,8 @@ pub fn binary(name: &str) -> PathBuf {
     let path = profile_dir().join(name);
     assert!(
         path.is_file(),
-        "{} not found: build it first (cargo test --workspace builds every binary; or cargo build \
-         -p {name})",
+        "{} not found: build it first (cargo test --workspace [--release] builds every binary; or \
+         cargo build [--release] -p {name})",
         path.display()
     );
     path

@@ -149,7 +149,7 @@ pub enum WorkerError {
 /// Runs a worker until `shutdown` completes, executing jobs with [`execute`].
 pub async fn run(
     config: WorkerConfig,
-    shutdown: impl Future<Output = ()>,
+    shutdown: impl Future<Output = ()> + Send,
 ) -> Result<WorkerSummary, WorkerError> {
     run_with(config, Arc::new(execute), shutdown).await
 }
@@ -158,7 +158,17 @@ pub async fn run(
 pub async fn run_with(
     config: WorkerConfig,
     executor: Executor,
-    shutdown: impl Future<Output = ()>,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<WorkerSummary, WorkerError> {
+    run_boxed(config, executor, Box::pin(shutdown)).await
+}
+
+/// [`run_with`] for one type of shutdown signal: the worker's loop is compiled once, here, not
+/// again in every crate that starts a worker.
+async fn run_boxed(
+    config: WorkerConfig,
+    executor: Executor,
+    shutdown: std::pin::Pin<Box<dyn Future<Output = ()> + Send + '_>>,
 ) -> Result<WorkerSummary, WorkerError> {
     if config.threads == 0 {
         return Err(WorkerError::NoThreads);

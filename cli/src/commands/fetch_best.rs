@@ -66,7 +66,7 @@ pub fn run(args: FetchBestArgs) -> anyhow::Result<()> {
     };
     match &args.out {
         Some(path) => {
-            file.write(path)?;
+            crate::output::write_file(path, file.to_json() + "\n")?;
             eprintln!(
                 "wrote {} genome {} (run {}, generation {}, fitness {}) to {}",
                 file.behaviour,

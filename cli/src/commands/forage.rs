@@ -88,10 +88,7 @@ fn run_seeds(args: SeedsArgs) -> anyhow::Result<()> {
     print!("{markdown}");
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let write = |name: &str, text: String| {
-            let path = dir.join(name);
-            std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
-        };
+        let write = |name: &str, text: String| crate::output::write_file(&dir.join(name), text);
         write("summary.md", markdown)?;
         write(
             "summary.json",

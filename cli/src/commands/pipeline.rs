@@ -363,7 +363,10 @@ async fn evolve_everything(args: &PipelineArgs, out: &Path) -> anyhow::Result<St
         if let Some(genome) =
             remote::fetch_best(&client, behaviour, Some(wire::run_id(run))).await?
         {
-            genome.write(&genome_dir.join(format!("{behaviour}.json")))?;
+            crate::output::write_file(
+                &genome_dir.join(format!("{behaviour}.json")),
+                genome.to_json() + "\n",
+            )?;
             genomes.push(genome);
         }
         if behaviour != Behaviour::CylinderSeek {
@@ -389,7 +392,7 @@ fn write_fitness_table(path: &Path, points: &[GenerationPoint]) -> anyhow::Resul
     for point in points {
         let _ = writeln!(text, "{},{},{}", point.generation, point.best, point.mean);
     }
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+    crate::output::write_file(path, text)
 }
 
 /// `evolve-cli pipeline`.
@@ -433,8 +436,7 @@ pub fn run(args: PipelineArgs) -> anyhow::Result<()> {
 
     let total = started.elapsed();
     let summary = summary_markdown(&results, &final_stage, evolved_after, total);
-    std::fs::write(out.join("SUMMARY.md"), &summary)
-        .with_context(|| format!("cannot write {}", out.join("SUMMARY.md").display()))?;
+    crate::output::write_file(&out.join("SUMMARY.md"), &summary)?;
     println!("{summary}");
     eprintln!(
         "evolve: done in {:.0} s; results in {}",

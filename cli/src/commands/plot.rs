@@ -146,7 +146,7 @@ fn training(args: PlotTrainingArgs) -> anyhow::Result<()> {
             report.iterations,
             report.final_error()
         ));
-        file.write(path)?;
+        crate::output::write_file(path, file.to_json() + "\n")?;
         println!("wrote the trained network to {}", path.display());
     }
     Ok(())

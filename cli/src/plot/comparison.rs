@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::style::{DrawResult, FONT, finish, padded_range};
+use super::style::{DrawResult, FONT, Root, padded_range, render_png};
 
 /// One metric measured for both sets on every seed.
 #[derive(Clone, Debug, PartialEq)]
@@ -39,19 +39,22 @@ pub fn draw_comparison(
     names: [&str; 2],
     metrics: &[ComparisonMetric],
 ) -> anyhow::Result<()> {
-    finish(path, comparison(path, title, names, metrics))
+    let columns = metrics.len().clamp(1, 3);
+    let rows = metrics.len().div_ceil(columns).max(1);
+    render_png(
+        path,
+        (420 * columns as u32, 360 * rows as u32 + 50),
+        |root| comparison(root, (rows, columns), title, names, metrics),
+    )
 }
 
 fn comparison(
-    path: &Path,
+    root: Root<'_>,
+    (rows, columns): (usize, usize),
     title: &str,
     names: [&str; 2],
     metrics: &[ComparisonMetric],
 ) -> DrawResult {
-    let columns = metrics.len().clamp(1, 3);
-    let rows = metrics.len().div_ceil(columns).max(1);
-    let root = BitMapBackend::new(path, (420 * columns as u32, 360 * rows as u32 + 50))
-        .into_drawing_area();
     root.fill(&WHITE)?;
     let root = root.titled(title, (FONT, 24))?;
     let panels = root.split_evenly((rows, columns));

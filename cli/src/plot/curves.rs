@@ -5,7 +5,9 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::style::{DrawResult, FONT, draw_legend_and_save, finish, line_swatch, padded_range};
+use super::style::{
+    DrawResult, FONT, Root, draw_legend_and_save, line_swatch, padded_range, render_png,
+};
 
 /// Best and mean fitness of one generation.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -24,11 +26,10 @@ pub fn draw_fitness_curve(
     title: &str,
     points: &[GenerationPoint],
 ) -> anyhow::Result<()> {
-    finish(path, fitness_curve(path, title, points))
+    render_png(path, (900, 600), |root| fitness_curve(root, title, points))
 }
 
-fn fitness_curve(path: &Path, title: &str, points: &[GenerationPoint]) -> DrawResult {
-    let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
+fn fitness_curve(root: Root<'_>, title: &str, points: &[GenerationPoint]) -> DrawResult {
     root.fill(&WHITE)?;
     let last = points
         .iter()
@@ -86,11 +87,12 @@ pub fn draw_error_curve(
     errors: &[f64],
     target: Option<f64>,
 ) -> anyhow::Result<()> {
-    finish(path, error_curve(path, title, errors, target))
+    render_png(path, (900, 600), |root| {
+        error_curve(root, title, errors, target)
+    })
 }
 
-fn error_curve(path: &Path, title: &str, errors: &[f64], target: Option<f64>) -> DrawResult {
-    let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
+fn error_curve(root: Root<'_>, title: &str, errors: &[f64], target: Option<f64>) -> DrawResult {
     root.fill(&WHITE)?;
     let positive = errors.iter().copied().filter(|e| e.is_finite() && *e > 0.0);
     let low = positive

@@ -6,8 +6,8 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::style::{
-    CHANNEL_NAMES, DrawResult, FONT, channel_colour, channel_name, draw_legend_and_save, finish,
-    line_swatch, padded_range,
+    CHANNEL_NAMES, DrawResult, FONT, Root, channel_colour, channel_name, draw_legend_and_save,
+    line_swatch, padded_range, render_png,
 };
 
 /// One foraging run's selection over time.
@@ -47,11 +47,10 @@ fn row(label: Option<usize>) -> f64 {
 
 /// Draws the ethogram (one row per behaviour, a bar per bout) above fear and hunger.
 pub fn draw_ethogram(path: &Path, data: &EthogramData) -> anyhow::Result<()> {
-    finish(path, ethogram(path, data))
+    render_png(path, (1300, 800), |root| ethogram(root, data))
 }
 
-fn ethogram(path: &Path, data: &EthogramData) -> DrawResult {
-    let root = BitMapBackend::new(path, (1300, 800)).into_drawing_area();
+fn ethogram(root: Root<'_>, data: &EthogramData) -> DrawResult {
     root.fill(&WHITE)?;
     let root = root.titled(&data.title, (FONT, 26))?;
     let (top, bottom) = root.split_vertically(470);
@@ -130,17 +129,18 @@ fn ethogram(path: &Path, data: &EthogramData) -> DrawResult {
 
 /// Draws, per channel, its salience (left column) and GPi output (right column) over time.
 pub fn draw_salience_gpi(path: &Path, data: &SalienceGpiData) -> anyhow::Result<()> {
-    finish(path, salience_gpi(path, data))
-}
-
-fn salience_gpi(path: &Path, data: &SalienceGpiData) -> DrawResult {
     let channels = data
         .saliences
         .first()
         .map_or(0, Vec::len)
         .max(data.gpi.first().map_or(0, Vec::len))
         .max(1);
-    let root = BitMapBackend::new(path, (1400, 230 * channels as u32 + 60)).into_drawing_area();
+    render_png(path, (1400, 230 * channels as u32 + 60), |root| {
+        salience_gpi(root, channels, data)
+    })
+}
+
+fn salience_gpi(root: Root<'_>, channels: usize, data: &SalienceGpiData) -> DrawResult {
     root.fill(&WHITE)?;
     let root = root.titled(&data.title, (FONT, 26))?;
     let panels = root.split_evenly((channels, 2));

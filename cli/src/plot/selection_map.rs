@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::style::{DrawResult, FONT, finish};
+use super::style::{DrawResult, FONT, Root, render_png};
 
 /// What the model selected for one pair of saliences.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -55,11 +55,10 @@ pub struct SelectionMap {
 
 /// Draws the map as coloured cells with a legend.
 pub fn draw_selection_map(path: &Path, map: &SelectionMap) -> anyhow::Result<()> {
-    finish(path, selection_map(path, map))
+    render_png(path, (1000, 820), |root| selection_map(root, map))
 }
 
-fn selection_map(path: &Path, map: &SelectionMap) -> DrawResult {
-    let root = BitMapBackend::new(path, (1000, 820)).into_drawing_area();
+fn selection_map(root: Root<'_>, map: &SelectionMap) -> DrawResult {
     root.fill(&WHITE)?;
     let (plot, legend) = root.split_horizontally(800);
     let step = if map.values.len() > 1 {

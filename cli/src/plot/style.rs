@@ -5,7 +5,9 @@ use std::path::Path;
 
 use plotters::chart::{ChartContext, SeriesLabelPosition};
 use plotters::coord::{CoordTranslate, Shift};
-use plotters::prelude::{BLACK, BitMapBackend, Color, DrawingArea, PathElement, WHITE};
+use plotters::prelude::{
+    BLACK, BitMapBackend, Color, DrawingArea, IntoDrawingArea, PathElement, WHITE,
+};
 use plotters::style::{RGBColor, ShapeStyle};
 
 /// Names of the five basal ganglia channels in channel order, then "None" (SPEC conventions).
@@ -42,15 +44,59 @@ pub fn channel_name(index: Option<usize>) -> &'static str {
         .unwrap_or(CHANNEL_NAMES[5])
 }
 
-/// Font family of every label.
+/// Font family of every label: DejaVu Sans, embedded in the binary (`cli/assets`, its licence
+/// beside it) so figures look the same on every machine and need no system fonts.
 pub(super) const FONT: &str = "sans-serif";
+
+/// The TrueType file behind [`FONT`].
+static FONT_FILE: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+
+/// Registers [`FONT_FILE`] as [`FONT`] with plotters, once per process.
+fn register_font() -> DrawResult {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let registered = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(FONT, plotters::style::FontStyle::Normal, FONT_FILE).is_ok()
+    });
+    if registered {
+        Ok(())
+    } else {
+        Err("the embedded font cannot be read".into())
+    }
+}
 
 /// The error type of the drawing code inside the plot module.
 pub(super) type DrawResult = Result<(), Box<dyn std::error::Error>>;
 
-/// Turns a drawing error into one that names the file.
-pub(super) fn finish(path: &Path, result: DrawResult) -> anyhow::Result<()> {
-    result.map_err(|error| anyhow::anyhow!("cannot draw {}: {error}", path.display()))
+/// The drawing area of a figure: an RGB pixel buffer in memory.
+pub(super) type Root<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+
+/// Draws a figure of `width` × `height` pixels with `draw` into memory, then writes it to `path`
+/// as a PNG. The error names the file.
+pub(super) fn render_png(
+    path: &Path,
+    (width, height): (u32, u32),
+    draw: impl FnOnce(Root<'_>) -> DrawResult,
+) -> anyhow::Result<()> {
+    let mut pixels = vec![0_u8; width as usize * height as usize * 3];
+    register_font()
+        .and_then(|()| {
+            draw(BitMapBackend::with_buffer(&mut pixels, (width, height)).into_drawing_area())
+        })
+        .and_then(|()| write_png(path, width, height, &pixels))
+        .map_err(|error| anyhow::anyhow!("cannot draw {}: {error}", path.display()))
+}
+
+/// Writes 8-bit RGB `pixels` (row by row) to `path` as a PNG, whole or not at all.
+fn write_png(path: &Path, width: u32, height: u32, pixels: &[u8]) -> DrawResult {
+    let mut file = Vec::new();
+    let mut encoder = png::Encoder::new(&mut file, width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(pixels)?;
+    writer.finish()?;
+    crate::output::write_file(path, file)?;
+    Ok(())
 }
 
 /// `(min, max)` of finite values, widened so a flat series still has a visible range, with a
@@ -84,7 +130,7 @@ pub(super) fn line_swatch(style: ShapeStyle) -> impl Fn((i32, i32)) -> PathEleme
 /// Draws the chart's legend (framed, on white, labels of `font_size`) at `position`, then writes
 /// the figure's file.
 pub(super) fn draw_legend_and_save<'a, CT: CoordTranslate>(
-    root: &DrawingArea<BitMapBackend<'a>, Shift>,
+    root: &Root<'a>,
     chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
     position: SeriesLabelPosition,
     font_size: u32,

@@ -6,7 +6,9 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::style::{DrawResult, FONT, channel_colour, channel_name, draw_legend_and_save, finish};
+use super::style::{
+    DrawResult, FONT, Root, channel_colour, channel_name, draw_legend_and_save, render_png,
+};
 
 /// A disc in arena coordinates (metres).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -50,7 +52,8 @@ pub struct TrajectoryData {
 
 /// Draws the arena and the path to a square PNG.
 pub fn draw_trajectory(path: &Path, data: &TrajectoryData) -> anyhow::Result<()> {
-    finish(path, trajectory(path, data))
+    // Wide enough that a metre is as long across as up (the arena stays square).
+    render_png(path, (1150, 960), |root| trajectory(root, data))
 }
 
 /// Points of a circle as a polygon, for discs in data units.
@@ -89,9 +92,7 @@ fn runs(labels: &[Option<usize>], points: usize) -> Vec<(Option<usize>, usize, u
 /// [choice]: outside the arena, the legend never hides a corner (where the cylinders go).
 const LEGEND_STRIP: f64 = 0.3;
 
-fn trajectory(path: &Path, data: &TrajectoryData) -> DrawResult {
-    // Wide enough that a metre is as long across as up (the arena stays square).
-    let root = BitMapBackend::new(path, (1150, 960)).into_drawing_area();
+fn trajectory(root: Root<'_>, data: &TrajectoryData) -> DrawResult {
     root.fill(&WHITE)?;
     let arena = &data.arena;
     let span = (arena.max.0 - arena.min.0)

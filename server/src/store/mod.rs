@@ -14,6 +14,7 @@
 //! connection of their own in the background ([`Store::checkpoint`]), not inside the writer's
 //! commits.
 
+mod migrations;
 mod records;
 mod runs;
 mod work;
@@ -97,7 +98,7 @@ impl Store {
                 WRITER_AUTOCHECKPOINT_PAGES.to_string(),
             ))
             .await?;
-        sqlx::migrate!("../migrations").run(&writer).await?;
+        migrations::migrator().run(&writer).await?;
         let checkpointer = SqlitePoolOptions::new()
             .max_connections(1)
             .after_connect(|conn, _| Box::pin(stable_query_plans(conn)))
