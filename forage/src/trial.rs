@@ -55,7 +55,7 @@ use brain::{
     MotorCommand, SalienceInput, SalienceWeights, SelectionThresholds,
 };
 use serde::{Deserialize, Serialize};
-use sim::{CONTROL_STEP_SECONDS, Scenario, StartRegion, World};
+use sim::{CONTROL_STEP_SECONDS, Scenario, StartRegion, Stepping, World};
 
 use crate::ethogram::{self, CHANNEL_COUNT, Table1};
 use crate::fitness::{ForagingSummary, fitness_of_summary};
@@ -135,12 +135,14 @@ pub struct ForagingConfig {
     pub duration_seconds: f64,
     /// Keep the per-step trace in the report.
     pub record_trace: bool,
+    /// How the world advances the physics ([`Stepping::Fast`] by default).
+    pub stepping: Stepping,
 }
 
 impl ForagingConfig {
     /// A configuration with the given networks and every other setting at its default: the
     /// hand-picked salience weights, brain's salience mapping and selection thresholds, the GPR
-    /// defaults, [`DEFAULT_DURATION_SECONDS`], [`DEFAULT_SEED`], no trace.
+    /// defaults, [`DEFAULT_DURATION_SECONDS`], [`DEFAULT_SEED`], no trace, fast stepping.
     pub fn new(wall_seek: Mlp, corner_seek: Mlp, cylinder_seek: Mlp) -> ForagingConfig {
         ForagingConfig {
             wall_seek,
@@ -159,6 +161,7 @@ impl ForagingConfig {
             seed: DEFAULT_SEED,
             duration_seconds: DEFAULT_DURATION_SECONDS,
             record_trace: false,
+            stepping: Stepping::default(),
         }
     }
 }
@@ -326,6 +329,7 @@ pub fn try_run_foraging(config: &ForagingConfig) -> Result<ForagingReport, Forag
     }
     let total_steps = (config.duration_seconds / dt).round() as usize;
     let mut world = World::try_new(&config.scenario, config.seed)?;
+    world.set_stepping(config.stepping);
     let perception = Perception::new(config.perception);
     let mut motivation = Motivation::new(config.motivation);
     let mut basal_ganglia = BasalGanglia::new(CHANNEL_COUNT, config.gpr);

@@ -1,15 +1,14 @@
-//! A reference loop for speed comparisons: the bodies of a scenario in bare rapier2d, stepped and
-//! ray-cast like [`crate::World`] does, with none of this crate's sensor, gripper or trial code.
+//! A reference loop for speed comparisons: the bodies of a scenario in bare rapier2d, stepped
+//! every control step and ray-cast through rapier's query pipeline, with none of this crate's
+//! sensor, gripper or trial code.
 //!
 //! This is not a simulation of record: it exists so a benchmark (the CLI's `bench`) can time
 //! [`crate::run_trial`] against the cost of the physics engine alone. It has no clock; the caller
 //! times it. The robot drives with a fixed obstacle-avoiding rule so it meets walls like a trial.
-//!
-//! Measured with `cargo bench -p sim` on the 2-core development machine while it was shared
-//! (load average 3–5): a 3000-step wall-seek trial 6.5–8.0 ms, this loop 12.9–15.3 ms, ratio
-//! ≈ 0.5. In instructions (callgrind, load-independent): 68 M per trial, 151 M per bare loop.
-//! The trial is cheaper than the bare loop because [`crate::World`] casts each ray only against
-//! the colliders within sensing range, while this loop casts all 24 rays through the BVH.
+//! [`crate::World`] is cheaper even when it steps the pipeline every step
+//! ([`crate::Stepping::Full`]): it casts each ray only against the colliders within sensing
+//! range, while this loop casts all 24 rays through the BVH. `evolve-cli bench` prints the
+//! figures.
 
 use rapier2d::prelude::{
     ColliderBuilder, IntegrationParameters, PhysicsWorld, QueryFilter, Ray, RigidBodyBuilder,

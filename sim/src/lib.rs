@@ -14,7 +14,10 @@
 //!   world.ir_readings() -> [u16; 8]        world.pose() -> Pose { x, y, heading }
 //!   world.gripper() -> GripperState        world.cylinders() -> Vec<CylinderState>
 //!   world.in_collision()  world.time()  world.steps()  world.scenario()  world.diverged()
+//!   world.set_stepping(Stepping::Fast | Stepping::Full)  world.engine_steps()
 //!   ```
+//!   Fast stepping (the default) skips rapier's pipeline in steps where nothing can touch the
+//!   robot; full stepping runs it every step.
 //! - [`trial`]: [`run_trial`] for wall-seek and corner-seek with the paper's fitness (eq. 1, 2)
 //!   as pure functions, and [`scenario_for`].
 //! - [`wall_following`] and [`wall_seeking`]: criteria, from held-out replays, of what
@@ -43,4 +46,4 @@ pub use trial::{
     Termination, TraceStep, TrialBehaviour, TrialError, TrialOptions, TrialReport, run_trial,
     scenario_for,
 };
-pub use world::{CONTROL_STEP_SECONDS, CylinderState, StepEvents, World};
+pub use world::{CONTROL_STEP_SECONDS, CylinderState, StepEvents, Stepping, World};

@@ -26,7 +26,7 @@ use thiserror::Error;
 
 use crate::robot::Pose;
 use crate::scenario::{Scenario, ScenarioError};
-use crate::world::{CONTROL_STEP_SECONDS, World};
+use crate::world::{CONTROL_STEP_SECONDS, Stepping, World};
 
 /// The default trial length: 3000 control steps, 20 simulated seconds.
 pub const DEFAULT_CONTROL_STEPS: u32 = 3000;
@@ -66,6 +66,9 @@ pub struct TrialOptions {
     pub record_trace: bool,
     /// Another arena instead of the behaviour's own ([`scenario_for`]).
     pub scenario: Option<Scenario>,
+    /// How the world advances the physics ([`Stepping::Fast`] by default).
+    #[serde(default)]
+    pub stepping: Stepping,
 }
 
 impl Default for TrialOptions {
@@ -74,6 +77,7 @@ impl Default for TrialOptions {
             control_steps: DEFAULT_CONTROL_STEPS,
             record_trace: false,
             scenario: None,
+            stepping: Stepping::default(),
         }
     }
 }
@@ -131,6 +135,10 @@ pub struct TrialReport {
     pub final_pose: Pose,
     /// Every step, when `record_trace` was set.
     pub trace: Option<Vec<TraceStep>>,
+    /// Control steps for which rapier's pipeline stepped (all of them with [`Stepping::Full`];
+    /// with [`Stepping::Fast`], those in which something could touch the robot).
+    #[serde(default)]
+    pub engine_steps: u32,
 }
 
 impl TrialReport {
@@ -219,6 +227,7 @@ pub fn traced_replays(
         control_steps,
         record_trace: true,
         scenario: None,
+        stepping: Stepping::default(),
     };
     seeds
         .into_iter()
@@ -236,7 +245,9 @@ pub fn run_trial_in(
     mut world: World,
     options: &TrialOptions,
 ) -> TrialReport {
+    world.set_stepping(options.stepping);
     let start_pose = world.pose();
+    let engine_steps_before = world.engine_steps();
     let mut trace = options
         .record_trace
         .then(|| Vec::with_capacity(options.control_steps as usize));
@@ -300,6 +311,7 @@ pub fn run_trial_in(
         start_pose,
         final_pose: world.pose(),
         trace,
+        engine_steps: u32::try_from(world.engine_steps() - engine_steps_before).unwrap_or(u32::MAX),
     }
 }
 

@@ -17,10 +17,25 @@
 //! - **Collision** ([`World::in_collision`]): the robot's body is within
 //!   [`CONTACT_TOLERANCE`] (0.5 mm) of a wall or a free cylinder, computed exactly from the final
 //!   positions of the step.
-//! - **IR sensing**: one bounding-box query of rapier's query pipeline (the broad phase's BVH,
-//!   excluding the robot's own collider) finds the colliders within sensing range; each sensor's
-//!   rays are then cast against only those of them whose box its 50 mm reach overlaps (none at
-//!   all in open floor). Readings are computed once per step and cached.
+//! - **IR sensing**: the walls' bounding boxes are computed once (walls never move); each step
+//!   the walls and free cylinders whose boxes meet the robot's sensing box are collected, and each
+//!   sensor's rays are cast with parry's ray-shape test against only those of them whose box its
+//!   50 mm reach overlaps (none at all in open floor). No query pipeline is involved, so the
+//!   readings do not depend on whether rapier's pipeline stepped. Readings are computed once per
+//!   step and cached.
+//! - **Fast stepping** ([`Stepping::Fast`], the default): while the robot's body is more than
+//!   [`FREE_STEP_CLEARANCE`] (2 mm) beyond its own travel in the step from every wall and free
+//!   cylinder, has no contact left from the last engine step, every free cylinder is asleep, and
+//!   the gripper neither grips nor releases, nothing can touch anything in the step and rapier's
+//!   pipeline would only integrate the robot's velocity. The step then skips the pipeline and
+//!   moves the robot by that same integration (per solver substep: the rotation advanced linearly
+//!   and renormalised, the translation by the velocity), bit for bit. Otherwise, and always with
+//!   [`Stepping::Full`], the pipeline steps; every contact and every ray-shape test is rapier's
+//!   and parry's either way. The two are not always bit-identical over a trial: the broad phase
+//!   and narrow phase keep state between steps (the tree, which pairs exist and in what order)
+//!   that skipped steps leave as it was, so a later contact can come out different in the last
+//!   bits, and a trajectory with many contacts drifts from there. `tests/fast_stepping.rs`
+//!   bounds the difference.
 //! - **Gripper physics**: arm and fingers move at their rates (see `robot`). When closing fingers
 //!   pass [`FINGER_GRIP_THRESHOLD`] with the arm down and a free cylinder in reach, the cylinder is
 //!   held: its body is disabled (no collisions, invisible to the IR) and carried at the gripper
@@ -34,8 +49,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier2d::parry::bounding_volume::BoundingVolume;
 use rapier2d::prelude::{
-    Aabb, Collider, ColliderBuilder, ColliderHandle, IntegrationParameters, PhysicsWorld,
-    QueryFilter, Ray, RigidBodyBuilder, RigidBodyHandle, Vector,
+    Aabb, ColliderBuilder, ColliderHandle, IntegrationParameters, PhysicsWorld, Ray,
+    RigidBodyBuilder, RigidBodyHandle, Rotation, Vector,
 };
 use serde::{Deserialize, Serialize};
 
@@ -62,8 +77,26 @@ const LENGTH_UNIT: f32 = 0.1;
 /// stiff enough that a robot pushing a cylinder against a wall overlaps it by < 1 mm, not 6 mm.
 const CONTACT_NATURAL_FREQUENCY: f32 = 120.0;
 const RAY_COUNT: usize = IR_SENSOR_COUNT * RAYS_PER_SENSOR;
-/// Colliders within sensing range handled by direct ray casts; beyond this the BVH is used.
-const MAX_NEARBY: usize = 8;
+/// A step may skip the engine only while the robot's body is this much farther than its own
+/// travel in the step from every wall and free cylinder: ten times rapier's prediction distance
+/// (0.2 mm at this length unit), so no contact point can exist during the step. Measured over
+/// 1000 random trials (`tests/fast_stepping.rs`): at 2 mm 94 % of the trials are bit-identical
+/// to full stepping and the worst differs by 0.18 % of its fitness; at 0.5 mm the engine steps
+/// as often, but only 70 % are identical and the worst differs by 8.5 %.
+pub const FREE_STEP_CLEARANCE: f64 = 0.002;
+
+/// How [`World::step`] advances the physics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stepping {
+    /// rapier's pipeline steps only when something may touch the robot or a cylinder moves
+    /// within the step; otherwise the robot's disc moves by the same integration rapier's solver
+    /// applies to a body with no contacts (exact kinematics of the differential drive).
+    #[default]
+    Fast,
+    /// rapier's pipeline steps every control step.
+    Full,
+}
 
 /// What happened during one control step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -87,6 +120,13 @@ pub struct CylinderState {
     pub held: bool,
 }
 
+/// A collider and its bounding box (computed once for walls, which never move).
+#[derive(Clone, Copy, Debug)]
+struct ColliderBox {
+    collider: ColliderHandle,
+    aabb: Aabb,
+}
+
 /// A ray in the robot frame.
 #[derive(Clone, Copy, Debug)]
 struct LocalRay {
@@ -101,6 +141,11 @@ pub struct World {
     robot_body: RigidBodyHandle,
     robot_collider: ColliderHandle,
     cylinder_bodies: Vec<RigidBodyHandle>,
+    cylinder_colliders: Vec<ColliderHandle>,
+    walls: Vec<ColliderBox>,
+    nearby: Vec<ColliderBox>,
+    stepping: Stepping,
+    engine_steps: u64,
     rays: [LocalRay; RAY_COUNT],
     rng: ChaCha8Rng,
     gripper: GripperState,
@@ -169,16 +214,27 @@ impl World {
             integration_parameters: integration_parameters(),
             ..PhysicsWorld::default()
         };
-        for wall in &scenario.walls {
-            let collider =
-                ColliderBuilder::cuboid(wall.half_extents[0] as f32, wall.half_extents[1] as f32)
-                    .translation(Vector::new(wall.centre[0] as f32, wall.centre[1] as f32))
-                    .rotation(wall.angle as f32)
-                    .friction(0.0)
-                    .restitution(0.0);
-            physics.colliders.insert(collider);
-        }
-        let cylinder_bodies = scenario
+        let walls = scenario
+            .walls
+            .iter()
+            .map(|wall| {
+                let collider = ColliderBuilder::cuboid(
+                    wall.half_extents[0] as f32,
+                    wall.half_extents[1] as f32,
+                )
+                .translation(Vector::new(wall.centre[0] as f32, wall.centre[1] as f32))
+                .rotation(wall.angle as f32)
+                .friction(0.0)
+                .restitution(0.0)
+                .build();
+                let aabb = collider.compute_aabb();
+                ColliderBox {
+                    collider: physics.colliders.insert(collider),
+                    aabb,
+                }
+            })
+            .collect();
+        let (cylinder_bodies, cylinder_colliders) = scenario
             .cylinders
             .iter()
             .map(|cylinder| {
@@ -190,9 +246,9 @@ impl World {
                     .mass(CYLINDER_MASS as f32)
                     .friction(0.2)
                     .restitution(0.0);
-                physics.insert(body, collider).0
+                physics.insert(body, collider)
             })
-            .collect();
+            .unzip();
         let robot = RigidBodyBuilder::dynamic()
             .translation(Vector::new(pose.x as f32, pose.y as f32))
             .rotation(pose.heading as f32)
@@ -218,6 +274,11 @@ impl World {
             robot_body,
             robot_collider,
             cylinder_bodies,
+            cylinder_colliders,
+            walls,
+            nearby: Vec::new(),
+            stepping: Stepping::default(),
+            engine_steps: 0,
             rays,
             rng,
             gripper: GripperState::default(),
@@ -272,7 +333,16 @@ impl World {
         let speed = speed as f32;
         robot.set_linvel(Vector::new(cos * speed, sin * speed), true);
         robot.set_angvel(turn_rate as f32, true);
-        self.physics.step();
+        let gripped_or_released = events.picked_up.is_some() || events.released.is_some();
+        if self.stepping == Stepping::Fast
+            && !gripped_or_released
+            && self.robot_moves_freely(f64::from(speed))
+        {
+            self.move_robot_freely();
+        } else {
+            self.physics.step();
+            self.engine_steps += 1;
+        }
 
         if let Some(index) = self.gripper.held {
             let point = self.gripper_point();
@@ -282,6 +352,21 @@ impl World {
         self.update_state();
         events.collided = self.in_collision;
         events
+    }
+
+    /// Sets how the following steps advance the physics ([`Stepping::Fast`] unless set).
+    pub fn set_stepping(&mut self, stepping: Stepping) {
+        self.stepping = stepping;
+    }
+
+    /// How the steps advance the physics.
+    pub fn stepping(&self) -> Stepping {
+        self.stepping
+    }
+
+    /// Control steps for which rapier's pipeline stepped (all of them with [`Stepping::Full`]).
+    pub fn engine_steps(&self) -> u64 {
+        self.engine_steps
     }
 
     /// The IR readings at the end of the last step (or at the start).
@@ -439,28 +524,32 @@ impl World {
     }
 
     fn sense(&mut self, pose: Pose) {
-        let filter = QueryFilter::default().exclude_collider(self.robot_collider);
-        let query = self.physics.query_pipeline_with_filter(filter);
         let centre = Vector::new(pose.x as f32, pose.y as f32);
         let reach = (ROBOT_RADIUS + IR_RANGE) as f32 + 0.005;
         let sensing_box = Aabb::new(centre - Vector::splat(reach), centre + Vector::splat(reach));
-        // The colliders within sensing range: usually none or one or two walls.
-        let mut nearby: [Option<(&Collider, Aabb)>; MAX_NEARBY] = [None; MAX_NEARBY];
-        let mut count = 0;
-        let mut overflow = false;
-        for (_, collider) in query.intersect_aabb_conservative(sensing_box) {
-            if count < MAX_NEARBY {
-                nearby[count] = Some((collider, collider.compute_aabb()));
-                count += 1;
-            } else {
-                overflow = true;
+        // The walls and free cylinders within sensing range: usually none or one or two walls.
+        let mut nearby = std::mem::take(&mut self.nearby);
+        nearby.clear();
+        nearby.extend(
+            self.walls
+                .iter()
+                .filter(|wall| wall.aabb.intersects(&sensing_box))
+                .copied(),
+        );
+        for (index, &collider) in self.cylinder_colliders.iter().enumerate() {
+            if self.gripper.held == Some(index) {
+                continue;
+            }
+            let aabb = self.physics.colliders[collider].compute_aabb();
+            if aabb.intersects(&sensing_box) {
+                nearby.push(ColliderBox { collider, aabb });
             }
         }
-        if count == 0 {
+        if nearby.is_empty() {
             self.readings = [0; IR_SENSOR_COUNT];
+            self.nearby = nearby;
             return;
         }
-        let nearby = &nearby[..count];
         let (sin, cos) = (pose.heading as f32).sin_cos();
         let rotate = |v: [f32; 2]| Vector::new(cos * v[0] - sin * v[1], sin * v[0] + cos * v[1]);
         let range = IR_RANGE as f32;
@@ -471,27 +560,22 @@ impl World {
                 Aabb::new(origin - Vector::splat(range), origin + Vector::splat(range));
             for ray in rays {
                 let world_ray = Ray::new(origin, rotate(ray.direction));
-                let hit = if overflow {
-                    query
-                        .cast_ray(&world_ray, range, true)
-                        .map(|(_, distance)| distance)
-                } else {
-                    nearby
-                        .iter()
-                        .flatten()
-                        .filter(|(_, aabb)| aabb.intersects(&sensor_box))
-                        .filter_map(|(collider, _)| {
-                            collider
-                                .shape()
-                                .cast_ray(collider.position(), &world_ray, range, true)
-                        })
-                        .reduce(f32::min)
-                };
+                let hit = nearby
+                    .iter()
+                    .filter(|shape| shape.aabb.intersects(&sensor_box))
+                    .filter_map(|shape| {
+                        let collider = &self.physics.colliders[shape.collider];
+                        collider
+                            .shape()
+                            .cast_ray(collider.position(), &world_ray, range, true)
+                    })
+                    .reduce(f32::min);
                 if let Some(distance) = hit {
                     nearest[sensor] = nearest[sensor].min(distance);
                 }
             }
         }
+        self.nearby = nearby;
         for (reading, distance) in self.readings.iter_mut().zip(nearest) {
             *reading = if distance.is_finite() {
                 noisy_reading(Some(f64::from(distance)), standard_normal(&mut self.rng))
@@ -499,6 +583,59 @@ impl World {
                 0
             };
         }
+    }
+
+    /// True when nothing can touch the robot's body during a step at `speed` (m/s), no free
+    /// cylinder is awake, and the robot has no contact from the last engine step (whose impulses
+    /// the next engine step would start from): rapier's step would then only integrate the
+    /// robot's velocity.
+    fn robot_moves_freely(&self, speed: f64) -> bool {
+        if self
+            .physics
+            .narrow_phase
+            .contact_pairs_with(self.robot_collider)
+            .any(|pair| pair.has_any_active_contact())
+        {
+            return false;
+        }
+        let pose = self.pose();
+        let clearance = ROBOT_RADIUS + speed.abs() * CONTROL_STEP_SECONDS + FREE_STEP_CLEARANCE;
+        if self.scenario.wall_distance([pose.x, pose.y]) <= clearance {
+            return false;
+        }
+        self.cylinder_bodies
+            .iter()
+            .enumerate()
+            .all(|(index, &handle)| {
+                if self.gripper.held == Some(index) {
+                    return true;
+                }
+                let body = &self.physics.bodies[handle];
+                let centre = body.translation();
+                let distance = (f64::from(centre.x) - pose.x).hypot(f64::from(centre.y) - pose.y);
+                body.is_sleeping() && distance - self.scenario.cylinders[index].radius > clearance
+            })
+    }
+
+    /// Moves the robot by its velocity over one step the way rapier's solver moves a body with
+    /// no contacts: per solver substep, the rotation advanced linearly and renormalised, the
+    /// translation advanced by the linear velocity. Bit for bit what the engine computes.
+    fn move_robot_freely(&mut self) {
+        let parameters = &self.physics.integration_parameters;
+        let substeps = parameters.num_solver_iterations;
+        let dt = parameters.dt / substeps as f32;
+        let robot = &mut self.physics.bodies[self.robot_body];
+        let linear = robot.linvel();
+        let angular = robot.angvel();
+        let mut position = *robot.position();
+        for _ in 0..substeps {
+            let turn = angular * dt;
+            let (cos, sin) = (position.rotation.cos(), position.rotation.sin());
+            position.rotation =
+                Rotation::from_cos_sin_unchecked(cos - turn * sin, sin + turn * cos).normalize();
+            position.translation += linear * dt;
+        }
+        robot.set_position(position, false);
     }
 }
 

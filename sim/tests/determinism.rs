@@ -7,7 +7,7 @@ mod common;
 
 use brain::body::{GripperCommand, MotorCommand};
 use common::{arbitrary, avoider, wall_follower};
-use sim::{Scenario, TrialBehaviour, TrialOptions, World, run_trial};
+use sim::{Scenario, Stepping, TrialBehaviour, TrialOptions, World, run_trial};
 
 fn traced() -> TrialOptions {
     TrialOptions {
@@ -59,9 +59,11 @@ fn different_seeds_give_different_start_poses_and_noise() {
     assert_ne!(readings(1), readings(2));
 }
 
-#[test]
-fn golden_fitness_values() {
-    let options = TrialOptions::default();
+fn golden_lines(stepping: Stepping) -> String {
+    let options = TrialOptions {
+        stepping,
+        ..TrialOptions::default()
+    };
     let mut lines = Vec::new();
     for (name, mlp) in [
         ("avoider", avoider()),
@@ -76,11 +78,39 @@ fn golden_fitness_values() {
         }
     }
     let text = lines.join("\n");
-    println!("{text}");
-    assert_eq!(text, GOLDEN.trim());
+    println!("{stepping:?}:\n{text}");
+    text
 }
 
+#[test]
+fn golden_fitness_values() {
+    assert_eq!(golden_lines(Stepping::Fast), GOLDEN.trim());
+}
+
+#[test]
+fn golden_fitness_values_with_full_stepping() {
+    assert_eq!(golden_lines(Stepping::Full), GOLDEN_FULL_STEPPING.trim());
+}
+
+/// The fitness trials as they run (fast stepping).
 const GOLDEN: &str = "
+avoider WallSeek 1 2183.6455552752295
+avoider WallSeek 42 2212.37503054915
+avoider CornerSeek 1 134.11934179875894
+avoider CornerSeek 42 133.92153381794455
+follower WallSeek 1 776.2876826569492
+follower WallSeek 42 1959.2672393621008
+follower CornerSeek 1 231.93927165266052
+follower CornerSeek 42 277.96023710294116
+arbitrary WallSeek 1 829.2130038557551
+arbitrary WallSeek 42 97.07172690190298
+arbitrary CornerSeek 1 0.0
+arbitrary CornerSeek 42 0.0
+";
+
+/// With rapier's pipeline stepped every control step. The two differ only for the arbitrary
+/// genome's wall-seek trials (see `tests/fast_stepping.rs`).
+const GOLDEN_FULL_STEPPING: &str = "
 avoider WallSeek 1 2183.6455552752295
 avoider WallSeek 42 2212.37503054915
 avoider CornerSeek 1 134.11934179875894

@@ -1,19 +1,22 @@
-//! `evolve-cli bench`: the cost of a 20-second fitness trial against a bare rapier2d loop with the
-//! same bodies and rays (`sim::bench::bare_rapier_loop`), measured side by side in one run.
+//! `evolve-cli bench`: the cost of a 20-second fitness trial with the world's fast stepping
+//! (rapier's pipeline skipped while nothing can touch the robot), with its full stepping (the
+//! pipeline every control step), and of a bare rapier2d loop with the same bodies and rays
+//! (`sim::bench::bare_rapier_loop`), measured side by side in one run.
 //!
 //! Meant for `cargo run --release -p evolve-cli -- bench`. The trials drive forage's hand-made
 //! reference controllers (an obstacle avoider for wall-seek, a wall follower for corner-seek), so
-//! the robot meets walls as an evolved genome would. The four kinds of run are interleaved, one of
-//! each per round, so a busy machine slows them alike and the ratios stay fair. Both the elapsed
-//! time and the thread's CPU time are measured; the ratios and the real-time factor use the CPU
-//! time, which a loaded machine (other processes on the same cores) does not inflate.
+//! the robot meets walls as an evolved genome would; a foraging run of the same length (forage's
+//! reference controller) is timed with both steppings too. The kinds of run are interleaved, one
+//! of each per round, so a busy machine slows them alike and the ratios stay fair. Both the elapsed
+//! time and the thread's CPU time are measured; the ratios, the microseconds per step and the
+//! real-time factor use the CPU time, which a loaded machine (other processes on the same cores)
+//! does not inflate.
 
 use std::{hint::black_box, time::Instant};
 
 use anyhow::bail;
-use brain::Mlp;
 use clap::Args;
-use sim::{Scenario, TrialBehaviour, TrialOptions};
+use sim::{Scenario, Stepping, TrialBehaviour, TrialOptions};
 
 use crate::trials::read_mlp_genome;
 
@@ -34,13 +37,14 @@ pub struct BenchArgs {
     pub corner_seek: Option<std::path::PathBuf>,
 }
 
-/// Seconds per run of each kind.
+/// Seconds per run of each kind, indexed by arena (0 = wall-seek, 1 = corner-seek; foraging has
+/// no bare loop).
 #[derive(Debug, Default, Clone, Copy)]
 struct Timings {
-    wall_seek: f64,
-    corner_seek: f64,
-    bare_wall_seek: f64,
-    bare_corner_seek: f64,
+    fast: [f64; 2],
+    full: [f64; 2],
+    bare: [f64; 2],
+    foraging: [f64; 2],
 }
 
 /// Elapsed and on-CPU time of one piece of work.
@@ -95,57 +99,84 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
              meaningful figures"
         );
     }
-    let options = TrialOptions {
+    let options = |stepping| TrialOptions {
         control_steps: args.steps,
+        stepping,
         ..TrialOptions::default()
     };
-    let wall_arena = Scenario::wall_seek();
-    let corner_arena = Scenario::corner_seek();
-    let trial = |behaviour: TrialBehaviour, controller: &Mlp, seed: u64| {
-        sim::run_trial(behaviour, controller, seed, &options)
-    };
-    // Warm-up (caches, allocator) and a check that the trials run at all.
-    trial(TrialBehaviour::WallSeek, &wall_seek, 0)?;
-    trial(TrialBehaviour::CornerSeek, &corner_seek, 0)?;
-    black_box(sim::bench::bare_rapier_loop(&wall_arena, args.steps, 0));
+    let (fast_options, full_options) = (options(Stepping::Fast), options(Stepping::Full));
+    let simulated_seconds = f64::from(args.steps) / 150.0;
+    let arenas = [
+        (TrialBehaviour::WallSeek, &wall_seek, Scenario::wall_seek()),
+        (
+            TrialBehaviour::CornerSeek,
+            &corner_seek,
+            Scenario::corner_seek(),
+        ),
+    ];
+    // Warm-up (caches, allocator), a check that the trials run at all, and the share of steps
+    // the fast stepping hands to rapier's pipeline.
+    let mut engine_share = [0.0; 2];
+    for (slot, (behaviour, controller, arena)) in arenas.iter().enumerate() {
+        sim::run_trial(*behaviour, controller, 0, &full_options)?;
+        black_box(sim::bench::bare_rapier_loop(arena, args.steps, 0));
+        let report = sim::run_trial(*behaviour, controller, 0, &fast_options)?;
+        engine_share[slot] = report.engine_steps as f64 / f64::from(report.steps.max(1));
+    }
 
     let mut elapsed = Timings::default();
     let mut cpu = Timings::default();
-    let mut add = |slot: fn(&mut Timings) -> &mut f64, measured: Measured| {
-        *slot(&mut elapsed) += measured.elapsed;
-        *slot(&mut cpu) += measured.cpu;
+    let mut add = |slot: fn(&mut Timings) -> &mut [f64; 2], arena: usize, measured: Measured| {
+        slot(&mut elapsed)[arena] += measured.elapsed;
+        slot(&mut cpu)[arena] += measured.cpu;
+    };
+    // A foraging run of the same length with the reference controller (its cylinder-seek
+    // network is trained once, here, outside the timing).
+    let foraging_reference = forage::ForagingConfig {
+        duration_seconds: simulated_seconds,
+        ..forage::ForagingConfig::reference()
     };
     let mut collisions = [0u64; 2];
     for round in 0..args.trials {
         let seed = evo::derive_seed(2007, &[u64::from(round)]);
-        let mut report = None;
-        add(
-            |t| &mut t.wall_seek,
-            time(|| report = Some(trial(TrialBehaviour::WallSeek, &wall_seek, seed))),
-        );
-        collisions[0] += report
-            .and_then(Result::ok)
-            .map_or(0, |r| u64::from(r.collisions));
-        let mut report = None;
-        add(
-            |t| &mut t.corner_seek,
-            time(|| report = Some(trial(TrialBehaviour::CornerSeek, &corner_seek, seed))),
-        );
-        collisions[1] += report
-            .and_then(Result::ok)
-            .map_or(0, |r| u64::from(r.collisions));
-        add(
-            |t| &mut t.bare_wall_seek,
-            time(|| sim::bench::bare_rapier_loop(&wall_arena, args.steps, seed)),
-        );
-        add(
-            |t| &mut t.bare_corner_seek,
-            time(|| sim::bench::bare_rapier_loop(&corner_arena, args.steps, seed)),
-        );
+        for (slot, stepping) in [Stepping::Fast, Stepping::Full].into_iter().enumerate() {
+            let config = forage::ForagingConfig {
+                seed,
+                stepping,
+                ..foraging_reference.clone()
+            };
+            add(
+                |t| &mut t.foraging,
+                slot,
+                time(|| forage::run_foraging(&config)),
+            );
+        }
+        for (slot, (behaviour, controller, arena)) in arenas.iter().enumerate() {
+            let mut report = None;
+            add(
+                |t| &mut t.fast,
+                slot,
+                time(|| report = Some(sim::run_trial(*behaviour, controller, seed, &fast_options))),
+            );
+            collisions[slot] += report
+                .and_then(Result::ok)
+                .map_or(0, |r| u64::from(r.collisions));
+            add(
+                |t| &mut t.full,
+                slot,
+                time(|| sim::run_trial(*behaviour, controller, seed, &full_options)),
+            );
+            add(
+                |t| &mut t.bare,
+                slot,
+                time(|| sim::bench::bare_rapier_loop(arena, args.steps, seed)),
+            );
+        }
     }
     let n = f64::from(args.trials);
-    let simulated = f64::from(args.steps) / 150.0;
+    let simulated = simulated_seconds;
     let ms = |seconds: f64| seconds / n * 1e3;
+    let us_per_step = |seconds: f64| seconds / n / f64::from(args.steps) * 1e6;
     println!(
         "{} runs of each, {} control steps = {:.1} simulated s per run ({} build)",
         args.trials,
@@ -158,55 +189,62 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
     );
     println!(
-        "{:<29} {:>11} {:>11} {:>12} {:>17}",
-        "", "ms elapsed", "ms on CPU", "x bare loop", "x real time/core"
+        "{:<31} {:>10} {:>10} {:>10} {:>11} {:>16}",
+        "", "ms elapsed", "ms on CPU", "us/step", "x bare loop", "x real time/core"
     );
-    type Pick = fn(&Timings) -> f64;
-    let rows: [(&str, Pick, Option<Pick>); 4] = [
-        (
-            "wall-seek trial",
-            |t: &Timings| t.wall_seek,
-            Some(|t: &Timings| t.bare_wall_seek),
-        ),
-        (
-            "corner-seek trial",
-            |t: &Timings| t.corner_seek,
-            Some(|t: &Timings| t.bare_corner_seek),
-        ),
-        (
-            "bare rapier loop (wall-seek)",
-            |t: &Timings| t.bare_wall_seek,
-            None,
-        ),
-        (
-            "bare rapier loop (corner)",
-            |t: &Timings| t.bare_corner_seek,
-            None,
-        ),
+    type Pick = fn(&Timings) -> [f64; 2];
+    let kinds: [(&str, Pick); 3] = [
+        ("trial, fast stepping", |t: &Timings| t.fast),
+        ("trial, full stepping", |t: &Timings| t.full),
+        ("bare rapier loop", |t: &Timings| t.bare),
     ];
-    for (name, of, bare) in rows {
-        let ratio = bare.map_or_else(|| "-".to_owned(), |b| format!("{:.2}", of(&cpu) / b(&cpu)));
+    for (slot, name) in ["wall-seek", "corner-seek"].iter().enumerate() {
+        for (kind, of) in kinds {
+            let seconds = of(&cpu)[slot];
+            println!(
+                "{:<31} {:>10.3} {:>10.3} {:>10.3} {:>11.2} {:>16.0}",
+                format!("{name} {kind}"),
+                ms(of(&elapsed)[slot]),
+                ms(seconds),
+                us_per_step(seconds),
+                seconds / cpu.bare[slot],
+                simulated / (seconds / n)
+            );
+        }
+    }
+    for (slot, kind) in ["fast", "full"].iter().enumerate() {
+        let seconds = cpu.foraging[slot];
         println!(
-            "{name:<29} {:>11.3} {:>11.3} {ratio:>12} {:>17.0}",
-            ms(of(&elapsed)),
-            ms(of(&cpu)),
-            simulated / (of(&cpu) / n)
+            "{:<31} {:>10.3} {:>10.3} {:>10.3} {:>11} {:>16.0}",
+            format!("foraging run, {kind} stepping"),
+            ms(elapsed.foraging[slot]),
+            ms(seconds),
+            us_per_step(seconds),
+            "-",
+            simulated / (seconds / n)
         );
     }
-    let worst_ratio =
-        (cpu.wall_seek / cpu.bare_wall_seek).max(cpu.corner_seek / cpu.bare_corner_seek);
-    let slowest = cpu.wall_seek.max(cpu.corner_seek) / n;
+    let worst_ratio = (0..2)
+        .map(|slot| cpu.fast[slot] / cpu.bare[slot])
+        .fold(0.0, f64::max);
+    let slowest = cpu.fast.iter().copied().fold(0.0, f64::max) / n;
     println!(
-        "targets (on CPU time): <= 1.3x the bare loop: {} (worst {:.2}x); >= 2000x real time per \
-         core: {} (slowest {:.0}x)",
-        if worst_ratio <= 1.3 { "met" } else { "NOT met" },
+        "targets (fast stepping, on CPU time): <= 0.5x the bare loop: {} (worst {:.2}x); \
+         <= 1 ms per 20-s trial: {} (slowest {:.3} ms per {:.1} s)",
+        if worst_ratio <= 0.5 { "met" } else { "NOT met" },
         worst_ratio,
-        if simulated / slowest >= 2000.0 {
+        if slowest * 20.0 / simulated <= 1e-3 {
             "met"
         } else {
             "NOT met"
         },
-        simulated / slowest
+        slowest * 1e3,
+        simulated
+    );
+    println!(
+        "steps the fast stepping hands to rapier's pipeline: wall-seek {:.1} %, corner-seek {:.1} %",
+        engine_share[0] * 100.0,
+        engine_share[1] * 100.0
     );
     println!(
         "collisions per trial: wall-seek {:.1}, corner-seek {:.1}",

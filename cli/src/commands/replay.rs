@@ -87,7 +87,7 @@ fn replay_trial(
     let options = TrialOptions {
         control_steps: steps,
         record_trace,
-        scenario: None,
+        ..TrialOptions::default()
     };
     Ok(sim::run_trial(trial, controller, seed, &options)?)
 }
