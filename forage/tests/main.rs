@@ -2,5 +2,6 @@
 //! (one link instead of one per file). `.ci/architecture` checks that every file here is listed.
 
 mod cylinder_seek_centring;
+mod fast_stepping;
 mod foraging_behaviour;
 mod trained_cylinder_seek;

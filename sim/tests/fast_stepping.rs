@@ -10,7 +10,7 @@
 //! wall-seek fitness of 233.6, a random genome whose many wall contacts let a last-bit
 //! difference grow), the next 0.53 %.
 
-mod common;
+use crate::common;
 
 use brain::mlp::{Mlp, WEIGHT_COUNT};
 use rand::{Rng, SeedableRng};

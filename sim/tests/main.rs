@@ -3,6 +3,7 @@
 
 mod common;
 mod determinism;
+mod fast_stepping;
 mod landscape;
 mod robustness;
 mod trial;
