@@ -2,8 +2,9 @@
 //! services and the SQLite store. It never simulates anything: workers evaluate, the coordinator
 //! breeds and stores.
 //!
-//! [`run`] serves `evolve.v1.WorkerService`, `evolve.v1.UserService`, `grpc.health.v1` and server
-//! reflection (v1 and v1alpha) on a listener until a shutdown future resolves. Module map:
+//! [`run`] serves `evolve.v1.WorkerService`, `evolve.v1.UserService`, `evolve.v1.ReplayService`,
+//! `grpc.health.v1` and server reflection (v1 and v1alpha) on a listener until a shutdown future
+//! resolves; [`run_with_dashboard`] also serves the web [`dashboard`] on a second one. Module map:
 //! [`store`] (SQLite, every state change, in the coordinator's own types), [`wire`] (those types
 //! to and from the protocol's messages), [`service`] (the gRPC services), [`params`] (run
 //! parameters and their defaults), [`experiment`] (the default experiment), [`auth`],
@@ -13,6 +14,7 @@ pub mod auth;
 pub mod certificates;
 pub mod clock;
 pub mod config;
+pub mod dashboard;
 pub mod error;
 pub mod experiment;
 pub mod lock;
@@ -25,7 +27,8 @@ pub mod wire;
 use std::{future::Future, sync::Arc};
 
 use proto::v1::{
-    user_service_server::UserServiceServer, worker_service_server::WorkerServiceServer,
+    replay_service_server::ReplayServiceServer, user_service_server::UserServiceServer,
+    worker_service_server::WorkerServiceServer,
 };
 use thiserror::Error;
 use tokio::net::TcpListener;
@@ -60,6 +63,8 @@ pub enum ServerError {
     Transport(#[from] tonic::transport::Error),
     #[error("cannot build the reflection service: {0}")]
     Reflection(#[from] tonic_reflection::server::Error),
+    #[error("dashboard: {0}")]
+    Dashboard(std::io::Error),
 }
 
 /// Runs the coordinator on `listener` until `shutdown` resolves: opens (and migrates) the
@@ -68,6 +73,17 @@ pub enum ServerError {
 pub async fn run(
     config: ServerConfig,
     listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServerError> {
+    run_with_dashboard(config, listener, None, shutdown).await
+}
+
+/// [`run`], and with `dashboard` a listener, the read-only web dashboard on it
+/// ([`dashboard::serve`]) until the same shutdown.
+pub async fn run_with_dashboard(
+    config: ServerConfig,
+    listener: TcpListener,
+    dashboard: Option<TcpListener>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
     config.validate()?;
@@ -86,6 +102,7 @@ pub async fn run(
         tracing::info!("re-queued {requeued} jobs leased before the restart");
     }
     let (stop_sender, stopping) = tokio::sync::watch::channel(false);
+    let stopping_dashboard = stopping.clone();
     let shared = Arc::new(Shared::new(
         store.clone(),
         config.clock.clone(),
@@ -103,6 +120,16 @@ pub async fn run(
             .map_err(ServerError::Experiment)?;
     }
 
+    let replays = Arc::new(dashboard::replays::Replays::default());
+    let dashboard = dashboard.map(|listener| {
+        tokio::spawn(dashboard::serve(
+            listener,
+            shared.clone(),
+            replays.clone(),
+            config.token.clone(),
+            stopping_dashboard.clone(),
+        ))
+    });
     let reaper = tokio::spawn(reap(shared.clone(), config.reaper_interval));
     let checkpointer = tokio::spawn(checkpoint(store.clone()));
 
@@ -133,6 +160,12 @@ pub async fn run(
         UserServiceServer::new(UserApi(shared.clone()))
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES),
+        check.clone(),
+    ));
+    let replay_service = SizeLimitStatus(InterceptedService::new(
+        ReplayServiceServer::new(dashboard::replays::ReplayApi(replays))
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES),
         check,
     ));
 
@@ -157,6 +190,7 @@ pub async fn run(
         .add_service(reflection_v1alpha)
         .add_service(workers)
         .add_service(users)
+        .add_service(replay_service)
         .serve_with_incoming_shutdown(
             // Small RPCs back to back: without TCP_NODELAY each waits ~40 ms on Nagle's timer.
             TcpIncoming::from(listener).with_nodelay(Some(true)),
@@ -168,6 +202,14 @@ pub async fn run(
         .await;
     reaper.abort();
     checkpointer.abort();
+    if let Some(dashboard) = dashboard {
+        // Its open event streams end with the progress feed; give them a moment, then stop.
+        match tokio::time::timeout(std::time::Duration::from_secs(2), dashboard).await {
+            Ok(Ok(Err(error))) => tracing::warn!("{}", ServerError::Dashboard(error)),
+            Ok(_) => {}
+            Err(_) => tracing::debug!("dashboard connections still open at shutdown"),
+        }
+    }
     store.close().await;
     tracing::info!("evolve-server stopped");
     result.map_err(ServerError::from)

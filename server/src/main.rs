@@ -91,6 +91,10 @@ struct StartArgs {
     /// Seconds a leased job stays with a worker without a heartbeat [default: 30].
     #[arg(long)]
     lease_seconds: Option<u32>,
+    /// Serve the read-only web dashboard on this address (e.g. 127.0.0.1:8080; plain HTTP). A
+    /// non-loopback address needs a token or --insecure, as --listen does [default: off].
+    #[arg(long, value_name = "ADDR")]
+    http_listen: Option<SocketAddr>,
 }
 
 /// Parses the command line; every flag that takes a value takes a negative number too
@@ -201,6 +205,9 @@ async fn start(args: StartArgs) -> anyhow::Result<()> {
     };
     let insecure = args.insecure || file.insecure.unwrap_or(false);
     config::check_exposure(listen, token.as_deref(), insecure)?;
+    if let Some(http_listen) = args.http_listen {
+        config::check_exposure(http_listen, token.as_deref(), insecure)?;
+    }
     let tls = match (
         args.tls_cert.or(file.tls_cert),
         args.tls_key.or(file.tls_key),
@@ -226,7 +233,15 @@ async fn start(args: StartArgs) -> anyhow::Result<()> {
     let listener = tokio::net::TcpListener::bind(listen)
         .await
         .with_context(|| format!("cannot listen on {listen}"))?;
-    evolve_server::run(config, listener, shutdown_signal()).await?;
+    let dashboard = match args.http_listen {
+        Some(address) => Some(
+            tokio::net::TcpListener::bind(address)
+                .await
+                .with_context(|| format!("cannot listen on {address} (--http-listen)"))?,
+        ),
+        None => None,
+    };
+    evolve_server::run_with_dashboard(config, listener, dashboard, shutdown_signal()).await?;
     Ok(())
 }
 

@@ -64,7 +64,7 @@ pub fn execute(job: &Job) -> Result<JobResult, ExecuteError> {
     Ok(result)
 }
 
-fn checked<'a>(
+pub(crate) fn checked<'a>(
     job_id: i64,
     what: &'static str,
     weights: &'a [f64],
@@ -84,7 +84,7 @@ fn checked<'a>(
     Ok(weights)
 }
 
-fn mlp(job_id: i64, what: &'static str, weights: &[f64]) -> Result<Mlp, ExecuteError> {
+pub(crate) fn mlp(job_id: i64, what: &'static str, weights: &[f64]) -> Result<Mlp, ExecuteError> {
     let weights = checked(job_id, what, weights, MLP_GENOME_LENGTH)?;
     Mlp::from_weights(weights).map_err(|error| ExecuteError::InvalidTrial {
         job_id,
@@ -92,7 +92,7 @@ fn mlp(job_id: i64, what: &'static str, weights: &[f64]) -> Result<Mlp, ExecuteE
     })
 }
 
-fn termination_text(termination: Termination) -> String {
+pub(crate) fn termination_text(termination: Termination) -> String {
     match termination {
         Termination::Completed => "completed".to_owned(),
         Termination::Diverged { step } => format!("diverged at step {step}"),

@@ -12,6 +12,7 @@
 //! - [`terminal`]: negative numbers as flag values and log colours only on a terminal, for this
 //!   crate's binary and the CLI's.
 //! - [`run()`]: the worker loop (register, lease, heartbeat, submit, release at shutdown).
+//! - [`replay`]: the dashboard's traced replays, leased and run beside the jobs.
 //! - `pool` (private): the trial threads and their queue.
 //! - `policy` (private): the pure batching and backoff decisions the loop follows (its
 //!   constants are public as `run::BATCH_WORK` and the like).
@@ -21,6 +22,7 @@ pub mod diagnose;
 pub mod execute;
 mod policy;
 mod pool;
+pub mod replay;
 pub mod run;
 pub mod terminal;
 pub mod wire;

@@ -164,7 +164,7 @@ pub async fn run_with(
         return Err(WorkerError::NoThreads);
     }
     let channel = config.client.lazy_channel()?;
-    let client = config.client.worker_client_on(channel)?;
+    let client = config.client.worker_client_on(channel.clone())?;
     let (wake_tx, wake_rx) = mpsc::unbounded_channel();
     let pool = Pool::start(config.threads, executor, wake_tx).map_err(WorkerError::Spawn)?;
     let mut worker = Worker {
@@ -182,7 +182,13 @@ pub async fn run_with(
         unsubmitted_since: None,
         summary: WorkerSummary::default(),
     };
+    // The dashboard's replays run beside the jobs, on the same connection (crate::replay).
+    let replays = tokio::spawn(crate::replay::serve_replays(
+        worker.config.client.clone(),
+        channel,
+    ));
     let outcome = worker.main_loop(shutdown).await;
+    replays.abort();
     worker.pool.close();
     outcome.map(|()| worker.summary)
 }

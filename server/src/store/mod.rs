@@ -15,6 +15,7 @@
 //! commits.
 
 mod records;
+mod replays;
 mod runs;
 mod work;
 

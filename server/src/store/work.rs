@@ -303,24 +303,11 @@ impl Store {
             let template = self
                 .task_template(conn, job.run_id, job.selection_round)
                 .await?;
-            let mut task = template.task;
-            match (&mut task, template.slot) {
-                (TaskSpec::Fitness(trial), _) => trial.weights = job.genes,
-                (TaskSpec::Foraging(trial), GenomeSlot::WallSeek) => {
-                    trial.wall_seek_weights = job.genes
-                }
-                (TaskSpec::Foraging(trial), GenomeSlot::CornerSeek) => {
-                    trial.corner_seek_weights = job.genes
-                }
-                (TaskSpec::Foraging(trial), GenomeSlot::Salience | GenomeSlot::Fitness) => {
-                    trial.salience_weights = job.genes
-                }
-            }
             jobs.push(LeasedJob {
                 job_id: job.job_id,
                 lease_token: token.to_owned(),
                 seed: job.seed,
-                task,
+                task: template.with_genome(job.genes),
             });
         }
         Ok(jobs)
@@ -330,7 +317,7 @@ impl Store {
     /// everything but the job's own genome filled in, cached: it never changes once the run has
     /// such jobs (the behaviour genomes a foraging job carries are fixed when the run starts,
     /// before its first job exists).
-    async fn task_template(
+    pub(super) async fn task_template(
         &self,
         conn: &mut sqlx::SqliteConnection,
         run_id: RunId,
@@ -730,6 +717,24 @@ pub(crate) enum GenomeSlot {
 pub(crate) struct TaskTemplate {
     task: TaskSpec,
     slot: GenomeSlot,
+}
+
+impl TaskTemplate {
+    /// The task with a job's genome in its slot.
+    pub(super) fn with_genome(self, genes: Vec<f64>) -> TaskSpec {
+        let mut task = self.task;
+        match (&mut task, self.slot) {
+            (TaskSpec::Fitness(trial), _) => trial.weights = genes,
+            (TaskSpec::Foraging(trial), GenomeSlot::WallSeek) => trial.wall_seek_weights = genes,
+            (TaskSpec::Foraging(trial), GenomeSlot::CornerSeek) => {
+                trial.corner_seek_weights = genes
+            }
+            (TaskSpec::Foraging(trial), GenomeSlot::Salience | GenomeSlot::Fitness) => {
+                trial.salience_weights = genes
+            }
+        }
+        task
+    }
 }
 
 /// A stored job state; a text that names none is a corrupt store.

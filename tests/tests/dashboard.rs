@@ -1,0 +1,554 @@
+//! The dashboard in a real browser: a real server with `--http-listen`, a run and a real worker,
+//! and headless Chromium driven through chromedriver (WebDriver). Without the token the page
+//! shows only its login form and the API refuses; after logging in the runs table lists the run
+//! and updates live, the run's fitness curve gains points as generations complete (on the open
+//! page, from server-sent events), a generation lists its individuals, and a genome's replay
+//! animates (the robot's drawn position changes between frames). The browser's console has no
+//! errors, no page is wider than a phone's window, and every page is saved as a screenshot at
+//! laptop and phone size into `docs/dashboard/`.
+//!
+//! Needs `chromium` and `chromedriver` on the PATH (Debian: `apt-get install chromium
+//! chromium-driver`; `.ci/run` installs them): without them the test fails and says so.
+
+use std::{
+    io::{Read, Write},
+    net::TcpStream,
+    path::{Path, PathBuf},
+    process::{Child, Command, Stdio},
+    time::Duration,
+};
+
+use anyhow::{Context, Result, bail, ensure};
+use evolve_tests::{
+    ServerOptions, ServerProcess, TEST_TOKEN, WorkerProcess, create_run, free_port, small_run,
+    wait_for,
+};
+use fantoccini::{Client, ClientBuilder, Locator, wd::WebDriverCompatibleCommand};
+use proto::v1::Behaviour;
+use serde_json::{Value, json};
+
+/// The window sizes every page is saved at.
+const LAPTOP: (u32, u32) = (1366, 768);
+const PHONE: (u32, u32) = (390, 844);
+/// How long any one wait of the test may take.
+const WAIT: Duration = Duration::from_secs(60);
+
+/// Chromium's flags on a machine without a network: no first-run, sync, update or QUIC traffic
+/// that would stall the start.
+const CHROMIUM_FLAGS: [&str; 8] = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+];
+
+/// The absolute path of `program` on the PATH.
+fn on_path(program: &str) -> Option<PathBuf> {
+    std::env::var_os("PATH").and_then(|paths| {
+        std::env::split_paths(&paths)
+            .map(|dir| dir.join(program))
+            .find(|path| path.is_file())
+    })
+}
+
+/// A chromedriver process on a free loopback port, killed when dropped.
+struct Chromedriver {
+    child: Child,
+    port: u16,
+}
+
+impl Drop for Chromedriver {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+async fn start_chromedriver(log: &Path) -> Result<Chromedriver> {
+    let Some(driver) = on_path("chromedriver") else {
+        bail!(
+            "chromedriver is not on the PATH: this test drives a real browser; install it with \
+             `apt-get install -y chromium chromium-driver` (.ci/run does)"
+        );
+    };
+    let port = free_port();
+    let log = std::fs::File::create(log)?;
+    let child = Command::new(driver)
+        .arg(format!("--port={port}"))
+        .stdin(Stdio::null())
+        .stdout(log.try_clone()?)
+        .stderr(log)
+        .spawn()
+        .context("start chromedriver")?;
+    let driver = Chromedriver { child, port };
+    wait_for("chromedriver to listen", WAIT, || async move {
+        TcpStream::connect(("127.0.0.1", port)).ok().map(drop)
+    })
+    .await?;
+    Ok(driver)
+}
+
+async fn open_browser(driver: &Chromedriver, profile: &Path) -> Result<Client> {
+    let Some(chromium) = on_path("chromium").or_else(|| on_path("chromium-browser")) else {
+        bail!(
+            "chromium is not on the PATH: this test drives a real browser; install it with \
+             `apt-get install -y chromium chromium-driver` (.ci/run does)"
+        );
+    };
+    let mut args: Vec<String> = CHROMIUM_FLAGS.iter().map(|s| (*s).to_owned()).collect();
+    args.push(format!("--user-data-dir={}", profile.display()));
+    args.push(format!("--window-size={},{}", LAPTOP.0, LAPTOP.1 + 200));
+    let capabilities = json!({
+        "browserName": "chrome",
+        "goog:chromeOptions": { "binary": chromium, "args": args },
+        "goog:loggingPrefs": { "browser": "ALL" },
+    });
+    let Value::Object(capabilities) = capabilities else {
+        unreachable!("an object")
+    };
+    let connector = hyper_util::client::legacy::connect::HttpConnector::new();
+    ClientBuilder::new(connector)
+        .capabilities(capabilities)
+        .connect(&format!("http://127.0.0.1:{}", driver.port))
+        .await
+        .context("open a chromium session through chromedriver")
+}
+
+/// chromedriver's `POST /session/{id}/se/log`: the browser log since the last call.
+#[derive(Debug)]
+struct BrowserLog;
+
+impl WebDriverCompatibleCommand for BrowserLog {
+    fn endpoint(
+        &self,
+        base_url: &url::Url,
+        session_id: Option<&str>,
+    ) -> Result<url::Url, url::ParseError> {
+        base_url.join(&format!(
+            "session/{}/se/log",
+            session_id.unwrap_or_default()
+        ))
+    }
+
+    fn method_and_body(&self, _request_url: &url::Url) -> (http::Method, Option<String>) {
+        (
+            http::Method::POST,
+            Some(json!({ "type": "browser" }).to_string()),
+        )
+    }
+}
+
+/// The browser console's errors since the last call (entries of level SEVERE).
+async fn console_errors(browser: &Client) -> Result<Vec<String>> {
+    let log = browser.issue_cmd(BrowserLog).await?;
+    let entries = log.as_array().cloned().unwrap_or_default();
+    Ok(entries
+        .iter()
+        .filter(|entry| entry["level"] == "SEVERE")
+        .map(|entry| entry["message"].as_str().unwrap_or_default().to_owned())
+        .collect())
+}
+
+async fn script(browser: &Client, code: &str) -> Result<Value> {
+    Ok(browser.execute(code, Vec::new()).await?)
+}
+
+/// Polls `code` in the page until it returns something other than null or false.
+async fn wait_script(browser: &Client, what: &str, code: &str) -> Result<Value> {
+    wait_for(what, WAIT, || async {
+        match browser.execute(code, Vec::new()).await {
+            Ok(Value::Null | Value::Bool(false)) | Err(_) => None,
+            Ok(value) => Some(value),
+        }
+    })
+    .await
+}
+
+/// Saves the page at laptop and phone size as `docs/dashboard/<name>-{laptop,phone}.png`, and
+/// checks that at phone size nothing is wider than the window.
+async fn screenshots(browser: &Client, name: &str) -> Result<()> {
+    let folder = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/dashboard");
+    std::fs::create_dir_all(&folder)?;
+    for (size, (width, height)) in [("laptop", LAPTOP), ("phone", PHONE)] {
+        set_viewport(browser, width, height).await?;
+        if size == "phone" {
+            let overflow = script(
+                browser,
+                "return document.documentElement.scrollWidth - window.innerWidth;",
+            )
+            .await?;
+            ensure!(
+                overflow.as_f64().unwrap_or(f64::MAX) <= 1.0,
+                "the {name} page is {overflow} px wider than a {width} px window"
+            );
+        }
+        let png = browser.screenshot().await?;
+        std::fs::write(folder.join(format!("{name}-{size}.png")), png)?;
+    }
+    set_viewport(browser, LAPTOP.0, LAPTOP.1).await?;
+    Ok(())
+}
+
+/// Makes the page's viewport `width` × `height` CSS pixels (at one device pixel each), as a
+/// phone's when `mobile` (Chromium's device emulation: windows have a minimum width, phones do
+/// not).
+async fn set_viewport(browser: &Client, width: u32, height: u32) -> Result<()> {
+    let mobile = width < 600;
+    browser
+        .issue_cmd(Cdp {
+            command: "Emulation.setDeviceMetricsOverride",
+            params: json!({
+                "width": width, "height": height, "deviceScaleFactor": 1, "mobile": mobile,
+            }),
+        })
+        .await?;
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    let inner = script(browser, "return [window.innerWidth, window.innerHeight];").await?;
+    ensure!(
+        inner == json!([width, height]),
+        "the viewport is {inner}, not {width} × {height}"
+    );
+    Ok(())
+}
+
+/// chromedriver's `POST /session/{id}/goog/cdp/execute`: one Chrome DevTools command.
+#[derive(Debug)]
+struct Cdp {
+    command: &'static str,
+    params: Value,
+}
+
+impl WebDriverCompatibleCommand for Cdp {
+    fn endpoint(
+        &self,
+        base_url: &url::Url,
+        session_id: Option<&str>,
+    ) -> Result<url::Url, url::ParseError> {
+        base_url.join(&format!(
+            "session/{}/goog/cdp/execute",
+            session_id.unwrap_or_default()
+        ))
+    }
+
+    fn method_and_body(&self, _request_url: &url::Url) -> (http::Method, Option<String>) {
+        let body = json!({ "cmd": self.command, "params": self.params });
+        (http::Method::POST, Some(body.to_string()))
+    }
+}
+
+/// A plain HTTP/1.1 request to the dashboard: the status code and the body.
+fn http(
+    port: u16,
+    method: &str,
+    path: &str,
+    headers: &[&str],
+    body: &str,
+) -> Result<(u16, String)> {
+    let mut stream = TcpStream::connect(("127.0.0.1", port))?;
+    stream.set_read_timeout(Some(Duration::from_secs(10)))?;
+    let mut request =
+        format!("{method} {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n");
+    for header in headers {
+        request.push_str(header);
+        request.push_str("\r\n");
+    }
+    request.push_str(&format!("Content-Length: {}\r\n\r\n{body}", body.len()));
+    stream.write_all(request.as_bytes())?;
+    let mut response = String::new();
+    stream.read_to_string(&mut response)?;
+    let code = response
+        .split_whitespace()
+        .nth(1)
+        .and_then(|code| code.parse().ok())
+        .with_context(|| format!("not an HTTP response: {response:?}"))?;
+    Ok((code, response))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_in_a_real_browser() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let http_port = free_port();
+    let server = ServerProcess::start(
+        dir.path(),
+        ServerOptions {
+            extra_args: vec!["--http-listen".to_owned(), format!("127.0.0.1:{http_port}")],
+            ..ServerOptions::default()
+        },
+    )
+    .await?;
+    let mut users = server.user_client().await?;
+    let run = create_run(
+        &mut users,
+        "dashboard-wall-seek",
+        small_run(Behaviour::WallSeek, 8, 40, 1, 1500, 16),
+    )
+    .await?;
+    let run_id = run.run_id;
+
+    // Without the token the API answers nothing; with it, it does.
+    let (code, _) = http(http_port, "GET", "/api/status", &[], "")?;
+    assert_eq!(code, 401, "/api/status without a token");
+    let (code, body) = http(
+        http_port,
+        "GET",
+        "/api/events",
+        &["Cookie: evolve_session=guess"],
+        "",
+    )?;
+    assert_eq!(code, 401, "/api/events with a made-up session: {body}");
+    let bearer = format!("Authorization: Bearer {TEST_TOKEN}");
+    let (code, body) = http(http_port, "GET", "/api/status", &[&bearer], "")?;
+    assert_eq!(code, 200, "/api/status with the token: {body}");
+    assert!(body.contains("dashboard-wall-seek"), "{body}");
+    let (code, body) = http(
+        http_port,
+        "POST",
+        "/login",
+        &["Content-Type: application/x-www-form-urlencoded"],
+        "token=wrong",
+    )?;
+    assert_eq!(code, 303, "{body}");
+    assert!(
+        !body.to_lowercase().contains("set-cookie"),
+        "a wrong token got a cookie: {body}"
+    );
+
+    let driver = start_chromedriver(&dir.path().join("chromedriver.log")).await?;
+    let browser = open_browser(&driver, &dir.path().join("chromium-profile")).await?;
+    let outcome = drive(&browser, &server, http_port, run_id).await;
+    let errors = console_errors(&browser).await;
+    let _ = browser.close().await;
+    outcome?;
+    let errors = errors?;
+    assert!(
+        errors.is_empty(),
+        "the browser console has errors: {errors:#?}"
+    );
+    Ok(())
+}
+
+async fn drive(
+    browser: &Client,
+    server: &ServerProcess,
+    http_port: u16,
+    run_id: i64,
+) -> Result<()> {
+    let base = format!("http://127.0.0.1:{http_port}/");
+
+    // Without the token: the login form and nothing else.
+    browser.goto(&base).await?;
+    browser.wait().for_element(Locator::Id("login")).await?;
+    let shown = script(browser, "return document.getElementById('main').innerText;").await?;
+    let shown = shown.as_str().unwrap_or_default();
+    assert!(
+        !shown.contains("dashboard-wall-seek"),
+        "shown without the token: {shown}"
+    );
+    assert_eq!(
+        script(
+            browser,
+            "return document.querySelectorAll('#runs, #curve, #arena').length;"
+        )
+        .await?,
+        json!(0)
+    );
+    screenshots(browser, "login").await?;
+    let mut errors = console_errors(browser).await?;
+
+    // A wrong token: still nothing, and it says so.
+    browser
+        .find(Locator::Id("token"))
+        .await?
+        .send_keys("not-the-token")
+        .await?;
+    browser
+        .find(Locator::Css("#login button"))
+        .await?
+        .click()
+        .await?;
+    wait_script(
+        browser,
+        "the wrong-token notice",
+        "const d = document.getElementById('denied'); return d && !d.hidden;",
+    )
+    .await?;
+    assert_eq!(
+        script(browser, "return document.querySelectorAll('#runs').length;").await?,
+        json!(0)
+    );
+
+    // The token: the runs table lists the run.
+    browser
+        .find(Locator::Id("token"))
+        .await?
+        .send_keys(TEST_TOKEN)
+        .await?;
+    browser
+        .find(Locator::Css("#login button"))
+        .await?
+        .click()
+        .await?;
+    let row = format!("#runs tr[data-run-id='{run_id}']");
+    let text = wait_script(
+        browser,
+        "the run in the runs table",
+        &format!("const r = document.querySelector(\"{row}\"); return r && r.innerText;"),
+    )
+    .await?;
+    let text = text.as_str().unwrap_or_default().to_owned();
+    assert!(
+        text.contains("dashboard-wall-seek") && text.contains("wall-seek"),
+        "{text}"
+    );
+    assert!(text.contains("0 / 40"), "no generation done yet: {text}");
+    wait_script(
+        browser,
+        "the live feed",
+        "return document.getElementById('live').classList.contains('on');",
+    )
+    .await?;
+
+    // The worker starts; the table follows without a reload.
+    script(browser, "window.stillTheSamePage = true; return true;").await?;
+    let worker = WorkerProcess::start(server, 1, server.db_path.with_file_name("worker.log"))?;
+    wait_script(
+        browser,
+        "the runs table to show a completed generation",
+        &format!("const r = document.querySelector(\"{row}\"); return r && !r.innerText.includes('0 / 40') && r.innerText;"),
+    )
+    .await?;
+    wait_script(
+        browser,
+        "the worker in the table",
+        "return document.getElementById('worker-count').textContent === '1';",
+    )
+    .await?;
+    assert_eq!(
+        script(browser, "return window.stillTheSamePage === true;").await?,
+        json!(true)
+    );
+    // Held still (SIGSTOP) while the pages are looked at, so the run cannot end before the curve
+    // has been watched growing.
+    worker.pause();
+    screenshots(browser, "runs").await?;
+
+    // The run's page: the curve gains points on the open page.
+    browser
+        .find(Locator::Css(&format!("{row} a")))
+        .await?
+        .click()
+        .await?;
+    let first = wait_script(browser, "the fitness curve", "const c = document.getElementById('curve'); return c && Number(c.dataset.points) >= 1 && Number(c.dataset.points);").await?;
+    let first = first.as_u64().unwrap_or_default();
+    script(browser, "window.stillTheSamePage = 'run'; return true;").await?;
+    worker.resume();
+    let later = wait_script(
+        browser,
+        "the fitness curve to gain points",
+        &format!("const c = document.getElementById('curve'); return c && Number(c.dataset.points) >= {} && Number(c.dataset.points);", first + 2),
+    )
+    .await?;
+    assert!(later.as_u64().unwrap_or_default() >= first + 2);
+    assert_eq!(
+        script(browser, "return window.stillTheSamePage === 'run';").await?,
+        json!(true),
+        "the page was reloaded"
+    );
+    let drawn = script(
+        browser,
+        "return document.querySelectorAll('#curve circle.point.best').length;",
+    )
+    .await?;
+    assert_eq!(
+        drawn.as_u64(),
+        later.as_u64().map(|n| n.max(drawn.as_u64().unwrap_or(0)))
+    );
+    screenshots(browser, "run").await?;
+    errors.extend(console_errors(browser).await?);
+
+    // A generation's individuals, best first.
+    browser
+        .goto(&format!("{base}#/run/{run_id}/generation/0"))
+        .await?;
+    let rows = wait_script(browser, "the individuals", "const t = document.querySelectorAll('#individuals tbody tr'); return t.length > 0 && t.length;").await?;
+    assert_eq!(rows, json!(8), "the population");
+    screenshots(browser, "generation").await?;
+
+    // The best genome's page: its weights and its replay, animated.
+    browser
+        .find(Locator::Css("#individuals tbody tr a"))
+        .await?
+        .click()
+        .await?;
+    let weights = wait_script(
+        browser,
+        "the weights",
+        "const w = document.querySelectorAll('#weights > div'); return w.length > 0 && w.length;",
+    )
+    .await?;
+    assert_eq!(weights, json!(40));
+    wait_script(
+        browser,
+        "the replay to start",
+        "const c = document.getElementById('arena'); return c && c.dataset.frame !== undefined;",
+    )
+    .await?;
+    let before = script(browser, "const c = document.getElementById('arena'); return [c.dataset.robotX, c.dataset.robotY, c.toDataURL()];").await?;
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let after = script(browser, "const c = document.getElementById('arena'); return [c.dataset.robotX, c.dataset.robotY, c.toDataURL()];").await?;
+    assert!(
+        before[0] != after[0] || before[1] != after[1],
+        "the robot was drawn at the same place 1.5 s apart: {} {}",
+        before[0],
+        before[1]
+    );
+    assert_ne!(
+        before[2], after[2],
+        "the arena's pixels did not change between frames"
+    );
+    let ir = script(
+        browser,
+        "return document.querySelectorAll('#irbars > div').length;",
+    )
+    .await?;
+    assert_eq!(ir, json!(8), "the IR readings");
+    // The replay is the stored trial run again: with one trial per genome, its fitness is the
+    // genome's stored fitness to the bit.
+    let hash = script(browser, "return location.hash;").await?;
+    let genome_id = hash
+        .as_str()
+        .unwrap_or_default()
+        .rsplit('/')
+        .next()
+        .unwrap_or_default()
+        .to_owned();
+    let bearer = format!("Authorization: Bearer {TEST_TOKEN}");
+    let json_body = |path: String| -> Result<Value> {
+        let (code, response) = http(http_port, "GET", &path, &[&bearer], "")?;
+        ensure!(code == 200, "{path}: {response}");
+        let body = response.split_once("\r\n\r\n").map_or("", |(_, body)| body);
+        Ok(serde_json::from_str(body)?)
+    };
+    let genome = json_body(format!("/api/runs/{run_id}/genomes/{genome_id}"))?;
+    let trace = json_body(format!(
+        "/api/runs/{run_id}/genomes/{genome_id}/replay?trial=0"
+    ))?;
+    assert_eq!(trace["format"], json!("evolve-replay/1"));
+    assert_eq!(
+        trace["fitness"].as_f64().map(f64::to_bits),
+        genome["genome"]["fitness"].as_f64().map(f64::to_bits),
+        "the replay's fitness is the stored one"
+    );
+    screenshots(browser, "genome").await?;
+    errors.extend(console_errors(browser).await?);
+    drop(worker);
+    ensure!(
+        errors.is_empty(),
+        "the browser console has errors: {errors:#?}"
+    );
+    Ok(())
+}
