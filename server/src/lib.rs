@@ -102,7 +102,7 @@ pub async fn run_with_dashboard(
         tracing::info!("re-queued {requeued} jobs leased before the restart");
     }
     let (stop_sender, stopping) = tokio::sync::watch::channel(false);
-    let stopping_dashboard = stopping.clone();
+    let stop_watch = stopping.clone();
     let shared = Arc::new(Shared::new(
         store.clone(),
         config.clock.clone(),
@@ -120,14 +120,14 @@ pub async fn run_with_dashboard(
             .map_err(ServerError::Experiment)?;
     }
 
-    let replays = Arc::new(dashboard::replays::Replays::default());
+    let replays = Arc::new(dashboard::replays::Replays::new(stop_watch.clone()));
     let dashboard = dashboard.map(|listener| {
         tokio::spawn(dashboard::serve(
             listener,
             shared.clone(),
             replays.clone(),
             config.token.clone(),
-            stopping_dashboard.clone(),
+            stop_watch.clone(),
         ))
     });
     let reaper = tokio::spawn(reap(shared.clone(), config.reaper_interval));

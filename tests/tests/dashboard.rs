@@ -185,6 +185,16 @@ async fn screenshots(browser: &Client, name: &str) -> Result<()> {
                 overflow.as_f64().unwrap_or(f64::MAX) <= 1.0,
                 "the {name} page is {overflow} px wider than a {width} px window"
             );
+            let scrolled = script(
+                browser,
+                "return [...document.querySelectorAll('.table-wrap')]\
+                 .filter((w) => w.scrollWidth > w.clientWidth + 1).length;",
+            )
+            .await?;
+            ensure!(
+                scrolled == json!(0),
+                "{scrolled} tables of the {name} page scroll sideways at {width} px"
+            );
         }
         let png = browser.screenshot().await?;
         std::fs::write(folder.join(format!("{name}-{size}.png")), png)?;
@@ -549,6 +559,30 @@ async fn drive(
     ensure!(
         errors.is_empty(),
         "the browser console has errors: {errors:#?}"
+    );
+    Ok(())
+}
+
+#[test]
+fn a_dashboard_open_to_the_network_needs_a_token() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let output = Command::new(evolve_tests::binary("evolve-server"))
+        .args(["start", "--listen", &format!("127.0.0.1:{}", free_port())])
+        .args(["--http-listen", &format!("0.0.0.0:{}", free_port())])
+        .arg("--db")
+        .arg(dir.path().join("evolve.db"))
+        .env_remove("EVOLVE_TOKEN")
+        .stdin(Stdio::null())
+        .output()?;
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "started: {stderr}");
+    assert!(
+        stderr.contains("refusing to listen on non-loopback address 0.0.0.0"),
+        "{stderr}"
+    );
+    assert!(
+        !dir.path().join("evolve.db").exists(),
+        "a refused start created the database"
     );
     Ok(())
 }

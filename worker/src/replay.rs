@@ -407,6 +407,47 @@ mod tests {
     }
 
     #[test]
+    fn a_foraging_replay_has_its_selections_and_its_jobs_fitness() {
+        let network = || -> Vec<f64> {
+            (0..40)
+                .map(|i| ((i * 37 % 17) as f64 - 8.0) / 8.0)
+                .collect()
+        };
+        let job = Job {
+            job_id: 4,
+            lease_token: String::new(),
+            seed: 5,
+            task: Some(Task::ForagingTrial(ForagingTrial {
+                wall_seek_weights: network(),
+                corner_seek_weights: network(),
+                cylinder_seek_weights: network(),
+                salience_weights: SalienceWeights::hand_picked().to_genome().to_vec(),
+                duration_seconds: 4.0,
+            })),
+        };
+        let document = trace_document(&job, 50).expect("replays");
+        let result = crate::execute::execute(&job).expect("runs");
+        assert_eq!(document.kind, "foraging");
+        assert_eq!(document.fitness.to_bits(), result.fitness.to_bits());
+        assert_eq!(document.channels.len(), 5);
+        assert_eq!(document.frames.len(), 50);
+        assert!(document.frames.iter().all(|f| f.saliences.len() == 5));
+        assert!(
+            document
+                .frames
+                .iter()
+                .any(|f| f.selected.is_some_and(|k| k < 5)),
+            "no behaviour was ever selected"
+        );
+        let last = document.frames.last().map_or(0.0, |f| f.t);
+        assert!(
+            last > 3.9 && last < 4.0,
+            "the last frame is at {last} s of 4"
+        );
+        assert!(!document.arena.cylinders.is_empty());
+    }
+
+    #[test]
     fn a_job_without_a_task_is_an_error() {
         let replay = ReplayJob {
             replay_id: 9,

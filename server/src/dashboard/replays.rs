@@ -16,7 +16,7 @@ use std::{
 
 use evo::GenomeId;
 use proto::v1 as pb;
-use tokio::sync::Notify;
+use tokio::sync::{Notify, watch};
 use tonic::{Request, Response, Status};
 
 use crate::{service::MAX_LEASE_WAIT_MS, store::LeasedJob, wire};
@@ -62,9 +62,11 @@ struct Book {
 }
 
 /// The replay queue and the traces, shared by the dashboard and the replay service.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Replays {
     book: Mutex<Book>,
+    /// Turns true when the server shuts down: held leases answer at once.
+    stopping: watch::Receiver<bool>,
     /// Woken when a replay is queued (held leases wait on it).
     queued: Notify,
     /// Woken when a trace or a failure arrives (waiting dashboard requests wait on it).
@@ -72,6 +74,16 @@ pub struct Replays {
 }
 
 impl Replays {
+    /// An empty queue; `stopping` turns true when the server shuts down.
+    pub fn new(stopping: watch::Receiver<bool>) -> Replays {
+        Replays {
+            book: Mutex::default(),
+            stopping,
+            queued: Notify::new(),
+            finished: Notify::new(),
+        }
+    }
+
     fn book(&self) -> std::sync::MutexGuard<'_, Book> {
         self.book.lock().unwrap_or_else(PoisonError::into_inner)
     }
@@ -211,6 +223,7 @@ impl pb::replay_service_server::ReplayService for ReplayApi {
             request.into_inner().wait_ms.min(MAX_LEASE_WAIT_MS),
         ));
         let deadline = tokio::time::Instant::now() + wait;
+        let mut stopping = self.0.stopping.clone();
         loop {
             let queued = self.0.queued.notified();
             if let Some(replay) = self.0.lease() {
@@ -218,8 +231,15 @@ impl pb::replay_service_server::ReplayService for ReplayApi {
                     replay: Some(replay),
                 }));
             }
-            if tokio::time::timeout_at(deadline, queued).await.is_err() {
+            if *stopping.borrow() {
                 return Ok(Response::new(pb::LeaseReplayResponse { replay: None }));
+            }
+            tokio::select! {
+                _ = queued => {}
+                _ = stopping.changed() => {}
+                _ = tokio::time::sleep_until(deadline) => {
+                    return Ok(Response::new(pb::LeaseReplayResponse { replay: None }));
+                }
             }
         }
     }
@@ -270,7 +290,8 @@ mod tests {
 
     #[test]
     fn a_replay_is_queued_once_leased_once_and_kept() {
-        let replays = Replays::default();
+        let (_stop, stopping) = watch::channel(false);
+        let replays = Replays::new(stopping);
         let key = (GenomeId(3), 0);
         assert!(matches!(replays.request(key, job), ReplayState::Pending));
         assert!(matches!(replays.request(key, job), ReplayState::Pending));

@@ -166,8 +166,9 @@ function runsPage() {
       el("div", { class: "table-wrap" },
         el("table", { id: "runs" },
           el("thead", {}, el("tr", {},
-            el("th", { text: "Run" }), el("th", { text: "Behaviour" }), el("th", { text: "State" }),
-            el("th", { class: "num", text: "Generation" }), el("th", { class: "num", text: "Best" }),
+            el("th", { text: "Run" }), el("th", { class: "hide-phone", text: "Behaviour" }), el("th", { class: "hide-phone", text: "State" }),
+            el("th", { class: "num" }, el("span", { class: "hide-phone", text: "Generation" }), el("span", { class: "show-phone", text: "Gen" })),
+            el("th", { class: "num", text: "Best" }),
             el("th", { class: "num", text: "Mean" }), el("th", { class: "hide-phone", text: "Jobs" }))),
           body))),
     el("section", { class: "card" }, el("h2", { text: "Workers" }), el("div", { id: "workers" })));
@@ -179,9 +180,10 @@ function runRow(run) {
   const budget = run.selection_round && run.state !== "finished" ? `selection (${completed(run)} / ${run.generations})` : `${completed(run)} / ${run.generations}`;
   const share = run.generation_jobs_total ? run.generation_jobs_done / run.generation_jobs_total : 0;
   const row = el("tr", { class: "clickable", "data-run-id": run.run_id, onclick: () => { location.hash = `#/run/${run.run_id}`; } },
-    el("td", {}, el("a", { href: `#/run/${run.run_id}`, text: `#${run.run_id} ${run.name}` })),
-    el("td", { text: run.behaviour }),
-    el("td", {}, el("span", { class: `state ${run.state}`, text: run.state })),
+    el("td", { class: "name" }, el("a", { href: `#/run/${run.run_id}`, text: `#${run.run_id} ${run.name}` }),
+      el("span", { class: "show-phone" }, el("br"), el("span", { class: `state ${run.state}`, text: run.state }))),
+    el("td", { class: "hide-phone", text: run.behaviour }),
+    el("td", { class: "hide-phone" }, el("span", { class: `state ${run.state}`, text: run.state })),
     el("td", { class: "num", text: budget }),
     el("td", { class: "num best", text: fmt(run.best_fitness) }),
     el("td", { class: "num mean", text: fmt(run.mean_fitness) }),
@@ -220,11 +222,11 @@ function renderRates() {
     return;
   }
   workers.replaceChildren(el("div", { class: "table-wrap" }, el("table", {},
-    el("thead", {}, el("tr", {}, el("th", { text: "Worker" }), el("th", { text: "Host" }),
-      el("th", { class: "num", text: "Threads" }), el("th", { class: "num", text: "Held" }), el("th", { class: "num", text: "Done" }))),
+    el("thead", {}, el("tr", {}, el("th", { text: "Worker" }), el("th", { class: "hide-phone", text: "Host" }),
+      el("th", { class: "num", text: "Threads" }), el("th", { class: "num hide-phone", text: "Held" }), el("th", { class: "num", text: "Done" }))),
     el("tbody", {}, state.rates.workers.map((w) => el("tr", {},
-      el("td", { text: w.worker_id.slice(0, 12) }), el("td", { text: w.hostname }),
-      el("td", { class: "num", text: w.threads }), el("td", { class: "num", text: w.jobs_held }),
+      el("td", { text: w.worker_id.slice(0, 12) }), el("td", { class: "hide-phone", text: w.hostname }),
+      el("td", { class: "num", text: w.threads }), el("td", { class: "num hide-phone", text: w.jobs_held }),
       el("td", { class: "num", text: w.jobs_done })))))));
 }
 
