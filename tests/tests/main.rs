@@ -3,9 +3,11 @@
 
 mod automatic_controller;
 mod bad_input_binaries;
+mod dashboard;
 mod evolution;
 mod faults;
 mod foraging_jobs;
 mod load;
 mod log_colours;
 mod security;
+mod webdriver;

@@ -16,6 +16,7 @@
 
 mod migrations;
 mod records;
+mod replays;
 mod runs;
 mod work;
 
