@@ -4,7 +4,7 @@
 use std::{
     fmt,
     sync::atomic::{AtomicI64, Ordering},
-    time::{SystemTime, UNIX_EPOCH},
+    time::{Instant, SystemTime, UNIX_EPOCH},
 };
 
 /// A source of the current time in Unix milliseconds.
@@ -13,15 +13,46 @@ pub trait Clock: fmt::Debug + Send + Sync {
     fn now_ms(&self) -> i64;
 }
 
-/// The wall clock.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct SystemClock;
+/// The wall clock read once, when the clock is made, and advanced from then on by the monotonic
+/// clock: a lease's deadline is a span of real time, so setting the wall clock (by hand or by a
+/// time daemon's step) neither expires every lease at once nor keeps dead ones. Leases do not
+/// outlive the process (a restart re-queues them all), so nothing compares a deadline with
+/// another process's clock; the times the store shows people stay the wall clock's at start
+/// plus the time elapsed since.
+#[derive(Clone, Copy, Debug)]
+pub struct SystemClock {
+    anchor_unix_ms: i64,
+    anchor: Instant,
+}
+
+impl SystemClock {
+    /// The clock anchored at the wall clock's time now.
+    pub fn new() -> SystemClock {
+        let unix_ms = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX));
+        SystemClock::anchored(unix_ms, Instant::now())
+    }
+
+    /// The clock that reads `unix_ms` at `instant` and moves with the monotonic clock.
+    pub fn anchored(unix_ms: i64, instant: Instant) -> SystemClock {
+        SystemClock {
+            anchor_unix_ms: unix_ms,
+            anchor: instant,
+        }
+    }
+}
+
+impl Default for SystemClock {
+    fn default() -> SystemClock {
+        SystemClock::new()
+    }
+}
 
 impl Clock for SystemClock {
     fn now_ms(&self) -> i64 {
-        SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX))
+        let elapsed = i64::try_from(self.anchor.elapsed().as_millis()).unwrap_or(i64::MAX);
+        self.anchor_unix_ms.saturating_add(elapsed)
     }
 }
 
@@ -53,5 +84,30 @@ impl ManualClock {
 impl Clock for ManualClock {
     fn now_ms(&self) -> i64 {
         self.now_ms.load(Ordering::SeqCst)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_system_clock_moves_with_the_monotonic_clock_not_the_wall_clock() {
+        // Anchored at 1000 ms a moment ago: whatever the wall clock says now (about 1.8e12, or
+        // anything it was set to since), the clock says 1000 plus the time elapsed.
+        let anchor = Instant::now();
+        let clock = SystemClock::anchored(1000, anchor);
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        let now = clock.now_ms();
+        let elapsed = anchor.elapsed().as_millis() as i64;
+        assert!((1020..=1000 + elapsed).contains(&now), "{now}");
+        let later = clock.now_ms();
+        assert!(later >= now);
+        // Made now, it starts at the wall clock's time.
+        let wall = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .unwrap()
+            .as_millis() as i64;
+        assert!((SystemClock::new().now_ms() - wall).abs() < 1000);
     }
 }

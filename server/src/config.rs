@@ -4,7 +4,9 @@
 //! ```toml
 //! listen = "0.0.0.0:50051"
 //! db = "/var/lib/evolve/evolve.db"
-//! token_file = "/etc/evolve/token"      # or token = "..."
+//! token_file = "/etc/evolve/token"      # or token = "..."; serves both roles
+//! # worker_token_file = "/etc/evolve/worker-token"  # the worker service only
+//! # admin_token_file = "/etc/evolve/admin-token"    # the user service only
 //! tls_cert = "server.pem"
 //! tls_key = "server.key"
 //! lease_seconds = 30
@@ -56,8 +58,21 @@ pub enum ConfigError {
     },
     #[error("token file {0} is empty")]
     EmptyTokenFile(String),
-    #[error("the token is empty")]
-    EmptyToken,
+    #[error("token file {0} holds more than one line; a token is one line")]
+    MultiLineTokenFile(String),
+    #[error("the {0} is empty")]
+    EmptyToken(&'static str),
+    #[error("the {0} holds white space or control characters; a token is visible characters only")]
+    UnprintableToken(&'static str),
+    #[error(
+        "a {given} without a {missing} or --token would leave the {open} open to anyone; give \
+         both, or --token for both"
+    )]
+    HalfRoles {
+        given: &'static str,
+        missing: &'static str,
+        open: &'static str,
+    },
     #[error("cannot read TLS {what} {path}: {source}")]
     Tls {
         what: &'static str,
@@ -83,6 +98,10 @@ pub struct FileConfig {
     pub db: Option<PathBuf>,
     pub token: Option<String>,
     pub token_file: Option<PathBuf>,
+    pub worker_token: Option<String>,
+    pub worker_token_file: Option<PathBuf>,
+    pub admin_token: Option<String>,
+    pub admin_token_file: Option<PathBuf>,
     pub tls_cert: Option<PathBuf>,
     pub tls_key: Option<PathBuf>,
     pub insecure: Option<bool>,
@@ -133,8 +152,13 @@ impl TlsPem {
 #[derive(Clone, Debug)]
 pub struct ServerConfig {
     pub db_path: PathBuf,
-    /// Required `authorization: Bearer` token; `None` = open.
+    /// Required `authorization: Bearer` token of both services (unless a role's own is set);
+    /// `None` and no role token = open.
     pub token: Option<String>,
+    /// The worker service's token instead of `token`: it can make worker calls only.
+    pub worker_token: Option<String>,
+    /// The user service's token instead of `token`: it cannot make worker calls.
+    pub admin_token: Option<String>,
     pub tls: Option<TlsPem>,
     pub lease_seconds: u32,
     /// How often the reaper looks for expired leases.
@@ -153,13 +177,15 @@ impl ServerConfig {
         ServerConfig {
             db_path: db_path.into(),
             token: None,
+            worker_token: None,
+            admin_token: None,
             tls: None,
             lease_seconds: DEFAULT_LEASE_SECONDS,
             reaper_interval: Duration::from_secs(1),
             progress_interval: Duration::from_secs(1),
             create_default_experiment: true,
             experiment: ExperimentConfig::default(),
-            clock: Arc::new(SystemClock),
+            clock: Arc::new(SystemClock::new()),
         }
     }
 
@@ -168,11 +194,51 @@ impl ServerConfig {
         if self.lease_seconds == 0 || self.lease_seconds > 86_400 {
             return Err(ConfigError::LeaseSeconds(self.lease_seconds));
         }
-        if self.token.as_deref() == Some("") {
-            return Err(ConfigError::EmptyToken);
+        for (what, token) in [
+            ("token", &self.token),
+            ("worker token", &self.worker_token),
+            ("admin token", &self.admin_token),
+        ] {
+            if let Some(token) = token {
+                check_token(what, token)?;
+            }
         }
-        Ok(())
+        match (self.worker_role_token(), self.admin_role_token()) {
+            (Some(_), None) => Err(ConfigError::HalfRoles {
+                given: "worker token",
+                missing: "admin token",
+                open: "user service",
+            }),
+            (None, Some(_)) => Err(ConfigError::HalfRoles {
+                given: "admin token",
+                missing: "worker token",
+                open: "worker service",
+            }),
+            _ => Ok(()),
+        }
     }
+
+    /// The token the worker service requires (`None`: open).
+    pub fn worker_role_token(&self) -> Option<&str> {
+        self.worker_token.as_deref().or(self.token.as_deref())
+    }
+
+    /// The token the user service requires (`None`: open).
+    pub fn admin_role_token(&self) -> Option<&str> {
+        self.admin_token.as_deref().or(self.token.as_deref())
+    }
+}
+
+/// A token is one run of visible characters: not empty, no white space, no control character
+/// (which a header could not carry, or a copy and paste would lose).
+pub fn check_token(what: &'static str, token: &str) -> Result<(), ConfigError> {
+    if token.is_empty() {
+        return Err(ConfigError::EmptyToken(what));
+    }
+    if token.chars().any(|c| c.is_whitespace() || c.is_control()) {
+        return Err(ConfigError::UnprintableToken(what));
+    }
+    Ok(())
 }
 
 /// Refuses a non-loopback address without a token, unless `insecure`.
@@ -187,7 +253,8 @@ pub fn check_exposure(
     Ok(())
 }
 
-/// Reads a token file (trimmed of surrounding white space).
+/// Reads a token file: one line (trimmed of surrounding white space). Warns when the file can be
+/// read by its group or by everyone.
 pub fn read_token_file(path: &Path) -> Result<String, ConfigError> {
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::TokenFile {
         path: path.display().to_string(),
@@ -196,6 +263,23 @@ pub fn read_token_file(path: &Path) -> Result<String, ConfigError> {
     let token = text.trim().to_owned();
     if token.is_empty() {
         return Err(ConfigError::EmptyTokenFile(path.display().to_string()));
+    }
+    if token.contains(['\n', '\r']) {
+        return Err(ConfigError::MultiLineTokenFile(path.display().to_string()));
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        if let Ok(metadata) = std::fs::metadata(path)
+            && metadata.permissions().mode() & 0o077 != 0
+        {
+            tracing::warn!(
+                "token file {} can be read by others than its owner (mode {:o}); \
+                 chmod 600 it",
+                path.display(),
+                metadata.permissions().mode() & 0o777
+            );
+        }
     }
     Ok(token)
 }
@@ -220,6 +304,50 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(error.contains("population"), "{error}");
+    }
+
+    #[test]
+    fn tokens_of_white_space_and_half_roles_are_refused() {
+        let mut config = ServerConfig::new("x.db");
+        config.token = Some("   ".into());
+        assert!(matches!(
+            config.validate(),
+            Err(ConfigError::UnprintableToken("token"))
+        ));
+        config.token = Some("two words".into());
+        assert!(config.validate().is_err());
+        config.token = Some("t0ken".into());
+        assert!(config.validate().is_ok());
+        config.token = None;
+        config.admin_token = Some("admin".into());
+        assert!(matches!(
+            config.validate(),
+            Err(ConfigError::HalfRoles {
+                open: "worker service",
+                ..
+            })
+        ));
+        config.worker_token = Some("worker".into());
+        assert!(config.validate().is_ok());
+        assert_eq!(config.worker_role_token(), Some("worker"));
+        assert_eq!(config.admin_role_token(), Some("admin"));
+        config.admin_token = None;
+        config.token = Some("both".into());
+        assert_eq!(config.admin_role_token(), Some("both"));
+        assert_eq!(config.worker_role_token(), Some("worker"));
+    }
+
+    #[test]
+    fn a_token_file_of_two_lines_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("token");
+        std::fs::write(&path, "first\nsecond\n").unwrap();
+        assert!(matches!(
+            read_token_file(&path),
+            Err(ConfigError::MultiLineTokenFile(_))
+        ));
+        std::fs::write(&path, "  only  \n").unwrap();
+        assert_eq!(read_token_file(&path).unwrap(), "only");
     }
 
     #[test]

@@ -122,18 +122,19 @@ pub async fn run(
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1alpha()?;
 
-    let check = TokenCheck::new(config.token.clone());
+    // Each service takes its role's token: a worker token cannot call the user service, nor an
+    // admin token the worker service (one `token` serves both).
     let workers = SizeLimitStatus(InterceptedService::new(
         WorkerServiceServer::new(WorkerApi(shared.clone()))
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES),
-        check.clone(),
+        TokenCheck::new(config.worker_role_token().map(str::to_owned)),
     ));
     let users = SizeLimitStatus(InterceptedService::new(
         UserServiceServer::new(UserApi(shared.clone()))
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES),
-        check,
+        TokenCheck::new(config.admin_role_token().map(str::to_owned)),
     ));
 
     let mut builder = Server::builder();

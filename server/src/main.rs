@@ -25,7 +25,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Serve until SIGINT or SIGTERM.
-    Start(StartArgs),
+    Start(Box<StartArgs>),
     /// TLS files for the server.
     #[command(subcommand)]
     Tls(TlsCommand),
@@ -79,6 +79,30 @@ struct StartArgs {
     /// File holding the token.
     #[arg(long)]
     token_file: Option<PathBuf>,
+    /// Token for the worker service only, in place of --token there: it can make worker calls
+    /// and nothing else. Goes with --admin-token (or --token).
+    #[arg(
+        long,
+        env = "EVOLVE_WORKER_TOKEN",
+        hide_env_values = true,
+        conflicts_with = "worker_token_file"
+    )]
+    worker_token: Option<String>,
+    /// File holding the worker token.
+    #[arg(long)]
+    worker_token_file: Option<PathBuf>,
+    /// Token for the user service only (runs, status, history), in place of --token there: it
+    /// cannot make worker calls. Goes with --worker-token (or --token).
+    #[arg(
+        long,
+        env = "EVOLVE_ADMIN_TOKEN",
+        hide_env_values = true,
+        conflicts_with = "admin_token_file"
+    )]
+    admin_token: Option<String>,
+    /// File holding the admin token.
+    #[arg(long)]
+    admin_token_file: Option<PathBuf>,
     /// PEM certificate chain for TLS.
     #[arg(long, requires = "tls_key")]
     tls_cert: Option<PathBuf>,
@@ -115,7 +139,7 @@ fn main() -> std::process::ExitCode {
     let cli = parse_command_line();
     let outcome = match cli.command {
         Command::Start(args) => match tokio::runtime::Runtime::new() {
-            Ok(runtime) => runtime.block_on(start(args)),
+            Ok(runtime) => runtime.block_on(start(*args)),
             Err(error) => Err(anyhow::Error::new(error).context("cannot start the async runtime")),
         },
         Command::Tls(TlsCommand::Init(args)) => tls_init(args),
@@ -192,15 +216,20 @@ async fn start(args: StartArgs) -> anyhow::Result<()> {
         Some(addr) => addr,
         None => DEFAULT_LISTEN.parse().context("default listen address")?,
     };
-    let token = match (&args.token, &args.token_file, &file.token, &file.token_file) {
-        (Some(token), _, _, _) => Some(token.clone()),
-        (None, Some(path), _, _) => Some(config::read_token_file(path)?),
-        (None, None, Some(token), _) => Some(token.clone()),
-        (None, None, None, Some(path)) => Some(config::read_token_file(path)?),
-        _ => None,
-    };
+    let token = resolve_token(&args.token, &args.token_file, &file.token, &file.token_file)?;
+    let worker_token = resolve_token(
+        &args.worker_token,
+        &args.worker_token_file,
+        &file.worker_token,
+        &file.worker_token_file,
+    )?;
+    let admin_token = resolve_token(
+        &args.admin_token,
+        &args.admin_token_file,
+        &file.admin_token,
+        &file.admin_token_file,
+    )?;
     let insecure = args.insecure || file.insecure.unwrap_or(false);
-    config::check_exposure(listen, token.as_deref(), insecure)?;
     let tls = match (
         args.tls_cert.or(file.tls_cert),
         args.tls_key.or(file.tls_key),
@@ -215,6 +244,8 @@ async fn start(args: StartArgs) -> anyhow::Result<()> {
             .unwrap_or_else(|| PathBuf::from(DEFAULT_DB)),
     );
     config.token = token;
+    config.worker_token = worker_token;
+    config.admin_token = admin_token;
     config.tls = tls;
     config.lease_seconds = args
         .lease_seconds
@@ -222,12 +253,29 @@ async fn start(args: StartArgs) -> anyhow::Result<()> {
         .unwrap_or(DEFAULT_LEASE_SECONDS);
     config.experiment = file.experiment;
     config.validate()?;
+    config::check_exposure(listen, config.worker_role_token(), insecure)?;
 
     let listener = tokio::net::TcpListener::bind(listen)
         .await
         .with_context(|| format!("cannot listen on {listen}"))?;
     evolve_server::run(config, listener, shutdown_signal()).await?;
     Ok(())
+}
+
+/// A token from its flag, its flag's file, the config file's value or its file, in that order.
+fn resolve_token(
+    flag: &Option<String>,
+    flag_file: &Option<PathBuf>,
+    value: &Option<String>,
+    value_file: &Option<PathBuf>,
+) -> anyhow::Result<Option<String>> {
+    Ok(match (flag, flag_file, value, value_file) {
+        (Some(token), _, _, _) => Some(token.clone()),
+        (None, Some(path), _, _) => Some(config::read_token_file(path)?),
+        (None, None, Some(token), _) => Some(token.clone()),
+        (None, None, None, Some(path)) => Some(config::read_token_file(path)?),
+        _ => None,
+    })
 }
 
 /// Resolves on SIGINT or SIGTERM.

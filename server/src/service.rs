@@ -19,7 +19,7 @@ use crate::{
     clock::Clock,
     error::{Error, Result},
     experiment::{ExperimentConfig, train_cylinder_seek},
-    store::{Changes, Store},
+    store::{Changes, Store, WorkerKey},
     wire,
 };
 
@@ -174,7 +174,7 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
         request: Request<pb::RegisterRequest>,
     ) -> Result<Response<pb::RegisterResponse>, Status> {
         let request = request.into_inner();
-        let worker_id = self
+        let worker = self
             .0
             .store
             .register_worker(
@@ -185,14 +185,16 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
             )
             .await?;
         tracing::info!(
-            "worker {worker_id} registered from {} with {} threads",
+            "worker {} registered from {:?} with {} threads",
+            worker.id,
             request.hostname,
             request.threads
         );
         Ok(Response::new(pb::RegisterResponse {
-            worker_id,
+            worker_id: worker.id,
             lease_seconds: self.0.lease_seconds,
             heartbeat_interval_ms: (self.0.lease_seconds * 1000 / 3).max(100),
+            worker_secret: worker.secret,
         }))
     }
 
@@ -201,6 +203,7 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
         request: Request<pb::LeaseJobsRequest>,
     ) -> Result<Response<pb::LeaseJobsResponse>, Status> {
         let request = request.into_inner();
+        let worker = WorkerKey::new(request.worker_id, request.worker_secret);
         let shared = &self.0;
         let wait = Duration::from_millis(u64::from(request.wait_ms.min(MAX_LEASE_WAIT_MS)));
         let deadline = tokio::time::Instant::now() + wait;
@@ -212,7 +215,7 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
             notified.as_mut().enable();
             let jobs = shared
                 .store
-                .lease_jobs(&request.worker_id, request.max_jobs, shared.now())
+                .lease_jobs(&worker, request.max_jobs, shared.now())
                 .await?;
             let now = tokio::time::Instant::now();
             if !jobs.is_empty() || now >= deadline || *stopping.borrow() {
@@ -243,10 +246,12 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
         request: Request<pb::HeartbeatRequest>,
     ) -> Result<Response<pb::HeartbeatResponse>, Status> {
         let request = request.into_inner();
+        let worker = WorkerKey::new(request.worker_id, request.worker_secret);
+        let job_ids = wire::job_ids_from_wire(&request.job_ids);
         let held_job_ids = self
             .0
             .store
-            .heartbeat(&request.worker_id, self.0.now())
+            .heartbeat(&worker, &job_ids, self.0.now())
             .await?;
         let held_job_ids = wire::job_ids(&held_job_ids);
         Ok(Response::new(pb::HeartbeatResponse { held_job_ids }))
@@ -257,6 +262,7 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
         request: Request<pb::SubmitResultsRequest>,
     ) -> Result<Response<pb::SubmitResultsResponse>, Status> {
         let request = request.into_inner();
+        let worker = WorkerKey::new(request.worker_id, request.worker_secret);
         let now = self.0.now();
         let results: Vec<_> = request
             .results
@@ -266,7 +272,7 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
         let outcome = self
             .0
             .store
-            .submit_and_lease(&request.worker_id, &results, request.lease_max_jobs, now)
+            .submit_and_lease(&worker, &results, request.lease_max_jobs, now)
             .await?;
         self.0.rate.record(now, u64::from(outcome.accepted));
         self.0.publish(&outcome.changes).await;
@@ -281,11 +287,12 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
         request: Request<pb::ReleaseJobsRequest>,
     ) -> Result<Response<pb::ReleaseJobsResponse>, Status> {
         let request = request.into_inner();
-        let job_ids = wire::job_ids_from_wire(&request.job_ids);
+        let leases = wire::leases_from_wire(&request.job_ids, request.lease_tokens)?;
+        let worker = WorkerKey::new(request.worker_id, request.worker_secret);
         let released = self
             .0
             .store
-            .release_jobs(&request.worker_id, &job_ids, self.0.now())
+            .release_jobs(&worker, &leases, self.0.now())
             .await?;
         if released > 0 {
             self.0.jobs_available.notify_waiters();

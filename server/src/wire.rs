@@ -242,6 +242,26 @@ pub fn job_ids_from_wire(ids: &[i64]) -> Vec<JobId> {
     ids.iter().copied().map(JobId).collect()
 }
 
+/// A hand-back's jobs with their lease tokens (`job_ids[i]` under `lease_tokens[i]`).
+pub fn leases_from_wire(
+    job_ids: &[i64],
+    lease_tokens: Vec<String>,
+) -> Result<Vec<(JobId, String)>> {
+    if job_ids.len() != lease_tokens.len() {
+        return Err(Error::InvalidArgument(format!(
+            "{} job ids and {} lease tokens: each job is handed back under its lease token",
+            job_ids.len(),
+            lease_tokens.len()
+        )));
+    }
+    Ok(job_ids
+        .iter()
+        .copied()
+        .map(JobId)
+        .zip(lease_tokens)
+        .collect())
+}
+
 /// Job ids for the wire.
 pub fn job_ids(ids: &[JobId]) -> Vec<i64> {
     ids.iter().map(|id| id.0).collect()

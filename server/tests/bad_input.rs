@@ -14,9 +14,18 @@ async fn fingerprint(users: &mut UserServiceClient<Channel>) -> Vec<pb::Run> {
     all_runs(users).await
 }
 
-fn submit(worker_id: &str, results: Vec<pb::JobResult>) -> pb::SubmitResultsRequest {
+/// A worker as a request may name it, registered or not.
+fn as_worker(id: &str, secret: &str) -> TestWorker {
+    TestWorker {
+        id: id.into(),
+        secret: secret.into(),
+    }
+}
+
+fn submit(worker_id: &TestWorker, results: Vec<pb::JobResult>) -> pb::SubmitResultsRequest {
     pb::SubmitResultsRequest {
-        worker_id: worker_id.into(),
+        worker_id: worker_id.id.clone(),
+        worker_secret: worker_id.secret.clone(),
         results,
         lease_max_jobs: 0,
     }
@@ -35,7 +44,8 @@ async fn bad_requests_get_precise_statuses_and_change_nothing() {
     let worker = register(&mut workers).await;
     let jobs = workers
         .lease_jobs(pb::LeaseJobsRequest {
-            worker_id: worker.clone(),
+            worker_id: worker.id.clone(),
+            worker_secret: worker.secret.clone(),
             max_jobs: 3,
             wait_ms: 0,
         })
@@ -60,15 +70,36 @@ async fn bad_requests_get_precise_statuses_and_change_nothing() {
     let submissions: Vec<(&str, pb::SubmitResultsRequest, Code, String)> = vec![
         (
             "unknown worker",
-            submit("w-nobody", vec![good.clone()]),
+            submit(&as_worker("w-nobody", &worker.secret), vec![good.clone()]),
             Code::NotFound,
-            "unknown worker".into(),
+            "no worker \"w-nobody\" registered with this secret".into(),
+        ),
+        (
+            "the worker's id with another secret",
+            submit(&as_worker(&worker.id, "guessed"), vec![good.clone()]),
+            Code::NotFound,
+            "registered with this secret".into(),
+        ),
+        (
+            "no secret",
+            submit(&as_worker(&worker.id, ""), vec![good.clone()]),
+            Code::InvalidArgument,
+            "worker_secret is empty".into(),
         ),
         (
             "empty worker id",
-            submit("", vec![good.clone()]),
+            submit(&as_worker("", &worker.secret), vec![good.clone()]),
             Code::InvalidArgument,
             "worker_id".into(),
+        ),
+        (
+            "a worker id of a megabyte, not echoed",
+            submit(
+                &as_worker(&"w".repeat(1 << 20), &worker.secret),
+                vec![good.clone()],
+            ),
+            Code::InvalidArgument,
+            "worker_id is 1048576 bytes long".into(),
         ),
         (
             "unknown job",
@@ -145,6 +176,10 @@ async fn bad_requests_get_precise_statuses_and_change_nothing() {
             "{case}: {:?} should say {words:?}",
             status.message()
         );
+        assert!(
+            status.message().len() < 1000,
+            "{case}: the message echoes the request at length"
+        );
         assert_eq!(
             fingerprint(&mut users).await,
             before,
@@ -157,13 +192,15 @@ async fn bad_requests_get_precise_statuses_and_change_nothing() {
             worker_id: "w-nobody".into(),
             max_jobs: 1,
             wait_ms: 0,
+            worker_secret: worker.secret.clone(),
         })
         .await
         .unwrap_err();
     assert_eq!(status.code(), Code::NotFound);
     let status = workers
         .lease_jobs(pb::LeaseJobsRequest {
-            worker_id: worker.clone(),
+            worker_id: worker.id.clone(),
+            worker_secret: worker.secret.clone(),
             max_jobs: 0,
             wait_ms: 0,
         })
@@ -173,6 +210,8 @@ async fn bad_requests_get_precise_statuses_and_change_nothing() {
     let status = workers
         .heartbeat(pb::HeartbeatRequest {
             worker_id: "w-nobody".into(),
+            job_ids: Vec::new(),
+            worker_secret: worker.secret.clone(),
         })
         .await
         .unwrap_err();
@@ -379,7 +418,10 @@ async fn without_the_token_every_call_is_unauthenticated_and_changes_nothing() {
         .create_run(with_token(tiny_run(4, 2, 1, 1), "s3cret"))
         .await
         .unwrap();
-    let register = pb::RegisterRequest::default();
+    let register = pb::RegisterRequest {
+        threads: 1,
+        ..Default::default()
+    };
     workers
         .register(with_token(register, "s3cret"))
         .await

@@ -43,7 +43,8 @@ async fn a_fitness_that_would_overflow_a_mean_is_refused_and_the_run_completes()
     ] {
         let status = workers
             .submit_results(pb::SubmitResultsRequest {
-                worker_id: worker.clone(),
+                worker_id: worker.id.clone(),
+                worker_secret: worker.secret.clone(),
                 results: batch.clone(),
                 lease_max_jobs: 0,
             })
@@ -74,7 +75,8 @@ async fn a_fitness_that_would_overflow_a_mean_is_refused_and_the_run_completes()
     // The same jobs, still leased, take valid results, and the run completes.
     workers
         .submit_results(pb::SubmitResultsRequest {
-            worker_id: worker.clone(),
+            worker_id: worker.id.clone(),
+            worker_secret: worker.secret.clone(),
             results: jobs.iter().map(result_for).collect(),
             lease_max_jobs: 0,
         })

@@ -46,10 +46,9 @@ async fn a_stalled_workers_jobs_are_reaped_and_its_late_results_refused() {
         held.iter().map(|j| j.job_id).collect::<Vec<_>>(),
         "the reaper re-queued the stalled worker's jobs"
     );
+    let held_ids: Vec<i64> = held.iter().map(|j| j.job_id).collect();
     let heartbeat = workers
-        .heartbeat(pb::HeartbeatRequest {
-            worker_id: stalled.clone(),
-        })
+        .heartbeat(stalled.heartbeat(&held_ids))
         .await
         .unwrap()
         .into_inner();
@@ -57,7 +56,8 @@ async fn a_stalled_workers_jobs_are_reaped_and_its_late_results_refused() {
 
     workers
         .submit_results(pb::SubmitResultsRequest {
-            worker_id: healthy.clone(),
+            worker_id: healthy.id.clone(),
+            worker_secret: healthy.secret.clone(),
             results: reaped.iter().map(result_for).collect(),
             lease_max_jobs: 0,
         })
@@ -65,7 +65,8 @@ async fn a_stalled_workers_jobs_are_reaped_and_its_late_results_refused() {
         .unwrap();
     let late = workers
         .submit_results(pb::SubmitResultsRequest {
-            worker_id: stalled.clone(),
+            worker_id: stalled.id.clone(),
+            worker_secret: stalled.secret.clone(),
             results: held.iter().map(result_for).collect(),
             lease_max_jobs: 0,
         })
@@ -74,7 +75,8 @@ async fn a_stalled_workers_jobs_are_reaped_and_its_late_results_refused() {
     assert_eq!(late.code(), Code::FailedPrecondition);
     let again = workers
         .submit_results(pb::SubmitResultsRequest {
-            worker_id: healthy.clone(),
+            worker_id: healthy.id.clone(),
+            worker_secret: healthy.secret.clone(),
             results: reaped.iter().map(result_for).collect(),
             lease_max_jobs: 0,
         })
@@ -107,7 +109,7 @@ async fn a_stalled_workers_jobs_are_reaped_and_its_late_results_refused() {
         .map(|w| (w.worker_id.clone(), w.jobs_done))
         .collect();
     assert!(
-        done.contains(&(healthy.clone(), 4)) && done.contains(&(stalled.clone(), 0)),
+        done.contains(&(healthy.id.clone(), 4)) && done.contains(&(stalled.id.clone(), 0)),
         "{done:?}"
     );
     server.stop().await.unwrap();
@@ -125,12 +127,11 @@ async fn heartbeats_keep_a_lease_alive_past_its_first_deadline() {
     users.create_run(tiny_run(4, 1, 1, 3)).await.unwrap();
     let worker = register(&mut workers).await;
     let held = lease(&mut workers, &worker, 2).await;
+    let held_ids: Vec<i64> = held.iter().map(|j| j.job_id).collect();
     for _ in 0..5 {
         clock.advance_ms(6_000);
         let beat = workers
-            .heartbeat(pb::HeartbeatRequest {
-                worker_id: worker.clone(),
-            })
+            .heartbeat(worker.heartbeat(&held_ids))
             .await
             .unwrap()
             .into_inner();
@@ -139,10 +140,55 @@ async fn heartbeats_keep_a_lease_alive_past_its_first_deadline() {
     // 30 s after the lease, well past its first deadline: still accepted.
     workers
         .submit_results(pb::SubmitResultsRequest {
-            worker_id: worker.clone(),
+            worker_id: worker.id.clone(),
+            worker_secret: worker.secret.clone(),
             results: held.iter().map(result_for).collect(),
             lease_max_jobs: 0,
         })
+        .await
+        .unwrap();
+    server.stop().await.unwrap();
+}
+
+#[tokio::test]
+async fn a_lease_whose_reply_was_lost_expires_while_the_worker_heartbeats() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = test_config(dir.path().join("evolve.db"));
+    config.lease_seconds = 10;
+    let clock = manual_clock(&mut config);
+    let server = TestServer::start(config).await;
+    let mut users = server.users().await;
+    let mut workers = server.workers().await;
+    users.create_run(tiny_run(2, 1, 1, 3)).await.unwrap();
+    let worker = register(&mut workers).await;
+    // The worker asks for jobs and the reply never reaches it (a timeout, a reset): the server
+    // leased them, the worker holds nothing.
+    let lost: Vec<i64> = lease(&mut workers, &worker, 10)
+        .await
+        .iter()
+        .map(|j| j.job_id)
+        .collect();
+    assert_eq!(lost.len(), 2);
+    // It goes on heartbeating every few seconds, naming the jobs it holds: none.
+    let mut requeued = Vec::new();
+    for _ in 0..100 {
+        clock.advance_ms(3_000);
+        let beat = workers
+            .heartbeat(worker.heartbeat(&[]))
+            .await
+            .unwrap()
+            .into_inner();
+        assert!(beat.held_job_ids.is_empty(), "{beat:?}");
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        requeued = lease(&mut workers, &worker, 10).await;
+        if !requeued.is_empty() {
+            break;
+        }
+    }
+    // Past the lease's deadline the reaper re-queued the jobs, and they are offered again.
+    assert_eq!(requeued.iter().map(|j| j.job_id).collect::<Vec<_>>(), lost);
+    workers
+        .submit_results(worker.submit(requeued.iter().map(result_for).collect()))
         .await
         .unwrap();
     server.stop().await.unwrap();
@@ -179,7 +225,8 @@ async fn several_workers_finish_a_run_with_every_job_counted_once() {
                 evaluated += jobs.len();
                 workers
                     .submit_results(pb::SubmitResultsRequest {
-                        worker_id: worker.clone(),
+                        worker_id: worker.id.clone(),
+                        worker_secret: worker.secret.clone(),
                         results: jobs.iter().map(result_for).collect(),
                         lease_max_jobs: 0,
                     })
@@ -188,7 +235,8 @@ async fn several_workers_finish_a_run_with_every_job_counted_once() {
                 // A repeated submission of the same batch is refused, never counted.
                 let repeat = workers
                     .submit_results(pb::SubmitResultsRequest {
-                        worker_id: worker.clone(),
+                        worker_id: worker.id.clone(),
+                        worker_secret: worker.secret.clone(),
                         results: jobs.iter().map(result_for).collect(),
                         lease_max_jobs: 0,
                     })

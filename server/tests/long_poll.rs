@@ -12,16 +12,17 @@ use tonic::{Code, transport::Channel};
 
 type Workers = WorkerServiceClient<Channel>;
 
-fn lease_request(worker: &str, max_jobs: u32, wait_ms: u32) -> pb::LeaseJobsRequest {
+fn lease_request(worker: &TestWorker, max_jobs: u32, wait_ms: u32) -> pb::LeaseJobsRequest {
     pb::LeaseJobsRequest {
-        worker_id: worker.into(),
+        worker_id: worker.id.clone(),
+        worker_secret: worker.secret.clone(),
         max_jobs,
         wait_ms,
     }
 }
 
 /// Leases at once (no wait); the jobs.
-async fn lease(workers: &mut Workers, worker: &str, max_jobs: u32) -> Vec<pb::Job> {
+async fn lease(workers: &mut Workers, worker: &TestWorker, max_jobs: u32) -> Vec<pb::Job> {
     workers
         .lease_jobs(lease_request(worker, max_jobs, 0))
         .await
@@ -33,13 +34,14 @@ async fn lease(workers: &mut Workers, worker: &str, max_jobs: u32) -> Vec<pb::Jo
 /// Submits `results`, leasing up to `lease_max_jobs` with them.
 async fn submit(
     workers: &mut Workers,
-    worker: &str,
+    worker: &TestWorker,
     results: Vec<pb::JobResult>,
     lease_max_jobs: u32,
 ) -> Result<pb::SubmitResultsResponse, tonic::Status> {
     workers
         .submit_results(pb::SubmitResultsRequest {
-            worker_id: worker.into(),
+            worker_id: worker.id.clone(),
+            worker_secret: worker.secret.clone(),
             results,
             lease_max_jobs,
         })
@@ -146,7 +148,8 @@ async fn a_refused_submission_leases_nothing_and_an_unknown_worker_is_not_found(
     results[2].lease_token = "not-the-token".into();
     let error = workers
         .submit_results(pb::SubmitResultsRequest {
-            worker_id: worker.clone(),
+            worker_id: worker.id.clone(),
+            worker_secret: worker.secret.clone(),
             results,
             lease_max_jobs: 4,
         })
@@ -154,16 +157,16 @@ async fn a_refused_submission_leases_nothing_and_an_unknown_worker_is_not_found(
         .unwrap_err();
     assert_eq!(error.code(), Code::FailedPrecondition, "{error:?}");
     assert!(error.message().contains(&format!("job {}", jobs[2].job_id)));
-    // The 4 jobs still pending were not leased by the refused call: the worker holds its 4.
+    // The 4 jobs still pending were not leased by the refused call: of the generation's 8 jobs
+    // the worker holds its 4.
+    let every_job: Vec<i64> = (1..=8).collect();
     let held = workers
-        .heartbeat(pb::HeartbeatRequest {
-            worker_id: worker.clone(),
-        })
+        .heartbeat(worker.heartbeat(&every_job))
         .await
         .unwrap()
         .into_inner()
         .held_job_ids;
-    assert_eq!(held.len(), 4);
+    assert_eq!(held, jobs.iter().map(|j| j.job_id).collect::<Vec<_>>());
     // The good results of the refused batch were not stored either: they are accepted now.
     let response = submit(&mut workers, &worker, results_for(&jobs), 0)
         .await
@@ -171,7 +174,14 @@ async fn a_refused_submission_leases_nothing_and_an_unknown_worker_is_not_found(
     assert_eq!(response.accepted, 4);
 
     let error = workers
-        .lease_jobs(lease_request("w-nobody", 1, 5000))
+        .lease_jobs(lease_request(
+            &TestWorker {
+                id: "w-nobody".into(),
+                secret: worker.secret.clone(),
+            },
+            1,
+            5000,
+        ))
         .await
         .unwrap_err();
     assert_eq!(error.code(), Code::NotFound);

@@ -105,7 +105,8 @@ async fn the_default_experiment_runs_every_stage_in_order() {
     loop {
         let jobs = workers
             .lease_jobs(pb::LeaseJobsRequest {
-                worker_id: worker.clone(),
+                worker_id: worker.id.clone(),
+                worker_secret: worker.secret.clone(),
                 max_jobs: 7,
                 wait_ms: 0,
             })
@@ -154,7 +155,8 @@ async fn the_default_experiment_runs_every_stage_in_order() {
             }
             let status = workers
                 .submit_results(pb::SubmitResultsRequest {
-                    worker_id: worker.clone(),
+                    worker_id: worker.id.clone(),
+                    worker_secret: worker.secret.clone(),
                     results: bare,
                     lease_max_jobs: 0,
                 })
@@ -165,7 +167,8 @@ async fn the_default_experiment_runs_every_stage_in_order() {
         }
         workers
             .submit_results(pb::SubmitResultsRequest {
-                worker_id: worker.clone(),
+                worker_id: worker.id.clone(),
+                worker_secret: worker.secret.clone(),
                 results: jobs.iter().map(result_for).collect(),
                 lease_max_jobs: 0,
             })

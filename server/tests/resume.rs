@@ -22,7 +22,8 @@ async fn work_some(server: &TestServer, batches: usize, leave_leased: bool) -> u
     for _ in 0..batches {
         let jobs = workers
             .lease_jobs(pb::LeaseJobsRequest {
-                worker_id: worker.clone(),
+                worker_id: worker.id.clone(),
+                worker_secret: worker.secret.clone(),
                 max_jobs: 4,
                 wait_ms: 0,
             })
@@ -36,7 +37,8 @@ async fn work_some(server: &TestServer, batches: usize, leave_leased: bool) -> u
         evaluated += jobs.len();
         workers
             .submit_results(pb::SubmitResultsRequest {
-                worker_id: worker.clone(),
+                worker_id: worker.id.clone(),
+                worker_secret: worker.secret.clone(),
                 results: jobs.iter().map(result_for).collect(),
                 lease_max_jobs: 0,
             })
@@ -46,7 +48,8 @@ async fn work_some(server: &TestServer, batches: usize, leave_leased: bool) -> u
     if leave_leased {
         workers
             .lease_jobs(pb::LeaseJobsRequest {
-                worker_id: worker.clone(),
+                worker_id: worker.id.clone(),
+                worker_secret: worker.secret.clone(),
                 max_jobs: 3,
                 wait_ms: 0,
             })
@@ -136,7 +139,8 @@ async fn run_with_workers(db: &Path, count: usize) -> pb::RunHistory {
             loop {
                 let jobs = workers
                     .lease_jobs(pb::LeaseJobsRequest {
-                        worker_id: worker.clone(),
+                        worker_id: worker.id.clone(),
+                        worker_secret: worker.secret.clone(),
                         max_jobs: 1 + index as u32 % 3,
                         wait_ms: 0,
                     })
@@ -161,7 +165,8 @@ async fn run_with_workers(db: &Path, count: usize) -> pb::RunHistory {
                 for job in jobs.iter().rev() {
                     workers
                         .submit_results(pb::SubmitResultsRequest {
-                            worker_id: worker.clone(),
+                            worker_id: worker.id.clone(),
+                            worker_secret: worker.secret.clone(),
                             results: vec![result_for(job)],
                             lease_max_jobs: 0,
                         })

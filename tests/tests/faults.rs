@@ -260,6 +260,7 @@ async fn a_stalled_worker_loses_its_leases_and_its_late_results_are_refused() {
             worker_id: registration.worker_id.clone(),
             max_jobs: 1,
             wait_ms: 0,
+            worker_secret: registration.worker_secret.clone(),
         })
         .await
         .expect("lease")
@@ -283,6 +284,7 @@ async fn a_stalled_worker_loses_its_leases_and_its_late_results_are_refused() {
             worker_id: registration.worker_id.clone(),
             results: vec![late_result],
             lease_max_jobs: 0,
+            worker_secret: registration.worker_secret.clone(),
         })
         .await
         .expect_err("a result after the lease expired is refused");

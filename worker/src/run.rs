@@ -188,9 +188,11 @@ pub async fn run_with(
 }
 
 /// A registration with the server.
-#[derive(Clone, Debug)]
+#[derive(Clone)]
 struct Session {
     worker_id: String,
+    /// The registration's secret, which every call after Register carries.
+    worker_secret: String,
     heartbeat_interval: Duration,
 }
 
@@ -255,8 +257,8 @@ struct Worker {
     running: BTreeSet<i64>,
     /// Jobs the server no longer gives us: their results are dropped when they come.
     stale: BTreeSet<i64>,
-    /// Jobs to hand back (they could not be run).
-    to_release: Vec<i64>,
+    /// Jobs to hand back (they could not be run), with their lease tokens.
+    to_release: Vec<(i64, String)>,
     /// The wait before retrying a failed call.
     backoff: Backoff,
     summary: WorkerSummary,
@@ -472,6 +474,7 @@ impl Worker {
         );
         self.session = Some(Session {
             worker_id: response.worker_id,
+            worker_secret: response.worker_secret,
             heartbeat_interval: Duration::from_millis(heartbeat_ms),
         });
         self.backoff.reset();
@@ -482,6 +485,13 @@ impl Worker {
         self.session
             .as_ref()
             .map(|s| s.worker_id.clone())
+            .unwrap_or_default()
+    }
+
+    fn worker_secret(&self) -> String {
+        self.session
+            .as_ref()
+            .map(|s| s.worker_secret.clone())
             .unwrap_or_default()
     }
 
@@ -498,6 +508,7 @@ impl Worker {
             worker_id: self.worker_id(),
             max_jobs: u32::try_from(wanted).unwrap_or(u32::MAX),
             wait_ms: wait.as_millis() as u32,
+            worker_secret: self.worker_secret(),
         };
         let sent = Instant::now();
         let response = call(self.client.lease_jobs(request))
@@ -524,11 +535,22 @@ impl Worker {
         Ok(next)
     }
 
-    /// Tells the server the worker is alive, and drops the jobs whose lease it re-queued: queued
-    /// ones at once, finished ones unsubmitted, running ones when they finish.
+    /// Tells the server the worker is alive and which jobs it holds (queued, running, finished
+    /// and unsubmitted: only their leases are extended), and drops the jobs whose lease it
+    /// re-queued: queued ones at once, finished ones unsubmitted, running ones when they finish.
     async fn heartbeat(&mut self) -> Result<(), Failure> {
+        self.collect();
+        let job_ids: Vec<i64> = self
+            .running
+            .iter()
+            .copied()
+            .filter(|id| !self.stale.contains(id))
+            .chain(self.unsubmitted.iter().map(|result| result.job_id))
+            .collect();
         let request = HeartbeatRequest {
             worker_id: self.worker_id(),
+            job_ids,
+            worker_secret: self.worker_secret(),
         };
         let response = call(self.client.heartbeat(request))
             .await
@@ -581,7 +603,7 @@ impl Worker {
             Err(error) => {
                 error!(job_id, %error, "cannot run job; handing it back");
                 self.summary.failed += 1;
-                self.to_release.push(job_id);
+                self.to_release.push((job_id, done.job.lease_token.clone()));
             }
         }
     }
@@ -603,6 +625,7 @@ impl Worker {
             worker_id: self.worker_id(),
             results: results.clone(),
             lease_max_jobs: u32::try_from(lease_max_jobs).unwrap_or(u32::MAX),
+            worker_secret: self.worker_secret(),
         };
         let sent = Instant::now();
         match call(self.client.submit_results(request)).await {
@@ -660,6 +683,7 @@ impl Worker {
                 worker_id: self.worker_id(),
                 results: vec![result.clone()],
                 lease_max_jobs: 0,
+                worker_secret: self.worker_secret(),
             };
             match call(self.client.submit_results(request)).await {
                 Ok(response) => self.summary.submitted += u64::from(response.accepted),
@@ -692,11 +716,15 @@ impl Worker {
         Ok(())
     }
 
-    async fn release(&mut self, job_ids: Vec<i64>) -> Result<(), Failure> {
-        let count = job_ids.len();
+    /// Hands jobs back, each under its lease token.
+    async fn release(&mut self, leases: Vec<(i64, String)>) -> Result<(), Failure> {
+        let count = leases.len();
+        let (job_ids, lease_tokens) = leases.into_iter().unzip();
         let request = ReleaseJobsRequest {
             worker_id: self.worker_id(),
             job_ids,
+            worker_secret: self.worker_secret(),
+            lease_tokens,
         };
         match call(self.client.release_jobs(request)).await {
             Ok(response) => {
@@ -719,13 +747,13 @@ impl Worker {
 
     /// Releases the jobs not started, lets the running ones finish (bounded) and submits them.
     async fn shut_down(&mut self) {
-        let queued: Vec<i64> = self
+        let queued: Vec<(i64, String)> = self
             .pool
             .drain()
             .into_iter()
-            .map(|job| job.job_id)
+            .map(|job| (job.job_id, job.lease_token))
             .collect();
-        for id in &queued {
+        for (id, _) in &queued {
             self.running.remove(id);
         }
         info!(

@@ -78,6 +78,16 @@ impl Mock {
         }
     }
 
+    /// Refuses a call without the secret of the worker's registration.
+    fn check_secret(worker_id: &str, secret: &str) -> Result<(), Status> {
+        if secret != format!("secret of {worker_id}") {
+            return Err(Status::not_found(format!(
+                "no worker {worker_id} with this secret"
+            )));
+        }
+        Ok(())
+    }
+
     fn known(&self, worker_id: &str) -> Result<(), Status> {
         let mut state = self.state.lock().unwrap();
         if state.forget_first_worker
@@ -106,6 +116,7 @@ impl WorkerService for Mock {
             worker_id: format!("w{}", state.registrations),
             lease_seconds: 1,
             heartbeat_interval_ms: 100,
+            worker_secret: format!("secret of w{}", state.registrations),
         }))
     }
 
@@ -116,6 +127,7 @@ impl WorkerService for Mock {
         Mock::check_token(&request)?;
         let request = request.into_inner();
         self.known(&request.worker_id)?;
+        Mock::check_secret(&request.worker_id, &request.worker_secret)?;
         let mut state = self.state.lock().unwrap();
         if state
             .leased
@@ -146,11 +158,17 @@ impl WorkerService for Mock {
         Mock::check_token(&request)?;
         let request = request.into_inner();
         self.known(&request.worker_id)?;
+        Mock::check_secret(&request.worker_id, &request.worker_secret)?;
         let state = self.state.lock().unwrap();
+        // Like the server: only the leases the heartbeat names are held.
         let held_job_ids = state
             .leased
             .iter()
-            .filter(|(id, worker)| **worker == request.worker_id && !state.revoked.contains(id))
+            .filter(|(id, worker)| {
+                **worker == request.worker_id
+                    && !state.revoked.contains(id)
+                    && request.job_ids.contains(id)
+            })
             .map(|(id, _)| *id)
             .collect();
         Ok(Response::new(HeartbeatResponse { held_job_ids }))
@@ -163,6 +181,7 @@ impl WorkerService for Mock {
         Mock::check_token(&request)?;
         tokio::time::sleep(self.submit_delay).await;
         let request = request.into_inner();
+        Mock::check_secret(&request.worker_id, &request.worker_secret)?;
         let mut state = self.state.lock().unwrap();
         for result in &request.results {
             let stale = state.revoked.contains(&result.job_id)
@@ -195,10 +214,12 @@ impl WorkerService for Mock {
     ) -> Result<Response<ReleaseJobsResponse>, Status> {
         Mock::check_token(&request)?;
         let request = request.into_inner();
+        Mock::check_secret(&request.worker_id, &request.worker_secret)?;
         let mut state = self.state.lock().unwrap();
         let mut released = 0;
-        for id in request.job_ids {
-            if state.leased.remove(&id).is_some() {
+        for (id, token) in request.job_ids.iter().zip(&request.lease_tokens) {
+            if *token == format!("t{id}") && state.leased.remove(id).is_some() {
+                let id = *id;
                 state.released.push(id);
                 released += 1;
             }

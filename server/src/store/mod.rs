@@ -2,12 +2,19 @@
 //! transaction on a single writer connection, reads on a small pool of their own.
 //!
 //! **Durability** [choice]: WAL journal, `synchronous = NORMAL`, foreign keys on, a 5 s busy
-//! timeout. A crash of the process (`kill -9`) loses nothing that was committed. A power loss or
-//! an OS crash can roll back the last committed transactions (those not yet synced with the WAL
-//! at a checkpoint, about [`CHECKPOINT_INTERVAL`]'s worth), never corrupt the file and never
-//! half-write a generation: a generation's last result, its statistics and its successor commit
-//! together. What rolls back is results, whose
-//! jobs are then evaluated again with the same seed and so give the same fitness.
+//! timeout. A crash of the process (`kill -9`) loses nothing that was committed. What a person
+//! is told succeeded (a run created, the default experiment) is committed with `synchronous =
+//! FULL` ([`Store::durable_write`]), so a power loss or an OS crash cannot take it back either.
+//! The workers' writes (leases, heartbeats, results) are not: a power loss can roll back the
+//! last of them (those not yet synced with the WAL at a checkpoint, about
+//! [`CHECKPOINT_INTERVAL`]'s worth), never corrupt the file and never half-write a generation: a
+//! generation's last result, its statistics and its successor commit together. What rolls back
+//! is results, whose jobs are then evaluated again with the same seed and so give the same
+//! fitness. Run ids are AUTOINCREMENT: never handed out twice.
+//!
+//! **A corrupt file is refused at open**: `PRAGMA quick_check` runs before the migrations, and a
+//! file that fails it stops the server with SQLite's findings, not an INTERNAL error on
+//! whichever request later reads the bad page.
 //!
 //! **One writer**: the write pool holds exactly one connection, so transactions never contend
 //! for SQLite's write lock and a lease is never handed out twice. WAL checkpoints run on a
@@ -43,7 +50,7 @@ pub use records::{
     FitnessTask, ForagingSummary, ForagingTask, GenerationRecord, GenomeRecord, JobCounts,
     JobResult, LeasedJob, RunHistory, RunSummary, TaskSpec, WorkerSeen,
 };
-pub use work::SubmitOutcome;
+pub use work::{SubmitOutcome, WorkerKey};
 
 /// The writer's own automatic checkpoint starts at this many WAL pages (about 40 MB), a backstop:
 /// the background checkpoint normally keeps the WAL far shorter.
@@ -86,6 +93,7 @@ impl Store {
             .synchronous(SqliteSynchronous::Normal)
             .busy_timeout(Duration::from_secs(5))
             .foreign_keys(true);
+        quick_check(&options).await?;
         let writer = SqlitePoolOptions::new()
             .max_connections(1)
             .min_connections(1)
@@ -119,6 +127,34 @@ impl Store {
             lease_ms: i64::from(lease_seconds) * 1000,
             templates: Arc::default(),
         })
+    }
+
+    /// Runs `write` in one transaction on the writer committed with `synchronous = FULL` (the
+    /// WAL synced to disk before the commit returns), for what a person is told succeeded; the
+    /// writer is back at `NORMAL` afterwards, whatever the outcome.
+    pub(crate) async fn durable_write<T>(
+        &self,
+        write: impl AsyncFnOnce(&mut SqliteConnection) -> Result<T>,
+    ) -> Result<T> {
+        use sqlx::Connection;
+        let mut conn = self.writer.acquire().await?;
+        // SQLite refuses to change the setting inside a transaction: it is set around it.
+        sqlx::query("PRAGMA synchronous = FULL")
+            .execute(&mut *conn)
+            .await?;
+        let outcome = async {
+            let mut tx = conn.begin().await?;
+            let value = write(&mut tx).await?;
+            tx.commit().await?;
+            Ok::<T, Error>(value)
+        }
+        .await;
+        let reset = sqlx::query("PRAGMA synchronous = NORMAL")
+            .execute(&mut *conn)
+            .await;
+        let value = outcome?;
+        reset?;
+        Ok(value)
     }
 
     /// How long a lease lasts, in milliseconds.
@@ -159,6 +195,31 @@ impl Store {
             .fetch_one(&self.reader)
             .await?)
     }
+}
+
+/// `PRAGMA quick_check` on the file `options` names, on a connection of its own, before anything
+/// else touches it: `Error::Corrupt` with SQLite's findings unless it answers "ok". A file that
+/// is not a database at all fails here too.
+async fn quick_check(options: &SqliteConnectOptions) -> Result<()> {
+    use sqlx::ConnectOptions;
+    let mut conn = options.connect().await?;
+    let findings: Vec<String> = sqlx::query_scalar("PRAGMA quick_check(20)")
+        .fetch_all(&mut conn)
+        .await
+        .map_err(|error| {
+            Error::Corrupt(format!(
+                "the file fails SQLite's quick check ({error}); restore it from a backup"
+            ))
+        })?;
+    use sqlx::Connection;
+    conn.close().await?;
+    if findings != ["ok"] {
+        return Err(Error::Corrupt(format!(
+            "the file fails SQLite's quick check ({}); restore it from a backup",
+            findings.join("; ")
+        )));
+    }
+    Ok(())
 }
 
 /// Turns on SQLite's query planner stability guarantee (`SQLITE_DBCONFIG_ENABLE_QPSG`) for a

@@ -87,10 +87,10 @@ impl Store {
         depends_on: &[RunId],
         now: i64,
     ) -> Result<(RunId, Changes)> {
-        let mut tx = self.writer.begin().await?;
-        let created = create_run_in(&mut tx, name, params, depends_on, now).await?;
-        tx.commit().await?;
-        Ok(created)
+        self.durable_write(async |conn: &mut SqliteConnection| {
+            create_run_in(conn, name, params, depends_on, now).await
+        })
+        .await
     }
 
     /// Stores a network trained on the server (cylinder-seek) as a finished run of one genome, and
@@ -102,10 +102,10 @@ impl Store {
         weights: &[f64],
         now: i64,
     ) -> Result<(RunId, Changes)> {
-        let mut tx = self.writer.begin().await?;
-        let created = create_trained_run_in(&mut tx, name, params, weights, now).await?;
-        tx.commit().await?;
-        Ok(created)
+        self.durable_write(async |conn: &mut SqliteConnection| {
+            create_trained_run_in(conn, name, params, weights, now).await
+        })
+        .await
     }
 
     /// Creates the default experiment in one transaction, so a crash leaves either all of it or
@@ -119,39 +119,52 @@ impl Store {
         cylinder_weights: Option<&[f64]>,
         now: i64,
     ) -> Result<(Vec<RunId>, Changes)> {
-        let mut tx = self.writer.begin().await?;
-        let mut created = vec![create_run_in(&mut tx, "wall-seek", wall, &[], now).await?];
-        match cylinder_weights {
-            Some(weights) => {
-                let trained =
-                    create_trained_run_in(&mut tx, "cylinder-seek", cylinder, weights, now).await?;
-                // A corner-seek run that selects in foraging trials needs wall-seek's output
-                // and the trained network before its selection round: it waits for both.
-                let corner_inputs = if corner.selection_in_foraging {
-                    vec![created[0].0, trained.0]
-                } else {
-                    Vec::new()
+        let (ids, mut changes) = self
+            .durable_write(async |tx: &mut SqliteConnection| {
+                let mut created = vec![create_run_in(&mut *tx, "wall-seek", wall, &[], now).await?];
+                match cylinder_weights {
+                    Some(weights) => {
+                        let trained = create_trained_run_in(
+                            &mut *tx,
+                            "cylinder-seek",
+                            cylinder,
+                            weights,
+                            now,
+                        )
+                        .await?;
+                        // A corner-seek run that selects in foraging trials needs wall-seek's output
+                        // and the trained network before its selection round: it waits for both.
+                        let corner_inputs = if corner.selection_in_foraging {
+                            vec![created[0].0, trained.0]
+                        } else {
+                            Vec::new()
+                        };
+                        created.push(
+                            create_run_in(&mut *tx, "corner-seek", corner, &corner_inputs, now)
+                                .await?,
+                        );
+                        created.push(trained);
+                        let inputs = [created[0].0, created[1].0, created[2].0];
+                        created.push(
+                            create_run_in(&mut *tx, "salience", salience, &inputs, now).await?,
+                        );
+                    }
+                    None => {
+                        let corner = RunParams {
+                            selection_in_foraging: false,
+                            ..corner.clone()
+                        };
+                        created
+                            .push(create_run_in(&mut *tx, "corner-seek", &corner, &[], now).await?);
+                    }
+                }
+                let ids: Vec<RunId> = created.iter().map(|(id, _)| *id).collect();
+                let changes = Changes {
+                    runs: created.into_iter().flat_map(|(_, c)| c.runs).collect(),
                 };
-                created.push(
-                    create_run_in(&mut tx, "corner-seek", corner, &corner_inputs, now).await?,
-                );
-                created.push(trained);
-                let inputs = [created[0].0, created[1].0, created[2].0];
-                created.push(create_run_in(&mut tx, "salience", salience, &inputs, now).await?);
-            }
-            None => {
-                let corner = RunParams {
-                    selection_in_foraging: false,
-                    ..corner.clone()
-                };
-                created.push(create_run_in(&mut tx, "corner-seek", &corner, &[], now).await?);
-            }
-        }
-        let ids = created.iter().map(|(id, _)| *id).collect();
-        let mut changes = Changes {
-            runs: created.into_iter().flat_map(|(_, c)| c.runs).collect(),
-        };
-        tx.commit().await?;
+                Ok((ids, changes))
+            })
+            .await?;
         changes.runs.sort_unstable();
         changes.runs.dedup();
         Ok((ids, changes))

@@ -3,7 +3,7 @@
 use evo::run::RunState;
 use evo::{Behaviour, JobId, RunId};
 
-use super::{JobCounts, JobResult, LeasedJob, Store};
+use super::{JobCounts, JobResult, LeasedJob, Store, WorkerKey};
 use crate::{error::Error, params::RunParams};
 
 const T0: i64 = 1_800_000_000_000;
@@ -80,8 +80,9 @@ async fn heartbeats_extend_leases_and_an_expired_lease_is_refused_before_the_rea
     let (_dir, store, _) = store_with_run(4, 2, 10).await;
     let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
     let jobs = store.lease_jobs(&worker, 4, T0).await.unwrap();
-    let held = store.heartbeat(&worker, T0 + 9_000).await.unwrap();
-    assert_eq!(held.len(), 4);
+    let ids: Vec<JobId> = jobs.iter().map(|j| j.job_id).collect();
+    let held = store.heartbeat(&worker, &ids, T0 + 9_000).await.unwrap();
+    assert_eq!(held, ids);
     // The deadline moved to T0 + 19 s.
     assert_eq!(store.requeue_expired(T0 + 15_000).await.unwrap(), 0);
     store
@@ -98,7 +99,7 @@ async fn heartbeats_extend_leases_and_an_expired_lease_is_refused_before_the_rea
     );
     assert!(
         store
-            .heartbeat(&worker, T0 + 19_001)
+            .heartbeat(&worker, &ids, T0 + 19_001)
             .await
             .unwrap()
             .is_empty()
@@ -156,7 +157,14 @@ async fn leases_never_hand_a_job_out_twice() {
     assert!(matches!(stolen, Err(Error::FailedPrecondition(_))));
     assert_eq!(
         store
-            .release_jobs(&a, &[x[0].job_id, y[0].job_id], T0)
+            .release_jobs(
+                &a,
+                &[
+                    (x[0].job_id, x[0].lease_token.clone()),
+                    (y[0].job_id, y[0].lease_token.clone()),
+                ],
+                T0
+            )
             .await
             .unwrap(),
         1
@@ -188,7 +196,14 @@ async fn leases_deal_a_generation_in_guided_shares_while_other_workers_are_live(
     let rest = store.lease_jobs(&a, 100, later).await.unwrap();
     assert_eq!(rest.len(), 20 - 6 - 5 - 4 - 3);
     // An unknown worker gets nothing (and an error).
-    assert!(store.lease_jobs("w-unknown", 1, later).await.is_err());
+    let unknown = WorkerKey::new("w-unknown", "secret");
+    assert!(store.lease_jobs(&unknown, 1, later).await.is_err());
+    // A known id with another secret is no better.
+    let impostor = WorkerKey::new(a.id.clone(), "not its secret");
+    assert!(matches!(
+        store.lease_jobs(&impostor, 1, later).await,
+        Err(Error::NotFound(_))
+    ));
 }
 
 #[tokio::test]
@@ -231,9 +246,9 @@ async fn an_empty_lease_writes_nothing() {
         store.lease_jobs(&worker, 10, T0 + 1).await.unwrap().len(),
         2
     );
-    let seen = |store: Store, worker: String| async move {
+    let seen = |store: Store, worker: WorkerKey| async move {
         sqlx::query_scalar::<_, i64>("SELECT last_seen_unix_ms FROM workers WHERE worker_id = ?")
-            .bind(worker)
+            .bind(worker.id)
             .fetch_one(&store.reader)
             .await
             .unwrap()
@@ -273,4 +288,49 @@ async fn an_unknown_run_state_in_the_store_is_an_error_not_a_running_run() {
         Err(Error::Corrupt(message)) => assert!(message.contains("\"runing\""), "{message}"),
         other => panic!("expected a corrupt-store error, got {other:?}"),
     }
+}
+
+#[tokio::test]
+async fn a_run_id_is_never_handed_out_twice() {
+    let (_dir, store, first) = store_with_run(4, 2, 10).await;
+    // The newest run's rows gone (as a hand edit, or a restore of an older copy of the file,
+    // would leave them): the next run still gets an id never used before.
+    for table in ["jobs", "genomes", "generations", "runs"] {
+        sqlx::query(sqlx::AssertSqlSafe(format!(
+            "DELETE FROM {table} WHERE run_id = ?"
+        )))
+        .bind(first.0)
+        .execute(&store.writer)
+        .await
+        .unwrap();
+    }
+    let params = RunParams {
+        population: 4,
+        generations: 2,
+        trials_per_genome: 1,
+        target_fitness: None,
+        ..RunParams::defaults(Behaviour::CornerSeek)
+    };
+    let (next, _) = store.create_run("again", &params, &[], T0).await.unwrap();
+    assert!(next.0 > first.0, "run id {next} reused");
+}
+
+#[tokio::test]
+async fn a_corrupt_page_is_refused_when_the_store_opens() {
+    let (dir, store, _) = store_with_run(200, 2, 10).await;
+    store.checkpoint().await.unwrap();
+    store.close().await;
+    let path = dir.path().join("s.db");
+    let mut bytes = std::fs::read(&path).unwrap();
+    assert!(bytes.len() > 4 * 4096, "{} bytes", bytes.len());
+    // Page 3 onwards (past the schema's first page) overwritten with garbage.
+    for byte in &mut bytes[2 * 4096..4 * 4096] {
+        *byte = 0xA5;
+    }
+    std::fs::write(&path, &bytes).unwrap();
+    let _ = std::fs::remove_file(dir.path().join("s.db-wal"));
+    let _ = std::fs::remove_file(dir.path().join("s.db-shm"));
+    let error = Store::open(&path, 10).await.unwrap_err();
+    assert!(matches!(error, Error::Corrupt(_)), "{error:?}");
+    assert!(error.to_string().contains("quick check"), "{error}");
 }

@@ -1,5 +1,6 @@
-//! The job queue: workers, leases (a random token and a deadline per leased job), heartbeats,
-//! atomic result batches, hand-backs and the reaper's re-queueing of expired leases.
+//! The job queue: workers and their registrations' secrets, leases (a random token and a deadline
+//! per leased job), heartbeats that extend only the leases they name, atomic result batches,
+//! hand-backs under their lease tokens and the reaper's re-queueing of expired leases.
 
 use std::{
     collections::{BTreeMap, BTreeSet},
@@ -29,6 +30,60 @@ pub const MAX_JOBS_PER_LEASE: u32 = 1000;
 /// Most results a single submission may carry.
 pub const MAX_RESULTS_PER_SUBMISSION: usize = 5000;
 
+/// Most jobs a single heartbeat or hand-back may name [choice]: more than any worker holds
+/// ([`MAX_WORKER_THREADS`] threads with a few dozen jobs each).
+pub const MAX_JOBS_PER_CALL: usize = 100_000;
+
+/// Most trial threads a worker may declare [choice]: its lease share grows with them, so an
+/// unbounded count would hand one worker the whole queue.
+pub const MAX_WORKER_THREADS: u32 = 1024;
+
+/// Longest worker id a request may carry: the server's own are `w-` and 16 hex digits.
+pub const MAX_WORKER_ID_BYTES: usize = 64;
+
+/// Longest lease token a request may carry: the server's own are 32 hex digits.
+const MAX_LEASE_TOKEN_BYTES: usize = 64;
+
+/// A registered worker as it names itself on every call after Register: its id and the secret
+/// of its registration.
+#[derive(Clone, PartialEq, Eq)]
+pub struct WorkerKey {
+    pub id: String,
+    pub secret: String,
+}
+
+impl std::fmt::Debug for WorkerKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WorkerKey")
+            .field("id", &self.id)
+            .finish_non_exhaustive()
+    }
+}
+
+impl WorkerKey {
+    /// The key a request names.
+    pub fn new(id: impl Into<String>, secret: impl Into<String>) -> WorkerKey {
+        WorkerKey {
+            id: id.into(),
+            secret: secret.into(),
+        }
+    }
+
+    /// The secret as stored: SHA-256, lowercase hex.
+    fn secret_hash(&self) -> String {
+        secret_sha256(&self.secret)
+    }
+}
+
+/// SHA-256 of a secret, lowercase hex, as the workers table keeps it.
+fn secret_sha256(secret: &str) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(secret.as_bytes())
+        .iter()
+        .map(|byte| format!("{byte:02x}"))
+        .collect()
+}
+
 /// What an accepted batch did.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SubmitOutcome {
@@ -42,13 +97,39 @@ fn random_token() -> String {
     format!("{:032x}", rand::random::<u128>())
 }
 
-fn check_worker_id(worker_id: &str) -> Result<()> {
-    if worker_id.is_empty() {
+fn check_worker_id(worker: &WorkerKey) -> Result<()> {
+    if worker.id.is_empty() {
         return Err(Error::InvalidArgument(
             "worker_id is empty; call Register first".into(),
         ));
     }
+    if worker.id.len() > MAX_WORKER_ID_BYTES {
+        return Err(Error::InvalidArgument(format!(
+            "worker_id is {} bytes long; this server's ids are at most {MAX_WORKER_ID_BYTES}",
+            worker.id.len()
+        )));
+    }
+    if worker.secret.is_empty() {
+        return Err(Error::InvalidArgument(
+            "worker_secret is empty; give the secret Register answered".into(),
+        ));
+    }
     Ok(())
+}
+
+/// Checks a lease token's length (a longer one is none this server handed out).
+fn check_lease_token(job_id: JobId, token: &str) -> Option<String> {
+    if token.is_empty() {
+        return Some(format!("job {job_id}: lease_token is empty"));
+    }
+    if token.len() > MAX_LEASE_TOKEN_BYTES {
+        return Some(format!(
+            "job {job_id}: lease_token is {} bytes long; this server's are at most \
+             {MAX_LEASE_TOKEN_BYTES}",
+            token.len()
+        ));
+    }
+    None
 }
 
 /// Checks the fields of one result on their own (before any lookup).
@@ -70,8 +151,8 @@ fn check_result_fields(result: &JobResult) -> Option<String> {
             evo::run::MAX_FITNESS_MAGNITUDE
         ));
     }
-    if result.lease_token.is_empty() {
-        return Some(format!("job {}: lease_token is empty", result.job_id));
+    if let Some(problem) = check_lease_token(result.job_id, &result.lease_token) {
+        return Some(problem);
     }
     if result.termination.len() > 200 {
         return Some(format!(
@@ -144,52 +225,67 @@ fn batch_error(mut problems: Vec<Problem>) -> Error {
 }
 
 impl Store {
-    /// Records a new worker and returns its id.
+    /// Records a new worker and returns its id with the registration's secret (of which only
+    /// the hash is stored).
     pub async fn register_worker(
         &self,
         hostname: &str,
         threads: u32,
         version: &str,
         now: i64,
-    ) -> Result<String> {
+    ) -> Result<WorkerKey> {
         if hostname.len() > 255 || version.len() > 255 {
             return Err(Error::InvalidArgument(
                 "hostname and version are limited to 255 bytes".into(),
             ));
         }
-        let worker_id = format!("w-{:016x}", rand::random::<u64>());
+        if threads == 0 || threads > MAX_WORKER_THREADS {
+            return Err(Error::InvalidArgument(format!(
+                "threads must be in 1..={MAX_WORKER_THREADS}, got {threads}"
+            )));
+        }
+        let worker = WorkerKey::new(
+            format!("w-{:016x}", rand::random::<u64>()),
+            format!(
+                "{:032x}{:032x}",
+                rand::random::<u128>(),
+                rand::random::<u128>()
+            ),
+        );
         sqlx::query(
             "INSERT INTO workers (worker_id, hostname, threads, version, registered_unix_ms, \
-             last_seen_unix_ms) VALUES (?, ?, ?, ?, ?, ?)",
+             last_seen_unix_ms, secret_sha256) VALUES (?, ?, ?, ?, ?, ?, ?)",
         )
-        .bind(&worker_id)
+        .bind(&worker.id)
         .bind(hostname)
         .bind(i64::from(threads))
         .bind(version)
         .bind(now)
         .bind(now)
+        .bind(worker.secret_hash())
         .execute(&self.writer)
         .await?;
-        Ok(worker_id)
+        Ok(worker)
     }
 
-    /// Marks a worker as seen; NOT_FOUND for an unknown one.
+    /// Marks a worker as seen; NOT_FOUND for an unknown one or a wrong secret.
     async fn touch_worker(
         conn: &mut sqlx::SqliteConnection,
-        worker_id: &str,
+        worker: &WorkerKey,
         now: i64,
     ) -> Result<()> {
-        check_worker_id(worker_id)?;
-        let updated = sqlx::query("UPDATE workers SET last_seen_unix_ms = ? WHERE worker_id = ?")
-            .bind(now)
-            .bind(worker_id)
-            .execute(&mut *conn)
-            .await?
-            .rows_affected();
+        check_worker_id(worker)?;
+        let updated = sqlx::query(
+            "UPDATE workers SET last_seen_unix_ms = ? WHERE worker_id = ? AND secret_sha256 = ?",
+        )
+        .bind(now)
+        .bind(&worker.id)
+        .bind(worker.secret_hash())
+        .execute(&mut *conn)
+        .await?
+        .rows_affected();
         if updated == 0 {
-            return Err(Error::NotFound(format!(
-                "unknown worker {worker_id:?}; register first"
-            )));
+            return Err(unknown_worker(worker));
         }
         Ok(())
     }
@@ -203,19 +299,20 @@ impl Store {
     /// worker's last-seen time, refreshed only if it got jobs (so an empty lease writes nothing).
     pub async fn lease_jobs(
         &self,
-        worker_id: &str,
+        worker: &WorkerKey,
         max_jobs: u32,
         now: i64,
     ) -> Result<Vec<LeasedJob>> {
         if max_jobs == 0 {
             return Err(Error::InvalidArgument("max_jobs must be at least 1".into()));
         }
-        check_worker_id(worker_id)?;
+        check_worker_id(worker)?;
+        let worker_id = worker.id.as_str();
         let mut conn = self.writer.acquire().await?;
         let share = self
-            .read_share(&mut conn, worker_id, max_jobs, now)
+            .read_share(&mut conn, worker, max_jobs, now)
             .await?
-            .ok_or_else(|| unknown_worker(worker_id))?;
+            .ok_or_else(|| unknown_worker(worker))?;
         if share == 0 {
             return Ok(Vec::new());
         }
@@ -242,12 +339,12 @@ impl Store {
     async fn read_share(
         &self,
         conn: &mut sqlx::SqliteConnection,
-        worker_id: &str,
+        worker: &WorkerKey,
         max_jobs: u32,
         now: i64,
     ) -> Result<Option<u64>> {
         let mut query = QueryBuilder::<Sqlite>::new("");
-        push_share_counts(&mut query, worker_id, now, self.lease_ms);
+        push_share_counts(&mut query, worker, now, self.lease_ms);
         let row = query.build().fetch_one(&mut *conn).await?;
         Ok(share_of(&row, max_jobs)?.map(|demand| evo::lease::lease_share(&demand)))
     }
@@ -258,16 +355,18 @@ impl Store {
     async fn lease_in(
         &self,
         conn: &mut sqlx::SqliteConnection,
-        worker_id: &str,
+        worker: &WorkerKey,
         max_jobs: u32,
         now: i64,
     ) -> Result<Vec<LeasedJob>> {
         let share = self
-            .read_share(conn, worker_id, max_jobs, now)
+            .read_share(conn, worker, max_jobs, now)
             .await?
             .unwrap_or(0);
         let token = random_token();
-        let leased = self.lease_rows(conn, worker_id, share, &token, now).await?;
+        let leased = self
+            .lease_rows(conn, &worker.id, share, &token, now)
+            .await?;
         self.jobs_of_lease(conn, leased, &token).await
     }
 
@@ -356,47 +455,74 @@ impl Store {
             .cloned()
     }
 
-    /// Extends every valid lease of a worker; returns the ids of the jobs it still holds.
-    pub async fn heartbeat(&self, worker_id: &str, now: i64) -> Result<Vec<JobId>> {
+    /// Extends the worker's valid leases of the jobs it names (those it holds); returns the ids of
+    /// those it still holds. A lease it does not name is left to expire at its deadline: its job
+    /// may be one whose lease reply never reached the worker.
+    pub async fn heartbeat(
+        &self,
+        worker: &WorkerKey,
+        job_ids: &[JobId],
+        now: i64,
+    ) -> Result<Vec<JobId>> {
+        check_job_count("a heartbeat", job_ids.len())?;
         let mut tx = self.writer.begin().await?;
-        Self::touch_worker(&mut tx, worker_id, now).await?;
-        sqlx::query(
-            "UPDATE jobs SET deadline_unix_ms = ? WHERE worker_id = ? AND state = 'leased' \
-             AND deadline_unix_ms >= ?",
-        )
-        .bind(now + self.lease_ms)
-        .bind(worker_id)
-        .bind(now)
-        .execute(&mut *tx)
-        .await?;
-        let held: Vec<i64> = sqlx::query_scalar(
-            "SELECT job_id FROM jobs WHERE worker_id = ? AND state = 'leased' \
-             AND deadline_unix_ms >= ? ORDER BY job_id",
-        )
-        .bind(worker_id)
-        .bind(now)
-        .fetch_all(&mut *tx)
-        .await?;
+        Self::touch_worker(&mut tx, worker, now).await?;
+        let mut held: Vec<i64> = if job_ids.is_empty() {
+            Vec::new()
+        } else {
+            sqlx::query_scalar(
+                "UPDATE jobs SET deadline_unix_ms = ? WHERE job_id IN \
+                 (SELECT value FROM json_each(?)) AND worker_id = ? AND state = 'leased' \
+                 AND deadline_unix_ms >= ? RETURNING job_id",
+            )
+            .bind(now + self.lease_ms)
+            .bind(json_of_ids(job_ids))
+            .bind(&worker.id)
+            .bind(now)
+            .fetch_all(&mut *tx)
+            .await?
+        };
         tx.commit().await?;
+        held.sort_unstable();
         Ok(held.into_iter().map(JobId).collect())
     }
 
-    /// Hands jobs back to the queue; returns how many this worker held.
-    pub async fn release_jobs(&self, worker_id: &str, job_ids: &[JobId], now: i64) -> Result<u32> {
+    /// Hands jobs back to the queue, each under the token of its current lease (`leases`: job
+    /// and token); returns how many this worker held under those tokens. One UPDATE for the
+    /// whole batch.
+    pub async fn release_jobs(
+        &self,
+        worker: &WorkerKey,
+        leases: &[(JobId, String)],
+        now: i64,
+    ) -> Result<u32> {
+        check_job_count("a hand-back", leases.len())?;
+        for (job_id, token) in leases {
+            if let Some(problem) = check_lease_token(*job_id, token) {
+                return Err(Error::InvalidArgument(problem));
+            }
+        }
         let mut tx = self.writer.begin().await?;
-        Self::touch_worker(&mut tx, worker_id, now).await?;
-        let mut released = 0;
-        for &job_id in job_ids {
-            released += sqlx::query(
+        Self::touch_worker(&mut tx, worker, now).await?;
+        let released = if leases.is_empty() {
+            0
+        } else {
+            let ids: Vec<JobId> = leases.iter().map(|(id, _)| *id).collect();
+            let tokens: Vec<&str> = leases.iter().map(|(_, token)| token.as_str()).collect();
+            sqlx::query(
                 "UPDATE jobs SET state = 'pending', lease_token = NULL, worker_id = NULL, \
-                 deadline_unix_ms = NULL WHERE job_id = ? AND worker_id = ? AND state = 'leased'",
+                 deadline_unix_ms = NULL FROM (SELECT i.value AS job_id, t.value AS token \
+                 FROM json_each(?) i JOIN json_each(?) t ON t.key = i.key) AS handed \
+                 WHERE jobs.job_id = handed.job_id AND jobs.lease_token = handed.token \
+                 AND jobs.worker_id = ? AND jobs.state = 'leased'",
             )
-            .bind(job_id.0)
-            .bind(worker_id)
+            .bind(json_of_ids(&ids))
+            .bind(json_of_tokens(&tokens))
+            .bind(&worker.id)
             .execute(&mut *tx)
             .await?
-            .rows_affected() as u32;
-        }
+            .rows_affected() as u32
+        };
         tx.commit().await?;
         Ok(released)
     }
@@ -421,11 +547,11 @@ impl Store {
     /// Stores a batch of results atomically (see [`Store::submit_and_lease`]) without leasing.
     pub async fn submit_results(
         &self,
-        worker_id: &str,
+        worker: &WorkerKey,
         results: &[JobResult],
         now: i64,
     ) -> Result<SubmitOutcome> {
-        self.submit_and_lease(worker_id, results, 0, now).await
+        self.submit_and_lease(worker, results, 0, now).await
     }
 
     /// Stores a batch of results atomically: nothing is stored when any result is at fault, and
@@ -440,18 +566,19 @@ impl Store {
     /// checked result by result to say what is wrong.
     pub async fn submit_and_lease(
         &self,
-        worker_id: &str,
+        worker: &WorkerKey,
         results: &[JobResult],
         lease_max_jobs: u32,
         now: i64,
     ) -> Result<SubmitOutcome> {
+        let worker_id = worker.id.as_str();
         if results.len() > MAX_RESULTS_PER_SUBMISSION {
             return Err(Error::InvalidArgument(format!(
                 "a submission carries at most {MAX_RESULTS_PER_SUBMISSION} results, got {}",
                 results.len()
             )));
         }
-        check_worker_id(worker_id)?;
+        check_worker_id(worker)?;
         let mut problems = Vec::new();
         let mut seen = BTreeSet::new();
         for result in results {
@@ -468,16 +595,16 @@ impl Store {
         if !problems.is_empty() {
             // An unknown worker is the first thing to say, before the results' own faults.
             let mut conn = self.writer.acquire().await?;
-            Self::check_worker_known(&mut conn, worker_id).await?;
+            Self::check_worker_known(&mut conn, worker).await?;
             return Err(batch_error(problems));
         }
         let mut tx = self.writer.begin().await?;
         let token = random_token();
         let round_trip = self
-            .submission_round_trip(&mut tx, worker_id, results, lease_max_jobs, now)
+            .submission_round_trip(&mut tx, worker, results, lease_max_jobs, now)
             .await?;
         if !round_trip.worker_known {
-            return Err(unknown_worker(worker_id));
+            return Err(unknown_worker(worker));
         }
         if round_trip.stored != results.len() {
             tx.rollback().await?;
@@ -506,7 +633,7 @@ impl Store {
         if !round_trip.completed.is_empty() && jobs.len() < wanted {
             // The generations this batch completed have new jobs now.
             let more = (wanted - jobs.len()) as u32;
-            jobs.extend(self.lease_in(&mut tx, worker_id, more, now).await?);
+            jobs.extend(self.lease_in(&mut tx, worker, more, now).await?);
         }
         tx.commit().await?;
         changes.runs.sort_unstable();
@@ -518,15 +645,20 @@ impl Store {
         })
     }
 
-    /// NOT_FOUND unless the worker is registered.
-    async fn check_worker_known(conn: &mut sqlx::SqliteConnection, worker_id: &str) -> Result<()> {
-        let known: Option<i64> = sqlx::query_scalar("SELECT 1 FROM workers WHERE worker_id = ?")
-            .bind(worker_id)
-            .fetch_optional(&mut *conn)
-            .await?;
+    /// NOT_FOUND unless the worker is registered with this secret.
+    async fn check_worker_known(
+        conn: &mut sqlx::SqliteConnection,
+        worker: &WorkerKey,
+    ) -> Result<()> {
+        let known: Option<i64> =
+            sqlx::query_scalar("SELECT 1 FROM workers WHERE worker_id = ? AND secret_sha256 = ?")
+                .bind(&worker.id)
+                .bind(worker.secret_hash())
+                .fetch_optional(&mut *conn)
+                .await?;
         match known {
             Some(_) => Ok(()),
-            None => Err(unknown_worker(worker_id)),
+            None => Err(unknown_worker(worker)),
         }
     }
 
@@ -545,17 +677,20 @@ impl Store {
     async fn submission_round_trip(
         &self,
         conn: &mut sqlx::SqliteConnection,
-        worker_id: &str,
+        worker: &WorkerKey,
         results: &[JobResult],
         lease_max_jobs: u32,
         now: i64,
     ) -> Result<RoundTrip> {
+        let worker_id = worker.id.as_str();
         let mut query = QueryBuilder::<Sqlite>::new("UPDATE workers SET last_seen_unix_ms = ");
         query.push_bind(now);
         query.push(", jobs_done = jobs_done + ");
         query.push_bind(results.len() as i64);
         query.push(" WHERE worker_id = ");
         query.push_bind(worker_id);
+        query.push(" AND secret_sha256 = ");
+        query.push_bind(worker.secret_hash());
         query.push(" RETURNING 'worker';");
         for chunk in results.chunks(UPDATE_CHUNK) {
             query.push(
@@ -618,7 +753,7 @@ impl Store {
             query.push(")) GROUP BY run_id) AS b WHERE runs.run_id = b.run_id;");
         }
         if lease_max_jobs > 0 {
-            push_share_counts(&mut query, worker_id, now, self.lease_ms);
+            push_share_counts(&mut query, worker, now, self.lease_ms);
         }
         let mut round_trip = RoundTrip::default();
         for row in query.build().fetch_all(&mut *conn).await? {
@@ -737,8 +872,51 @@ fn parse_job_state(text: &str) -> Result<JobState> {
     JobState::parse(text).map_err(|e| Error::Corrupt(e.to_string()))
 }
 
-fn unknown_worker(worker_id: &str) -> Error {
-    Error::NotFound(format!("unknown worker {worker_id:?}; register first"))
+/// NOT_FOUND for a worker id unknown or named with the wrong secret (one answer for both, so
+/// that it says nothing of which ids exist).
+fn unknown_worker(worker: &WorkerKey) -> Error {
+    Error::NotFound(format!(
+        "no worker {:?} registered with this secret; register first",
+        worker.id
+    ))
+}
+
+/// Refuses a heartbeat or hand-back naming more than [`MAX_JOBS_PER_CALL`] jobs.
+fn check_job_count(what: &str, count: usize) -> Result<()> {
+    if count > MAX_JOBS_PER_CALL {
+        return Err(Error::InvalidArgument(format!(
+            "{what} names at most {MAX_JOBS_PER_CALL} jobs, got {count}"
+        )));
+    }
+    Ok(())
+}
+
+/// Job ids as a JSON array (for `json_each`).
+fn json_of_ids(ids: &[JobId]) -> String {
+    let ids: Vec<String> = ids.iter().map(|id| id.0.to_string()).collect();
+    format!("[{}]", ids.join(","))
+}
+
+/// Lease tokens as a JSON array of strings (for `json_each`), escaped as JSON wants.
+fn json_of_tokens(tokens: &[&str]) -> String {
+    let mut json = String::from("[");
+    for (index, token) in tokens.iter().enumerate() {
+        if index > 0 {
+            json.push(',');
+        }
+        json.push('"');
+        for c in token.chars() {
+            match c {
+                '"' => json.push_str("\\\""),
+                '\\' => json.push_str("\\\\"),
+                c if (c as u32) < 0x20 => json.push_str(&format!("\\u{:04x}", c as u32)),
+                c => json.push(c),
+            }
+        }
+        json.push('"');
+    }
+    json.push(']');
+    json
 }
 
 /// The batch's job ids as a JSON array (for `json_each`).
@@ -751,9 +929,17 @@ fn json_ids(results: &[JobResult]) -> String {
 /// is computed from (see [`share_of`]): its threads (NULL for an unknown worker), the threads of
 /// the live workers (seen within `lease_ms` of `now`) and its own, the jobs not yet done in the
 /// open generations, and the jobs it holds.
-fn push_share_counts(query: &mut QueryBuilder<Sqlite>, worker_id: &str, now: i64, lease_ms: i64) {
+fn push_share_counts(
+    query: &mut QueryBuilder<Sqlite>,
+    worker: &WorkerKey,
+    now: i64,
+    lease_ms: i64,
+) {
+    let worker_id = worker.id.as_str();
     query.push("SELECT 'share', (SELECT threads FROM workers WHERE worker_id = ");
     query.push_bind(worker_id.to_owned());
+    query.push(" AND secret_sha256 = ");
+    query.push_bind(worker.secret_hash());
     query.push("), coalesce((SELECT sum(threads) FROM workers WHERE worker_id = ");
     query.push_bind(worker_id.to_owned());
     query.push(" OR last_seen_unix_ms >= ");

@@ -148,15 +148,44 @@ pub fn result_for(job: &pb::Job) -> pb::JobResult {
     }
 }
 
+/// A registered worker: its id and its registration's secret.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TestWorker {
+    pub id: String,
+    pub secret: String,
+}
+
+impl TestWorker {
+    /// A heartbeat naming `job_ids` as the jobs this worker holds.
+    pub fn heartbeat(&self, job_ids: &[i64]) -> pb::HeartbeatRequest {
+        pb::HeartbeatRequest {
+            worker_id: self.id.clone(),
+            job_ids: job_ids.to_vec(),
+            worker_secret: self.secret.clone(),
+        }
+    }
+
+    /// A submission of `results` without a lease.
+    pub fn submit(&self, results: Vec<pb::JobResult>) -> pb::SubmitResultsRequest {
+        pb::SubmitResultsRequest {
+            worker_id: self.id.clone(),
+            results,
+            lease_max_jobs: 0,
+            worker_secret: self.secret.clone(),
+        }
+    }
+}
+
 /// Leases up to `max_jobs` jobs for `worker` without waiting.
 pub async fn lease(
     workers: &mut WorkerServiceClient<Channel>,
-    worker: &str,
+    worker: &TestWorker,
     max_jobs: u32,
 ) -> Vec<pb::Job> {
     workers
         .lease_jobs(pb::LeaseJobsRequest {
-            worker_id: worker.into(),
+            worker_id: worker.id.clone(),
+            worker_secret: worker.secret.clone(),
             max_jobs,
             wait_ms: 0,
         })
@@ -166,8 +195,8 @@ pub async fn lease(
         .jobs
 }
 
-pub async fn register(workers: &mut WorkerServiceClient<Channel>) -> String {
-    workers
+pub async fn register(workers: &mut WorkerServiceClient<Channel>) -> TestWorker {
+    let registered = workers
         .register(pb::RegisterRequest {
             hostname: "test".into(),
             threads: 1,
@@ -175,8 +204,11 @@ pub async fn register(workers: &mut WorkerServiceClient<Channel>) -> String {
         })
         .await
         .unwrap()
-        .into_inner()
-        .worker_id
+        .into_inner();
+    TestWorker {
+        id: registered.worker_id,
+        secret: registered.worker_secret,
+    }
 }
 
 /// Every run, as `ListRuns` gives them.
@@ -207,14 +239,15 @@ pub async fn history_with_genomes(
 /// Leases and submits until no job is left; returns how many were evaluated.
 pub async fn work_until_idle(
     workers: &mut WorkerServiceClient<Channel>,
-    worker_id: &str,
+    worker: &TestWorker,
     batch: u32,
 ) -> usize {
     let mut evaluated = 0;
     loop {
         let jobs = workers
             .lease_jobs(pb::LeaseJobsRequest {
-                worker_id: worker_id.into(),
+                worker_id: worker.id.clone(),
+                worker_secret: worker.secret.clone(),
                 max_jobs: batch,
                 wait_ms: 0,
             })
@@ -228,7 +261,8 @@ pub async fn work_until_idle(
         evaluated += jobs.len();
         workers
             .submit_results(pb::SubmitResultsRequest {
-                worker_id: worker_id.into(),
+                worker_id: worker.id.clone(),
+                worker_secret: worker.secret.clone(),
                 results: jobs.iter().map(result_for).collect(),
                 lease_max_jobs: 0,
             })

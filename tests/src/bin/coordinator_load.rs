@@ -228,6 +228,7 @@ pub async fn simulated_worker(
         }
     };
     let worker_id = registration.worker_id;
+    let worker_secret = registration.worker_secret;
     let heartbeat_every = Duration::from_millis(u64::from(registration.heartbeat_interval_ms));
     let deadline = Instant::now() + duration;
     let mut last_heartbeat = Instant::now();
@@ -239,6 +240,8 @@ pub async fn simulated_worker(
             match client
                 .heartbeat(HeartbeatRequest {
                     worker_id: worker_id.clone(),
+                    job_ids: in_hand.iter().map(|job| job.job_id).collect(),
+                    worker_secret: worker_secret.clone(),
                 })
                 .await
             {
@@ -258,6 +261,7 @@ pub async fn simulated_worker(
                     worker_id: worker_id.clone(),
                     max_jobs: batch,
                     wait_ms: LONG_POLL_MS,
+                    worker_secret: worker_secret.clone(),
                 })
                 .await;
             tally.lease_us.push(elapsed_us(started));
@@ -316,6 +320,7 @@ pub async fn simulated_worker(
                 worker_id: worker_id.clone(),
                 results,
                 lease_max_jobs: batch,
+                worker_secret: worker_secret.clone(),
             })
             .await;
         tally.submit_us.push(elapsed_us(started));
