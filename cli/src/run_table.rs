@@ -21,7 +21,7 @@ pub fn print_runs(runs: &[pb::Run]) {
         println!(
             "{:>4}  {:<22} {:<16} {:<9} {:>11} {:>12} {:>12}",
             run.run_id,
-            run.name,
+            printable(&run.name),
             behaviour_name(parameters.behaviour),
             run_state_name(run.state),
             if run.selection_round {
@@ -35,5 +35,31 @@ pub fn print_runs(runs: &[pb::Run]) {
     }
     if runs.is_empty() {
         println!("(no runs)");
+    }
+}
+
+/// A server-supplied text (a run's name, a worker's host) as it may be printed on a terminal:
+/// control characters (escape sequences among them) are shown escaped (`\u{1b}`), not sent.
+pub(crate) fn printable(text: &str) -> String {
+    text.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_unicode().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod printable_tests {
+    use super::printable;
+
+    #[test]
+    fn escape_sequences_are_shown_not_sent() {
+        assert_eq!(printable("run \u{1b}[2Jx"), "run \\u{1b}[2Jx");
+        assert_eq!(printable("a\rb\u{7}"), "a\\u{d}b\\u{7}");
+        assert_eq!(printable("plain name é"), "plain name é");
     }
 }

@@ -3,7 +3,7 @@
 
 use crate::{
     remote::{ConnectionArgs, client_config, runtime, server_status},
-    run_table::print_runs,
+    run_table::{print_runs, printable},
 };
 
 /// Entry point of `status`.
@@ -29,7 +29,7 @@ pub fn run(args: ConnectionArgs) -> anyhow::Result<()> {
         println!(
             "  {:<38} {:<20} {:>7} {:>6} {:>10} {:>9.1}s",
             worker.worker_id,
-            worker.hostname,
+            printable(&worker.hostname),
             worker.threads,
             worker.jobs_held,
             worker.jobs_done,
