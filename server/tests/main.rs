@@ -15,3 +15,4 @@ mod resume;
 mod selection;
 mod single_coordinator;
 mod tls;
+mod worker_secrets;

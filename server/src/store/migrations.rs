@@ -22,7 +22,8 @@ pub(super) fn migrator() -> Migrator {
                     Cow::Borrowed(description),
                     MigrationType::Simple,
                     sql.into_sql_str(),
-                    false,
+                    // sqlx's own rule: a file that opens with this line manages its transaction.
+                    sql.starts_with("-- no-transaction"),
                 )
             })
             .collect(),
@@ -55,5 +56,8 @@ mod tests {
             );
         }
         assert_eq!(migrator().iter().count(), files.len());
+        for (migration, &(_, _, sql)) in migrator().iter().zip(MIGRATIONS) {
+            assert_eq!(migration.no_tx, sql.starts_with("-- no-transaction"));
+        }
     }
 }
