@@ -13,6 +13,7 @@
 use std::{
     io::{Read, Write},
     net::TcpStream,
+    os::unix::process::CommandExt,
     path::{Path, PathBuf},
     process::{Child, Command, Stdio},
     time::Duration,
@@ -63,7 +64,13 @@ struct Chromedriver {
 }
 
 impl Drop for Chromedriver {
+    /// Kills chromedriver's whole process group: the browser it started too, even when the test
+    /// failed before it could end the session.
     fn drop(&mut self) {
+        if let Ok(pid) = i32::try_from(self.child.id()) {
+            // SAFETY: kill(2) with a negative pid signals that process group; no memory is shared.
+            unsafe { libc::kill(-pid, libc::SIGKILL) };
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
@@ -80,6 +87,8 @@ async fn start_chromedriver(log: &Path) -> Result<Chromedriver> {
     let log = std::fs::File::create(log)?;
     let child = Command::new(driver)
         .arg(format!("--port={port}"))
+        // A group of its own, which Drop kills with every browser process in it.
+        .process_group(0)
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
         .stderr(log)
