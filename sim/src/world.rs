@@ -92,9 +92,11 @@ pub enum Stepping {
     /// rapier's pipeline steps only when something may touch the robot or a cylinder moves
     /// within the step; otherwise the robot's disc moves by the same integration rapier's solver
     /// applies to a body with no contacts (exact kinematics of the differential drive).
-    #[default]
     Fast,
-    /// rapier's pipeline steps every control step.
+    /// rapier's pipeline steps every control step: the default, the stepping every result in
+    /// the documentation was measured with (fast stepping changes about 5 % of trials slightly,
+    /// `sim/tests/fast_stepping.rs`).
+    #[default]
     Full,
 }
 

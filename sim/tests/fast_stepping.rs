@@ -116,6 +116,7 @@ fn fast_stepping_skips_the_engine_in_open_floor_and_moves_the_robot_exactly() {
     scenario.start = sim::StartRegion::Poses(vec![sim::Pose::new(0.5, 0.5, 0.3)]);
     let mut fast = sim::World::new(&scenario, 5);
     let mut full = sim::World::new(&scenario, 5);
+    fast.set_stepping(Stepping::Fast);
     full.set_stepping(Stepping::Full);
     let motors = brain::body::MotorCommand {
         left: 12.0,
