@@ -183,25 +183,50 @@ pub async fn watch_progress(
     Ok((runs, stream))
 }
 
-/// Run `run_id`'s history (with every genome it evaluated when `include_genomes`); an unknown
-/// run is a message naming the server.
+/// Run `run_id`'s history (with every genome it evaluated when `include_genomes`, gathered page
+/// by page so that no reply passes the message limit); an unknown run is a message naming the
+/// server.
 pub async fn run_history(
     config: &ClientConfig,
     run_id: RunId,
     include_genomes: bool,
 ) -> anyhow::Result<pb::RunHistory> {
     let mut client = connect(config).await?;
-    let request = pb::GetRunHistoryRequest {
+    let mut request = pb::GetRunHistoryRequest {
         run_id: run_id.0,
         include_genomes,
+        ..Default::default()
     };
-    match client.get_run_history(request).await {
-        Ok(response) => Ok(response.into_inner()),
-        Err(status) if status.code() == Code::NotFound => {
-            Err(anyhow!("no run {run_id} on {}", config.server))
+    let mut history: Option<pb::RunHistory> = None;
+    loop {
+        let page = match client.get_run_history(request.clone()).await {
+            Ok(response) => response.into_inner(),
+            Err(status) if status.code() == Code::NotFound => {
+                return Err(anyhow!("no run {run_id} on {}", config.server));
+            }
+            Err(status) => return Err(call_error(config, "GetRunHistory", status).await),
+        };
+        let next = page.next_genome_offset;
+        match &mut history {
+            None => history = Some(page),
+            Some(history) => history.genomes.extend(page.genomes),
         }
-        Err(status) => Err(call_error(config, "GetRunHistory", status).await),
+        match next {
+            Some(offset) if offset > request.genome_offset => request.genome_offset = offset,
+            Some(offset) => {
+                return Err(anyhow!(
+                    "{} sent a page of run {run_id}'s genomes that does not move on (offset \
+                     {offset} after {})",
+                    config.server,
+                    request.genome_offset
+                ));
+            }
+            None => break,
+        }
     }
+    let mut history = history.unwrap_or_default();
+    history.next_genome_offset = None;
+    Ok(history)
 }
 
 /// Best and mean fitness per generation of run `run_id`, with the run itself.

@@ -2,5 +2,6 @@
 //! (one link instead of one per file). `.ci/architecture` checks that every file here is listed.
 
 mod cli_flags;
+mod history_pages;
 mod pipeline;
 mod server_commands;

@@ -17,9 +17,10 @@ use tonic::{Request, Response, Status};
 
 use crate::{
     clock::Clock,
+    config::MAX_MESSAGE_BYTES,
     error::{Error, Result},
     experiment::{ExperimentConfig, train_cylinder_seek},
-    store::{Changes, Store, WorkerKey},
+    store::{Changes, GenomePage, Store, WorkerKey},
     wire,
 };
 
@@ -443,13 +444,45 @@ impl pb::user_service_server::UserService for UserApi {
         request: Request<pb::GetRunHistoryRequest>,
     ) -> Result<Response<pb::RunHistory>, Status> {
         let request = request.into_inner();
-        let history = self
-            .0
-            .store
-            .history(RunId(request.run_id), request.include_genomes)
-            .await?;
+        let run_id = RunId(request.run_id);
+        let page = if request.include_genomes {
+            let run = self.0.store.run(run_id).await?;
+            // The first page also carries a summary per generation.
+            let generations = if request.genome_offset == 0 {
+                u64::from(run.generation) + 1
+            } else {
+                0
+            };
+            let fit = genomes_per_message(run.params.behaviour.genome_length(), generations);
+            let limit = match request.max_genomes {
+                0 => fit,
+                asked => u64::from(asked).min(fit),
+            };
+            Some(GenomePage {
+                offset: request.genome_offset,
+                limit,
+            })
+        } else {
+            None
+        };
+        let history = self.0.store.history(run_id, page).await?;
         Ok(Response::new(wire::history(history)))
     }
+}
+
+/// Most genomes of `genome_length` weights that fit one `RunHistory` beside `generations`
+/// generation summaries, with room to spare for the run itself (at least one genome: a genome
+/// alone is far below the limit).
+fn genomes_per_message(genome_length: usize, generations: u64) -> u64 {
+    // Upper bounds of the encoded sizes: a genome's fixed fields (ids, generation, index,
+    // fitness, two parents, tags and lengths) and 8 bytes a weight; a summary's three doubles.
+    const GENOME_FIXED_BYTES: u64 = 96;
+    const SUMMARY_BYTES: u64 = 40;
+    const RUN_BYTES: u64 = 64 * 1024;
+    let room = (MAX_MESSAGE_BYTES as u64)
+        .saturating_sub(RUN_BYTES)
+        .saturating_sub(generations.saturating_mul(SUMMARY_BYTES));
+    (room / (GENOME_FIXED_BYTES + 8 * genome_length as u64)).max(1)
 }
 
 /// Why a progress stream stopped.

@@ -176,6 +176,7 @@ pub fn history(history: RunHistory) -> pb::RunHistory {
         run: Some(run(&history.run)),
         generations: history.generations.iter().map(generation).collect(),
         genomes: history.genomes.into_iter().map(genome).collect(),
+        next_genome_offset: history.next_genome_offset,
     }
 }
 

@@ -342,6 +342,7 @@ async fn bad_requests_get_precise_statuses_and_change_nothing() {
         .get_run_history(pb::GetRunHistoryRequest {
             run_id: 4242,
             include_genomes: false,
+            ..Default::default()
         })
         .await
         .unwrap_err();

@@ -27,6 +27,7 @@ async fn a_small_run_completes_with_elites_and_history() {
         .get_run_history(pb::GetRunHistoryRequest {
             run_id: run.run_id,
             include_genomes: true,
+            ..Default::default()
         })
         .await
         .unwrap()

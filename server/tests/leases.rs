@@ -88,6 +88,7 @@ async fn a_stalled_workers_jobs_are_reaped_and_its_late_results_refused() {
         .get_run_history(pb::GetRunHistoryRequest {
             run_id: run.run_id,
             include_genomes: false,
+            ..Default::default()
         })
         .await
         .unwrap()
@@ -256,6 +257,7 @@ async fn several_workers_finish_a_run_with_every_job_counted_once() {
         .get_run_history(pb::GetRunHistoryRequest {
             run_id: run.run_id,
             include_genomes: true,
+            ..Default::default()
         })
         .await
         .unwrap()

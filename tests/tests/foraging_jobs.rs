@@ -124,6 +124,7 @@ async fn foraging_jobs_carry_everything_a_worker_needs() {
         .get_run_history(GetRunHistoryRequest {
             run_id: salience.run_id,
             include_genomes: true,
+            ..Default::default()
         })
         .await
         .expect("history")

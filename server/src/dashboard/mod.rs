@@ -286,6 +286,7 @@ async fn history_of(users: &UserApi, run_id: i64, genomes: bool) -> ApiResult<pb
         .get_run_history(Request::new(pb::GetRunHistoryRequest {
             run_id,
             include_genomes: genomes,
+            ..Default::default()
         }))
         .await?
         .into_inner())

@@ -52,6 +52,7 @@ pub use records::{
     FitnessTask, ForagingSummary, ForagingTask, GenerationRecord, GenomeRecord, JobCounts,
     JobResult, LeasedJob, RunHistory, RunSummary, TaskSpec, WorkerSeen,
 };
+pub use runs::GenomePage;
 pub use work::{SubmitOutcome, WorkerKey};
 
 /// The writer's own automatic checkpoint starts at this many WAL pages (about 40 MB), a backstop:

@@ -62,6 +62,8 @@ pub struct RunHistory {
     pub run: RunSummary,
     pub generations: Vec<GenerationRecord>,
     pub genomes: Vec<GenomeRecord>,
+    /// Where the next page of genomes starts, when genomes are left after this page.
+    pub next_genome_offset: Option<u64>,
 }
 
 /// A worker seen recently, with the jobs it holds now.

@@ -249,10 +249,20 @@ impl Store {
             .ok_or_else(|| Error::Corrupt(format!("genome {genome_id} vanished")))
     }
 
-    /// Per-generation statistics of a run and, on request, every genome.
-    pub async fn history(&self, run_id: RunId, include_genomes: bool) -> Result<RunHistory> {
+    /// Per-generation statistics of a run and, on request, a page of its genomes (generation,
+    /// then index order). The statistics come with the first page only (or with no genomes).
+    pub async fn history(&self, run_id: RunId, genomes: Option<GenomePage>) -> Result<RunHistory> {
         let run = self.run(run_id).await?;
         let mut conn = self.reader.acquire().await?;
+        if let Some(page) = genomes.filter(|page| page.offset > 0) {
+            let (genomes, next_genome_offset) = load_genome_page(&mut conn, run_id, page).await?;
+            return Ok(RunHistory {
+                run,
+                generations: Vec::new(),
+                genomes,
+                next_genome_offset,
+            });
+        }
         let generations = sqlx::query(
             "SELECT generation, best_fitness, mean_fitness, worst_fitness FROM generations \
              WHERE run_id = ? AND kind = 'evolution' AND completed_unix_ms IS NOT NULL \
@@ -271,15 +281,15 @@ impl Store {
             })
         })
         .collect::<Result<Vec<_>>>()?;
-        let genomes = if include_genomes {
-            load_genomes(&mut conn, GenomeFilter::EvolvedOf(run_id)).await?
-        } else {
-            Vec::new()
+        let (genomes, next_genome_offset) = match genomes {
+            Some(page) => load_genome_page(&mut conn, run_id, page).await?,
+            None => (Vec::new(), None),
         };
         Ok(RunHistory {
             run,
             generations,
             genomes,
+            next_genome_offset,
         })
     }
 }
@@ -314,31 +324,80 @@ async fn best_genome_id(conn: &mut SqliteConnection, run_id: RunId) -> Result<Op
 enum GenomeFilter {
     /// One genome.
     One(GenomeId),
-    /// Every genome of a run's evolved generations (not its selection round's copies).
-    EvolvedOf(RunId),
+    /// A run's evolved generations (not its selection round's copies), `limit` genomes from
+    /// `offset`.
+    EvolvedOf(RunId, GenomePage),
+}
+
+/// Which of a run's genomes a history carries: `limit` of them (at least one), after skipping
+/// `offset`, in generation then index order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GenomePage {
+    pub offset: u64,
+    pub limit: u64,
+}
+
+/// A page of `run_id`'s evolved genomes, and where the next page starts if any genome is left.
+async fn load_genome_page(
+    conn: &mut SqliteConnection,
+    run_id: RunId,
+    page: GenomePage,
+) -> Result<(Vec<GenomeRecord>, Option<u64>)> {
+    let page = GenomePage {
+        offset: page.offset,
+        limit: page.limit.max(1),
+    };
+    // One genome past the page tells whether another page follows.
+    let mut genomes = load_genomes(
+        conn,
+        GenomeFilter::EvolvedOf(
+            run_id,
+            GenomePage {
+                offset: page.offset,
+                limit: page.limit.saturating_add(1),
+            },
+        ),
+    )
+    .await?;
+    let more = genomes.len() as u64 > page.limit;
+    genomes.truncate(page.limit as usize);
+    Ok((
+        genomes,
+        more.then(|| page.offset.saturating_add(page.limit)),
+    ))
 }
 
 async fn load_genomes(
     conn: &mut SqliteConnection,
     filter: GenomeFilter,
 ) -> Result<Vec<GenomeRecord>> {
-    let (filter, key) = match filter {
-        GenomeFilter::One(genome_id) => ("g.genome_id = ?", genome_id.0),
-        GenomeFilter::EvolvedOf(run_id) => (
+    let (filter, key, page) = match filter {
+        GenomeFilter::One(genome_id) => ("g.genome_id = ?", genome_id.0, None),
+        GenomeFilter::EvolvedOf(run_id, page) => (
             "g.run_id = ? AND EXISTS (SELECT 1 FROM generations n WHERE n.run_id = g.run_id \
              AND n.generation = g.generation AND n.kind = 'evolution')",
             run_id.0,
+            Some(page),
         ),
     };
     let sql = format!(
         "SELECT g.genome_id, g.run_id, g.generation, g.idx, g.weights, g.fitness, g.parent_a, \
          g.parent_b, r.behaviour FROM genomes g JOIN runs r ON r.run_id = g.run_id WHERE {filter} \
-         ORDER BY g.generation, g.idx"
+         ORDER BY g.generation, g.idx{}",
+        if page.is_some() {
+            " LIMIT ? OFFSET ?"
+        } else {
+            ""
+        }
     );
-    let rows = sqlx::query(sqlx::AssertSqlSafe(sql))
-        .bind(key)
-        .fetch_all(&mut *conn)
-        .await?;
+    let mut query = sqlx::query(sqlx::AssertSqlSafe(sql)).bind(key);
+    if let Some(page) = page {
+        // SQLite's integers are i64: a page past that is simply empty.
+        query = query
+            .bind(i64::try_from(page.limit).unwrap_or(i64::MAX))
+            .bind(i64::try_from(page.offset).unwrap_or(i64::MAX));
+    }
+    let rows = query.fetch_all(&mut *conn).await?;
     rows.iter()
         .map(|row| {
             let behaviour: String = row.try_get("behaviour")?;

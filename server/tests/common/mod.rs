@@ -226,14 +226,20 @@ pub async fn history_with_genomes(
     users: &mut UserServiceClient<Channel>,
     run_id: i64,
 ) -> pb::RunHistory {
-    users
+    let history = users
         .get_run_history(pb::GetRunHistoryRequest {
             run_id,
             include_genomes: true,
+            ..Default::default()
         })
         .await
         .unwrap()
-        .into_inner()
+        .into_inner();
+    assert_eq!(
+        history.next_genome_offset, None,
+        "the test's runs fit one page"
+    );
+    history
 }
 
 /// Leases and submits until no job is left; returns how many were evaluated.
