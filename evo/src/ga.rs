@@ -246,14 +246,29 @@ fn tournament(rng: &mut ChaCha8Rng, scored: &[(Vec<f64>, f64)], size: usize) -> 
 }
 
 /// `count` distinct indices below `len` (a partial Fisher–Yates shuffle), in draw order.
+///
+/// The shuffled pool `0..len` is kept sparse — only the positions a swap has touched are stored,
+/// latest last — so a draw costs O(count²), not O(len): a generation's tournaments cost O(len),
+/// not O(len²), and the draws are the dense shuffle's, one for one.
 fn draw_distinct(rng: &mut ChaCha8Rng, len: usize, count: usize) -> Vec<usize> {
-    let mut pool: Vec<usize> = (0..len).collect();
+    let mut moved: Vec<(usize, usize)> = Vec::with_capacity(2 * count);
+    let value_at = |moved: &[(usize, usize)], position: usize| {
+        moved
+            .iter()
+            .rev()
+            .find(|&&(at, _)| at == position)
+            .map_or(position, |&(_, value)| value)
+    };
+    let mut drawn = Vec::with_capacity(count);
     for i in 0..count {
         let j = rng.random_range(i..len);
-        pool.swap(i, j);
+        let (at_i, at_j) = (value_at(&moved, i), value_at(&moved, j));
+        // Swap positions i and j; later swaps only touch positions above i, so `at_j` is final.
+        moved.push((j, at_i));
+        moved.push((i, at_j));
+        drawn.push(at_j);
     }
-    pool.truncate(count);
-    pool
+    drawn
 }
 
 /// Swaps the tails of two genomes after a cut point in `1..len`, so each child takes at least one
@@ -393,6 +408,32 @@ mod tests {
             fitnesses.sort_by(|x, y| y.total_cmp(x));
             assert!(drawn.contains(&a) && drawn.contains(&b) && a != b);
             assert_eq!((scored[a].1, scored[b].1), (fitnesses[0], fitnesses[1]));
+        }
+    }
+
+    #[test]
+    fn sparse_draws_are_the_dense_shuffles() {
+        fn dense(rng: &mut ChaCha8Rng, len: usize, count: usize) -> Vec<usize> {
+            let mut pool: Vec<usize> = (0..len).collect();
+            for i in 0..count {
+                let j = rng.random_range(i..len);
+                pool.swap(i, j);
+            }
+            pool.truncate(count);
+            pool
+        }
+        for seed in 0..200u64 {
+            let len = 1 + (seed as usize * 7919) % 60;
+            for count in [0, 1, 2, len / 2, len].into_iter().filter(|&c| c <= len) {
+                let mut a = ChaCha8Rng::seed_from_u64(seed);
+                let mut b = ChaCha8Rng::seed_from_u64(seed);
+                assert_eq!(
+                    draw_distinct(&mut a, len, count),
+                    dense(&mut b, len, count),
+                    "len {len}, count {count}, seed {seed}"
+                );
+                assert_eq!(a.random::<u64>(), b.random::<u64>());
+            }
         }
     }
 

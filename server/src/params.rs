@@ -9,10 +9,14 @@ use crate::error::{Error, Result};
 
 /// Most generations a run may evolve (the default experiment evolves 30).
 pub const MAX_GENERATIONS: u32 = 100_000;
-/// Most jobs one generation may hold: islands × population × trials per genome (the default
-/// experiment's largest generation holds 3 × 100 × 2 = 600), so that a generation's jobs are
-/// written in one bounded transaction.
-pub const MAX_JOBS_PER_GENERATION: u64 = 1_000_000;
+/// Most jobs one generation may hold: islands × population × trials per genome, and a
+/// selection round's candidates × trials or its final's finalists × trials (the default
+/// experiment's largest generation holds 3 × 100 × 2 = 600). The submission that completes a
+/// generation writes the next one in its transaction, holding the only writer: 100 000 jobs of
+/// single-trial genomes take about 3 s here (`generation_boundary` in `server/README.md`),
+/// a tenth of the default lease and a third of a worker's call deadline; a million took 13 s,
+/// past the deadline, so the worker gave up, the transaction rolled back, and it began again.
+pub const MAX_JOBS_PER_GENERATION: u64 = 100_000;
 /// Widest initial gene range (genes start uniform in (−range, range); the default experiment
 /// uses 4, the paper's GA 1): wider starts saturate every sigmoid of the networks and would only
 /// make the model's arithmetic fragile.
@@ -235,6 +239,26 @@ impl RunParams {
                  {}",
                 self.selection_finalists, self.selection_final_trials
             ));
+        }
+        for (what, candidates, trials) in [
+            (
+                "selection_candidates × selection_trials",
+                self.selection_candidates,
+                self.selection_trials,
+            ),
+            (
+                "selection_finalists × selection_final_trials",
+                self.selection_finalists,
+                self.selection_final_trials,
+            ),
+        ] {
+            let jobs = u64::from(candidates) * u64::from(trials);
+            if jobs > MAX_JOBS_PER_GENERATION {
+                return bad(format!(
+                    "{what} is limited to {MAX_JOBS_PER_GENERATION} jobs, got {candidates} × \
+                     {trials} = {jobs}"
+                ));
+            }
         }
         if (self.selection_finalists == 0) != (self.selection_final_trials == 0) {
             return bad(format!(

@@ -269,3 +269,49 @@ async fn several_workers_finish_a_run_with_every_job_counted_once() {
     assert!(finished.genomes.iter().all(|g| g.fitness.is_some()));
     server.stop().await.unwrap();
 }
+
+#[tokio::test]
+async fn a_large_batch_of_expired_results_is_refused_with_a_status_that_arrives() {
+    // Every one of 5000 results is stale: the status names a few and counts the rest, so its
+    // message stays far below HTTP/2's header limit and the worker gets the status (and can
+    // drop the results), not a broken connection it would retry forever.
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = test_config(dir.path().join("evolve.db"));
+    config.lease_seconds = 10;
+    let clock = manual_clock(&mut config);
+    let server = TestServer::start(config).await;
+    let mut users = server.users().await;
+    let mut workers = server.workers().await;
+    users.create_run(tiny_run(5000, 2, 1, 9)).await.unwrap();
+    let worker = register(&mut workers).await;
+    let mut held = Vec::new();
+    while held.len() < 5000 {
+        let jobs = lease(&mut workers, &worker, 1000).await;
+        assert!(!jobs.is_empty(), "leased {} of 5000", held.len());
+        held.extend(jobs);
+    }
+    clock.advance_ms(10_001);
+    let before = all_runs(&mut users).await;
+    let status = workers
+        .submit_results(worker.submit(held.iter().map(result_for).collect()))
+        .await
+        .expect_err("every lease expired");
+    assert_eq!(status.code(), Code::FailedPrecondition, "{status:?}");
+    assert!(
+        status.message().ends_with("; and 4990 more problems"),
+        "{}",
+        status.message()
+    );
+    assert!(status.message().len() < 4096, "{}", status.message().len());
+    assert_eq!(all_runs(&mut users).await, before, "nothing stored");
+    // The connection still serves.
+    assert!(
+        workers
+            .heartbeat(worker.heartbeat(&[]))
+            .await
+            .unwrap()
+            .into_inner()
+            .held_job_ids
+            .is_empty()
+    );
+}

@@ -80,8 +80,21 @@ fn cases() -> Vec<(&'static str, String, Change)> {
     }
     add(
         "jobs per generation",
-        "population 100000 × 11 trials".into(),
-        Box::new(|p| (p.population, p.trials_per_genome, p.tournament_size) = (100_000, 11, 4)),
+        "population 10000 × 11 trials".into(),
+        Box::new(|p| (p.population, p.trials_per_genome, p.tournament_size) = (10_000, 11, 4)),
+    );
+    add(
+        "selection_candidates × selection_trials is limited to 100000 jobs",
+        "a selection round of 1000 × 101".into(),
+        Box::new(|p| (p.selection_candidates, p.selection_trials) = (1000, 101)),
+    );
+    add(
+        "selection_finalists × selection_final_trials is limited to 100000 jobs",
+        "a final of 1000 × 101".into(),
+        Box::new(|p| {
+            (p.selection_candidates, p.selection_trials) = (1000, 1);
+            (p.selection_finalists, p.selection_final_trials) = (1000, 101);
+        }),
     );
     add(
         "selection_trials",
@@ -220,7 +233,7 @@ async fn every_numeric_parameter_is_bounded_and_a_refusal_stores_nothing() {
             "{label}: something was stored"
         );
     }
-    assert_eq!(cases.len(), 76);
+    assert_eq!(cases.len(), 78);
     // The server still answers and still creates valid runs.
     users.create_run(tiny_run(4, 2, 1, 5)).await.unwrap();
     assert_eq!(all_runs(&mut users).await.len(), before.len() + 1);

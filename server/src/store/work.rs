@@ -205,17 +205,30 @@ impl Problem {
     }
 }
 
-/// The error of a rejected batch: the most severe problem's status, every problem in the text.
+/// Most problems a rejected batch's error names: the message travels as an HTTP/2 header, and a
+/// header list past the client's limit (16 KiB by default) ends the connection instead of
+/// delivering the status.
+const MAX_PROBLEMS_NAMED: usize = 10;
+
+/// The error of a rejected batch: the most severe problem's status, the first
+/// [`MAX_PROBLEMS_NAMED`] problems (most severe first) and the count of the others in the text.
 fn batch_error(mut problems: Vec<Problem>) -> Error {
     problems.sort_by_key(Problem::rank);
-    let text = format!(
+    let mut text = format!(
         "batch rejected, nothing stored: {}",
         problems
             .iter()
+            .take(MAX_PROBLEMS_NAMED)
             .map(Problem::text)
             .collect::<Vec<_>>()
             .join("; ")
     );
+    if problems.len() > MAX_PROBLEMS_NAMED {
+        text.push_str(&format!(
+            "; and {} more problems",
+            problems.len() - MAX_PROBLEMS_NAMED
+        ));
+    }
     match problems[0] {
         Problem::NotFound(_) => Error::NotFound(text),
         Problem::Invalid(_) => Error::InvalidArgument(text),
