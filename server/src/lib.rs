@@ -239,12 +239,31 @@ async fn checkpoint(store: Store) {
     }
 }
 
-/// Re-queues expired leases every `interval`.
+/// Re-queues expired leases every `interval`, and retires idle registrations
+/// ([`Store::retire_idle_workers`]) once a minute.
 async fn reap(shared: Arc<Shared>, interval: std::time::Duration) {
+    const RETIRE_INTERVAL: std::time::Duration = std::time::Duration::from_secs(60);
     let mut ticker = tokio::time::interval(interval);
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut retired_at: Option<tokio::time::Instant> = None;
     loop {
         ticker.tick().await;
+        if retired_at.is_none_or(|at| at.elapsed() >= RETIRE_INTERVAL) {
+            retired_at = Some(tokio::time::Instant::now());
+            match shared
+                .store
+                .retire_idle_workers(shared.clock.now_ms())
+                .await
+            {
+                Ok(retired) if retired == store::RetiredWorkers::default() => {}
+                Ok(retired) => tracing::info!(
+                    "retired idle worker registrations: {} deleted, {} kept as provenance",
+                    retired.deleted,
+                    retired.revoked
+                ),
+                Err(error) => tracing::warn!("retiring idle workers: {error}"),
+            }
+        }
         match shared.store.requeue_expired(shared.clock.now_ms()).await {
             Ok(0) => {}
             Ok(n) => {

@@ -26,6 +26,7 @@ mod records;
 mod replays;
 mod runs;
 mod work;
+mod worker_cleanup;
 
 use std::{
     collections::BTreeMap,
@@ -54,6 +55,7 @@ pub use records::{
 };
 pub use runs::GenomePage;
 pub use work::{SubmitOutcome, WorkerKey};
+pub use worker_cleanup::{RetiredWorkers, WORKER_RETENTION_MS};
 
 /// The writer's own automatic checkpoint starts at this many WAL pages (about 40 MB), a backstop:
 /// the background checkpoint normally keeps the WAL far shorter.

@@ -334,3 +334,70 @@ async fn a_corrupt_page_is_refused_when_the_store_opens() {
     assert!(matches!(error, Error::Corrupt(_)), "{error:?}");
     assert!(error.to_string().contains("quick check"), "{error}");
 }
+
+#[tokio::test]
+async fn idle_registrations_are_retired_and_provenance_is_kept() {
+    use super::{RetiredWorkers, WORKER_RETENTION_MS};
+    let (_dir, store, _) = store_with_run(4, 2, 10).await;
+    let evaluated = store.register_worker("h", 1, "v", T0).await.unwrap();
+    let idle = store.register_worker("h", 1, "v", T0).await.unwrap();
+    let holding = store.register_worker("h", 1, "v", T0).await.unwrap();
+    let done = store.lease_jobs(&evaluated, 1, T0).await.unwrap();
+    store
+        .submit_results(&evaluated, &[result(&done[0], 1.0)], T0)
+        .await
+        .unwrap();
+    let held = store.lease_jobs(&holding, 1, T0).await.unwrap();
+    assert_eq!(held.len(), 1);
+    let workers = |store: Store| async move {
+        sqlx::query_as::<_, (String, bool)>(
+            "SELECT worker_id, secret_sha256 IS NOT NULL FROM workers ORDER BY worker_id",
+        )
+        .fetch_all(&store.reader)
+        .await
+        .unwrap()
+    };
+    let everyone = workers(store.clone()).await;
+
+    // Within the retention nothing changes.
+    let within = T0 + WORKER_RETENTION_MS;
+    assert_eq!(
+        store.retire_idle_workers(within).await.unwrap(),
+        RetiredWorkers::default()
+    );
+    assert_eq!(workers(store.clone()).await, everyone);
+
+    // Past it: the idle registration goes, the one that evaluated a job stays without its
+    // secret, and the one still holding a lease (however stale) is left to the reaper.
+    let past = within + 1;
+    assert_eq!(
+        store.retire_idle_workers(past).await.unwrap(),
+        RetiredWorkers {
+            deleted: 1,
+            revoked: 1
+        }
+    );
+    let mut expected: Vec<(String, bool)> =
+        vec![(evaluated.id.clone(), false), (holding.id.clone(), true)];
+    expected.sort();
+    assert_eq!(workers(store.clone()).await, expected);
+    assert!(everyone.iter().any(|(id, _)| *id == idle.id));
+    // A retired id is unknown to every worker call; registering again works.
+    assert!(matches!(
+        store.heartbeat(&evaluated, &[], past).await,
+        Err(Error::NotFound(_))
+    ));
+    assert!(matches!(
+        store.lease_jobs(&idle, 1, past).await,
+        Err(Error::NotFound(_))
+    ));
+    let again = store.register_worker("h", 1, "v", past).await.unwrap();
+    assert!(store.heartbeat(&again, &[], past).await.is_ok());
+    // The done job still names the worker that evaluated it.
+    let named: String = sqlx::query_scalar("SELECT worker_id FROM jobs WHERE job_id = ?")
+        .bind(done[0].job_id.0)
+        .fetch_one(&store.reader)
+        .await
+        .unwrap();
+    assert_eq!(named, evaluated.id);
+}
