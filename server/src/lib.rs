@@ -10,6 +10,7 @@
 //! parameters and their defaults), [`experiment`] (the default experiment), [`auth`],
 //! [`config`], [`clock`]; [`certificates`] makes the TLS files `evolve-server tls init` writes.
 
+pub mod activity;
 pub mod auth;
 pub mod certificates;
 pub mod clock;

@@ -1,6 +1,6 @@
 //! The gRPC services: `evolve.v1.WorkerService` and `evolve.v1.UserService`, which call the store
 //! with what `crate::wire` makes of each request and answer with what it makes of the store's
-//! records, plus the progress feed and the evaluation-rate meter they share. No evolution logic
+//! records, plus the progress feed and the rate and activity meters they share. No evolution logic
 //! and no message mapping lives here.
 
 use std::{
@@ -16,6 +16,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
 use crate::{
+    activity::{ActivityMeter, Submission},
     clock::Clock,
     error::{Error, Result},
     experiment::{ExperimentConfig, train_cylinder_seek},
@@ -83,6 +84,8 @@ pub struct Shared {
     pub lease_seconds: u32,
     pub progress_interval: Duration,
     rate: RateMeter,
+    /// Each run's evaluations per second and live workers (module [`crate::activity`]).
+    activity: ActivityMeter,
     events: broadcast::Sender<pb::Run>,
     stopping: watch::Receiver<bool>,
     /// Woken whenever jobs may have become pending (held `LeaseJobs` calls wait on it).
@@ -102,6 +105,7 @@ impl Shared {
         let (events, _) = broadcast::channel(1024);
         Shared {
             rate: RateMeter::new(clock.now_ms()),
+            activity: ActivityMeter::new(clock.now_ms()),
             store,
             clock,
             lease_seconds,
@@ -114,6 +118,26 @@ impl Shared {
 
     fn now(&self) -> i64 {
         self.clock.now_ms()
+    }
+
+    /// Each run's activity now: the submissions queued since the last call attributed to their
+    /// runs, and the workers holding leases (module [`crate::activity`]).
+    async fn run_activity(
+        &self,
+        now: i64,
+    ) -> Result<std::collections::BTreeMap<RunId, crate::activity::RunActivity>> {
+        let queued = self.activity.take_queued(now);
+        if !queued.is_empty() {
+            let job_ids: Vec<_> = queued
+                .iter()
+                .flat_map(|s| s.job_ids.iter().copied())
+                .collect();
+            let runs = self.store.runs_of_jobs(&job_ids).await?;
+            self.activity.attribute(&queued, &runs);
+        }
+        let holders = self.store.lease_holders(now).await?;
+        let lease_ms = i64::from(self.lease_seconds) * 1000;
+        Ok(self.activity.report(now, lease_ms, &holders))
     }
 
     /// Sends a progress event for every run a write changed.
@@ -275,6 +299,11 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
             .submit_and_lease(&worker, &results, request.lease_max_jobs, now)
             .await?;
         self.0.rate.record(now, u64::from(outcome.accepted));
+        self.0.activity.record(Submission {
+            at_ms: now,
+            worker_id: worker.id.clone(),
+            job_ids: results.iter().map(|result| result.job_id).collect(),
+        });
         self.0.publish(&outcome.changes).await;
         Ok(Response::new(pb::SubmitResultsResponse {
             accepted: outcome.accepted,
@@ -393,10 +422,15 @@ impl pb::user_service_server::UserService for UserApi {
         let since = now - i64::from(self.0.lease_seconds) * 1000;
         let runs = self.0.store.list_runs().await?;
         let workers = self.0.store.workers_seen_since(since, now).await?;
+        let activity = self.0.run_activity(now).await?;
         Ok(Response::new(pb::GetStatusResponse {
             runs: runs.iter().map(wire::run).collect(),
             workers: workers.into_iter().map(wire::worker).collect(),
             evaluations_per_second: self.0.rate.per_second(now),
+            run_activity: activity
+                .iter()
+                .map(|(&run_id, activity)| wire::run_activity(run_id, activity))
+                .collect(),
         }))
     }
 

@@ -1,6 +1,6 @@
 //! The one translation between the wire (`proto::v1`) and the coordinator's types: behaviours
 //! and run states, run parameters (a request's unset fields take the defaults), runs and their
-//! histories, genomes, workers, leased jobs and submitted results. Validation of what a request
+//! histories and activity, genomes, workers, leased jobs and submitted results. Validation of what a request
 //! means (a run's parameters, a batch of results) is the store's and `params`'s; here only the
 //! shapes change.
 
@@ -9,6 +9,7 @@ use evo::{Behaviour, JobId, RunId};
 use proto::v1 as pb;
 
 use crate::{
+    activity::RunActivity,
     error::{Error, Result},
     params::{RunOverrides, RunParams},
     store::{
@@ -188,6 +189,15 @@ pub fn worker(worker: WorkerSeen) -> pb::WorkerInfo {
         last_seen_unix_ms: worker.last_seen_unix_ms,
         jobs_held: worker.jobs_held,
         jobs_done: worker.jobs_done,
+    }
+}
+
+/// The wire form of a run's activity now.
+pub fn run_activity(run_id: RunId, activity: &RunActivity) -> pb::RunActivity {
+    pb::RunActivity {
+        run_id: run_id.0,
+        evaluations_per_second: activity.evaluations_per_second,
+        live_workers: activity.live_workers,
     }
 }
 

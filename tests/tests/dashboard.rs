@@ -2,8 +2,10 @@
 //! and headless Chromium driven through chromedriver (WebDriver). Without the token the page
 //! shows only its login form and the API refuses; after logging in the runs table lists the run
 //! and updates live, the run's fitness curve gains points as generations complete (on the open
-//! page, from server-sent events), a generation lists its individuals, and a genome's replay
-//! animates (the robot's drawn position changes between frames). The browser's console has no
+//! page, from server-sent events), each run's row shows its own evaluation rate and live
+//! workers, a generation lists its individuals, a genome's replay animates (the robot's drawn
+//! position changes between frames), and a foraging genome's replay draws its ethogram and shows
+//! the selected behaviour of the frame on screen as it plays. The browser's console has no
 //! errors, no page is wider than a phone's window, and every page is saved as a screenshot at
 //! laptop and phone size into `docs/dashboard/`.
 //!
@@ -24,7 +26,7 @@ use evolve_tests::{
     ServerOptions, ServerProcess, TEST_TOKEN, WorkerProcess, create_run, free_port, small_run,
     wait_for,
 };
-use proto::v1::Behaviour;
+use proto::v1::{Behaviour, GetStatusRequest, RunParameters};
 use serde_json::{Value, json};
 
 use crate::webdriver::Browser;
@@ -248,6 +250,39 @@ async fn the_dashboard_in_a_real_browser() -> Result<()> {
     )
     .await?;
     let mut users = server.user_client().await?;
+    // A tiny foraging stage for a foraging genome's replay: one generation of everything it
+    // takes its behaviours from, then one of four salience genomes in 20 s trials.
+    let mut inputs = Vec::new();
+    for (name, parameters) in [
+        (
+            "input-wall-seek",
+            small_run(Behaviour::WallSeek, 4, 1, 1, 100, 5),
+        ),
+        (
+            "input-corner-seek",
+            small_run(Behaviour::CornerSeek, 4, 1, 1, 100, 6),
+        ),
+        (
+            "input-cylinder-seek",
+            small_run(Behaviour::CylinderSeek, 1, 1, 1, 100, 3),
+        ),
+    ] {
+        inputs.push(create_run(&mut users, name, parameters).await?.run_id);
+    }
+    let foraging = create_run(
+        &mut users,
+        "dashboard-foraging",
+        RunParameters {
+            behaviour: Behaviour::Salience as i32,
+            population: 4,
+            generations: 1,
+            trials_per_genome: 1,
+            seed: FORAGING_SEED,
+            foraging_duration_seconds: 20.0,
+            ..RunParameters::default()
+        },
+    )
+    .await?;
     let run = create_run(
         &mut users,
         "dashboard-wall-seek",
@@ -286,7 +321,12 @@ async fn the_dashboard_in_a_real_browser() -> Result<()> {
 
     let driver = start_chromedriver(&dir.path().join("chromedriver.log")).await?;
     let browser = open_browser(&driver, &dir.path().join("chromium-profile")).await?;
-    let outcome = drive(&browser, &server, http_port, run_id).await;
+    let runs = Runs {
+        main: run_id,
+        foraging: foraging.run_id,
+        cylinder: inputs[2],
+    };
+    let outcome = drive(&browser, &server, http_port, runs).await;
     let errors = console_errors(&browser).await;
     let _ = browser.close();
     outcome?;
@@ -298,12 +338,28 @@ async fn the_dashboard_in_a_real_browser() -> Result<()> {
     Ok(())
 }
 
+/// The seed of the foraging run: its best genome's replay switches behaviour (a fixed seed
+/// gives the same genomes and trials every time).
+const FORAGING_SEED: u64 = 7;
+
+/// The runs the test looks at.
+#[derive(Clone, Copy, Debug)]
+struct Runs {
+    /// The wall-seek run watched live (more generations than the test waits for).
+    main: i64,
+    /// The one-generation salience run whose genome's replay shows the ethogram.
+    foraging: i64,
+    /// The trained cylinder-seek run: no jobs, so never any activity.
+    cylinder: i64,
+}
+
 async fn drive(
     browser: &Browser,
     server: &ServerProcess,
     http_port: u16,
-    run_id: i64,
+    runs: Runs,
 ) -> Result<()> {
+    let run_id = runs.main;
     let base = format!("http://127.0.0.1:{http_port}/");
 
     // Without the token: the login form and nothing else.
@@ -382,6 +438,33 @@ async fn drive(
         script(browser, "return window.stillTheSamePage === true;").await?,
         json!(true)
     );
+    // Each run's own activity: the watched run has the worker and a rate, the trained run (no
+    // jobs) neither, in the table as in GetStatus.
+    let activity = wait_script(
+        browser,
+        "the run's own evaluation rate and worker",
+        &format!("const r = document.querySelector(\"{row}\"); return r && r.dataset.liveWorkers === '1' && Number(r.dataset.evalRate) > 0 && [r.querySelector('td.rate').textContent, r.querySelector('td.workers').textContent];"),
+    )
+    .await?;
+    assert_eq!(activity[1], json!("1"), "{activity}");
+    assert_ne!(activity[0], json!("0.0"), "{activity}");
+    let idle = script(
+        browser,
+        &format!("const r = document.querySelector(\"#runs tr[data-run-id='{}']\"); return [r.dataset.evalRate, r.dataset.liveWorkers];", runs.cylinder),
+    )
+    .await?;
+    assert_eq!(idle, json!(["0", "0"]), "the trained run's activity");
+    let status = server
+        .user_client()
+        .await?
+        .get_status(GetStatusRequest {})
+        .await?
+        .into_inner();
+    let of = |id: i64| status.run_activity.iter().find(|a| a.run_id == id);
+    let main = of(run_id).context("the watched run's activity in GetStatus")?;
+    assert_eq!(main.live_workers, 1, "{main:?}");
+    assert!(main.evaluations_per_second > 0.0, "{main:?}");
+    assert!(of(runs.cylinder).is_none(), "{:?}", status.run_activity);
     // Held still (SIGSTOP) while the pages are looked at, so the run cannot end before the curve
     // has been watched growing.
     worker.pause();
@@ -486,11 +569,153 @@ async fn drive(
     );
     screenshots(browser, "genome").await?;
     errors.extend(console_errors(browser).await?);
+
+    foraging_replay(browser, server, http_port, runs.foraging).await?;
+    errors.extend(console_errors(browser).await?);
     drop(worker);
     ensure!(
         errors.is_empty(),
         "the browser console has errors: {errors:#?}"
     );
+    Ok(())
+}
+
+/// The best foraging genome's page: its replay draws the ethogram (each behaviour's row painted
+/// where the trace selects it) and, as it plays, says which behaviour the frame on screen
+/// selects; scrubbed to frames of two behaviours, it names each.
+async fn foraging_replay(
+    browser: &Browser,
+    server: &ServerProcess,
+    http_port: u16,
+    run_id: i64,
+) -> Result<()> {
+    evolve_tests::wait_finished(&server.client_config(), run_id, WAIT).await?;
+    let base = format!("http://127.0.0.1:{http_port}/");
+    browser.goto(&format!("{base}#/run/{run_id}/generation/0"))?;
+    wait_script(
+        browser,
+        "the foraging individuals",
+        "return document.querySelectorAll('#individuals tbody tr a').length === 4;",
+    )
+    .await?;
+    browser.find("#individuals tbody tr a")?.click()?;
+    wait_script(
+        browser,
+        "the foraging replay to start",
+        "const e = document.getElementById('ethogram'); return e && e.dataset.cursor !== undefined;",
+    )
+    .await?;
+    let hash = script(browser, "return location.hash;").await?;
+    let genome_id = hash
+        .as_str()
+        .unwrap_or_default()
+        .rsplit('/')
+        .next()
+        .unwrap_or_default()
+        .to_owned();
+    let bearer = format!("Authorization: Bearer {TEST_TOKEN}");
+    let path = format!("/api/runs/{run_id}/genomes/{genome_id}/replay?trial=0");
+    let (code, response) = http(http_port, "GET", &path, &[&bearer], "")?;
+    ensure!(code == 200, "{path}: {response}");
+    let body = response.split_once("\r\n\r\n").map_or("", |(_, body)| body);
+    let trace: Value = serde_json::from_str(body)?;
+    let channels: Vec<String> = trace["channels"]
+        .as_array()
+        .context("a foraging trace names its channels")?
+        .iter()
+        .map(|c| c.as_str().unwrap_or_default().to_owned())
+        .collect();
+    let selected: Vec<Option<u64>> = trace["frames"]
+        .as_array()
+        .context("frames")?
+        .iter()
+        .map(|f| f["selected"].as_u64())
+        .collect();
+    let name = |s: Option<u64>| s.map_or("none".to_owned(), |k| channels[k as usize].clone());
+    let mut behaviours: Vec<u64> = selected.iter().flatten().copied().collect();
+    behaviours.sort_unstable();
+    behaviours.dedup();
+    ensure!(
+        behaviours.len() >= 2,
+        "the replay of seed {FORAGING_SEED}'s best genome selects {behaviours:?} only; the test \
+         needs a trial that switches"
+    );
+
+    // The ethogram: a behaviour's row is painted in its colour exactly when the trace selects it.
+    let painted = script(
+        browser,
+        "const c = document.getElementById('ethogram'); const g = c.getContext('2d'); \
+         const rows = state.replay.trace.channels.length; const h = c.height / rows; \
+         return state.replay.trace.channels.map((_, k) => { \
+           const [r, gr, b] = CHANNEL_COLOURS[k].match(/[0-9a-f]{2}/g).map((x) => parseInt(x, 16)); \
+           const d = g.getImageData(0, Math.floor(k * h + 2), c.width, Math.max(1, Math.floor(h - 4))).data; \
+           const near = (x, y) => Math.abs(x - y) <= 4; \
+           let n = 0; for (let i = 0; i < d.length; i += 4) \
+             if (d[i + 3] > 0 && near(d[i], r) && near(d[i + 1], gr) && near(d[i + 2], b)) n++; \
+           return n; });",
+    )
+    .await?;
+    for (k, channel) in channels.iter().enumerate() {
+        let pixels = painted[k].as_u64().unwrap_or_default();
+        let selects = behaviours.contains(&(k as u64));
+        assert_eq!(
+            pixels > 0,
+            selects,
+            "the ethogram's {channel} row has {pixels} pixels of its colour; the trace selects \
+             it: {selects}"
+        );
+    }
+
+    // Playing: the cursor moves along the ethogram and the indicator names the frame's behaviour.
+    let sample = "const e = document.getElementById('ethogram'); const a = document.getElementById('arena'); \
+                  return [Number(a.dataset.frame), document.getElementById('selected').textContent, e.dataset.cursor];";
+    let mut cursors = Vec::new();
+    for _ in 0..6 {
+        let now = script(browser, sample).await?;
+        let frame = now[0].as_u64().context("the frame on screen")? as usize;
+        assert_eq!(
+            now[1].as_str().unwrap_or_default(),
+            name(selected[frame]),
+            "the indicator at frame {frame}"
+        );
+        cursors.push(now[2].clone());
+        tokio::time::sleep(Duration::from_millis(300)).await;
+    }
+    cursors.dedup();
+    assert!(
+        cursors.len() >= 3,
+        "the ethogram's cursor moved through {cursors:?} in 1.8 s"
+    );
+
+    // Paused and scrubbed to a frame of each of two behaviours: the indicator names each, and
+    // the robot is drawn in that behaviour's colour.
+    browser.find("#play")?.click()?;
+    let mut shown = Vec::new();
+    for behaviour in &behaviours[..2] {
+        let frame = selected
+            .iter()
+            .position(|s| *s == Some(*behaviour))
+            .context("a frame of the behaviour")?;
+        let now = script(
+            browser,
+            &format!(
+                "const s = document.getElementById('scrub'); s.value = {frame}; \
+                 s.dispatchEvent(new Event('input')); \
+                 return [Number(document.getElementById('arena').dataset.frame), \
+                 document.getElementById('selected').textContent];"
+            ),
+        )
+        .await?;
+        assert_eq!(
+            now,
+            json!([frame, name(Some(*behaviour))]),
+            "scrubbed to {frame}"
+        );
+        shown.push(now[1].clone());
+    }
+    assert_ne!(shown[0], shown[1], "two behaviours, two names");
+    browser.find("#play")?.click()?;
+    screenshots(browser, "foraging").await?;
     Ok(())
 }
 

@@ -1,5 +1,5 @@
-//! `evolve-cli status`: the server's runs (the run table), its live workers and its evaluation
-//! rate over the last minute.
+//! `evolve-cli status`: the server's runs (the run table), each active run's evaluation rate and
+//! live workers, the server's live workers and its evaluation rate over the last minute.
 
 use crate::{
     remote::{ConnectionArgs, client_config, runtime, server_status},
@@ -13,6 +13,20 @@ pub fn run(args: ConnectionArgs) -> anyhow::Result<()> {
     println!("server {}", config.server);
     println!();
     print_runs(&status.runs);
+    if !status.run_activity.is_empty() {
+        println!();
+        println!("runs at work (results accepted over the last minute, workers on each):");
+        println!(
+            "  {:>6} {:>14} {:>12}",
+            "run", "evaluations/s", "live workers"
+        );
+        for activity in &status.run_activity {
+            println!(
+                "  {:>6} {:>14.1} {:>12}",
+                activity.run_id, activity.evaluations_per_second, activity.live_workers
+            );
+        }
+    }
     println!();
     let now_ms = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)

@@ -412,7 +412,8 @@ async fn replay(
 }
 
 /// The live feed: a `run` event for every progress event of `WatchProgress` (the snapshot
-/// first), and a `rates` event (workers, evaluations per second) every [`RATES_INTERVAL`].
+/// first), and a `rates` event (workers, evaluations per second, each run's activity) every
+/// [`RATES_INTERVAL`].
 async fn events(State(state): State<Dashboard>) -> ApiResult<impl IntoResponse> {
     let mut progress = state
         .users

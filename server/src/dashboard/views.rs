@@ -79,14 +79,24 @@ pub struct WorkerView {
     pub jobs_done: u64,
 }
 
-/// The live part of the status: workers and the evaluation rate.
+/// A run's activity now: its evaluations per second and live workers (`crate::activity`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RunActivityView {
+    pub run_id: i64,
+    pub evaluations_per_second: f64,
+    pub live_workers: u32,
+}
+
+/// The live part of the status: workers, the evaluation rate, and each active run's share.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RatesView {
     pub workers: Vec<WorkerView>,
     pub evaluations_per_second: f64,
+    /// The runs with any activity now (a run not listed has none).
+    pub activity: Vec<RunActivityView>,
 }
 
-/// The whole status: every run, the workers, the rate.
+/// The whole status: every run, the workers, the rate, the runs' activity.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct StatusView {
     pub runs: Vec<RunView>,
@@ -102,7 +112,7 @@ pub fn status(status: &pb::GetStatusResponse) -> StatusView {
     }
 }
 
-/// The workers and rate from `GetStatus`.
+/// The workers, rate and runs' activity from `GetStatus`.
 pub fn rates(status: &pb::GetStatusResponse) -> RatesView {
     RatesView {
         workers: status
@@ -117,6 +127,15 @@ pub fn rates(status: &pb::GetStatusResponse) -> RatesView {
             })
             .collect(),
         evaluations_per_second: status.evaluations_per_second,
+        activity: status
+            .run_activity
+            .iter()
+            .map(|a| RunActivityView {
+                run_id: a.run_id,
+                evaluations_per_second: a.evaluations_per_second,
+                live_workers: a.live_workers,
+            })
+            .collect(),
     }
 }
 

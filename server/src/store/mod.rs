@@ -21,6 +21,7 @@
 //! connection of their own in the background ([`Store::checkpoint`]), not inside the writer's
 //! commits.
 
+mod activity;
 mod migrations;
 mod records;
 mod replays;

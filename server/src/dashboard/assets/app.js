@@ -1,13 +1,13 @@
 // The evolve dashboard: a read-only page over the coordinator's /api routes. Routes live in the
 // URL's hash (#/, #/run/ID, #/run/ID/generation/G, #/run/ID/genome/G); live data arrive on one
 // server-sent-event stream (/api/events): "run" events (the progress stream) and "rates" events
-// (workers, evaluations per second). Curves grow from "run" events; whole histories are read
-// only when a page opens.
+// (workers, evaluations per second, and each active run's evaluations per second and live
+// workers). Curves grow from "run" events; whole histories are read only when a page opens.
 "use strict";
 
 const state = {
   runs: new Map(),       // run id -> run row
-  rates: { workers: [], evaluations_per_second: 0 },
+  rates: { workers: [], evaluations_per_second: 0, activity: [] },
   curves: new Map(),     // run id -> [{generation, best_fitness, mean_fitness, worst_fitness}]
   events: null,
   replay: null,          // the running replay animation
@@ -83,7 +83,7 @@ async function start() {
   document.getElementById("logout").hidden = !body.token_required;
   const { body: status } = await api("/api/status");
   for (const run of status.runs) state.runs.set(run.run_id, run);
-  state.rates = { workers: status.workers, evaluations_per_second: status.evaluations_per_second };
+  state.rates = { workers: status.workers, evaluations_per_second: status.evaluations_per_second, activity: status.activity };
   connect();
   window.addEventListener("hashchange", route);
   route();
@@ -169,24 +169,37 @@ function runsPage() {
             el("th", { text: "Run" }), el("th", { class: "hide-phone", text: "Behaviour" }), el("th", { class: "hide-phone", text: "State" }),
             el("th", { class: "num" }, el("span", { class: "hide-phone", text: "Generation" }), el("span", { class: "show-phone", text: "Gen" })),
             el("th", { class: "num", text: "Best" }),
-            el("th", { class: "num", text: "Mean" }), el("th", { class: "hide-phone", text: "Jobs" }))),
+            el("th", { class: "num", text: "Mean" }),
+            el("th", { class: "num hide-phone", title: "results of the run accepted per second over the last minute", text: "Evals / s" }),
+            el("th", { class: "num hide-phone", title: "workers holding a lease of the run, or that sent one of its results within the last lease period", text: "Workers" }),
+            el("th", { class: "hide-phone", text: "Jobs" }))),
           body))),
     el("section", { class: "card" }, el("h2", { text: "Workers" }), el("div", { id: "workers" })));
   for (const run of [...state.runs.values()].sort((a, b) => a.run_id - b.run_id)) renderRunRow(run);
   renderRates();
 }
 
+// A run's evaluations per second and live workers now (none when the status does not list it).
+function activityOf(runId) {
+  const found = (state.rates.activity || []).find((a) => a.run_id === runId);
+  return found || { run_id: runId, evaluations_per_second: 0, live_workers: 0 };
+}
+
 function runRow(run) {
+  const activity = activityOf(run.run_id);
   const budget = run.selection_round && run.state !== "finished" ? `selection (${completed(run)} / ${run.generations})` : `${completed(run)} / ${run.generations}`;
   const share = run.generation_jobs_total ? run.generation_jobs_done / run.generation_jobs_total : 0;
-  const row = el("tr", { class: "clickable", "data-run-id": run.run_id, onclick: () => { location.hash = `#/run/${run.run_id}`; } },
+  const row = el("tr", { class: "clickable", "data-run-id": run.run_id, "data-eval-rate": activity.evaluations_per_second, "data-live-workers": activity.live_workers, onclick: () => { location.hash = `#/run/${run.run_id}`; } },
     el("td", { class: "name" }, el("a", { href: `#/run/${run.run_id}`, text: `#${run.run_id} ${run.name}` }),
-      el("span", { class: "show-phone" }, el("br"), el("span", { class: `state ${run.state}`, text: run.state }))),
+      el("span", { class: "show-phone" }, el("br"), el("span", { class: `state ${run.state}`, text: run.state }),
+        el("span", { class: "muted", text: ` ${fmt(activity.evaluations_per_second, 1)}/s · ${activity.live_workers} w` }))),
     el("td", { class: "hide-phone", text: run.behaviour }),
     el("td", { class: "hide-phone" }, el("span", { class: `state ${run.state}`, text: run.state })),
     el("td", { class: "num", text: budget }),
     el("td", { class: "num best", text: fmt(run.best_fitness) }),
     el("td", { class: "num mean", text: fmt(run.mean_fitness) }),
+    el("td", { class: "num rate hide-phone", text: fmt(activity.evaluations_per_second, 1) }),
+    el("td", { class: "num workers hide-phone", text: activity.live_workers }),
     el("td", { class: "hide-phone" },
       el("span", { class: "progress", title: `${run.generation_jobs_done} / ${run.generation_jobs_total} jobs of this generation` },
         el("i", { style: `width:${(share * 100).toFixed(1)}%` })),
@@ -207,11 +220,14 @@ function renderRunRow(run) {
 }
 
 function renderRates() {
+  const box = document.getElementById("curve-box");
+  if (box && state.runs.has(Number(box.dataset.runId))) renderRunHeader(state.runs.get(Number(box.dataset.runId)));
+  for (const run of state.runs.values()) renderRunRow(run);
   const rates = document.getElementById("rates");
   if (!rates) return;
   const threads = state.rates.workers.reduce((n, w) => n + w.threads, 0);
   rates.replaceChildren(
-    el("div", { class: "stat" }, el("b", { id: "eval-rate", text: fmt(state.rates.evaluations_per_second, 1) }), el("span", { text: "evaluations / s" })),
+    el("div", { class: "stat" }, el("b", { id: "eval-rate", text: fmt(state.rates.evaluations_per_second, 1) }), el("span", { text: "evaluations / s, all runs" })),
     el("div", { class: "stat" }, el("b", { id: "worker-count", text: state.rates.workers.length }), el("span", { text: "live workers" })),
     el("div", { class: "stat" }, el("b", { text: threads }), el("span", { text: "trial threads" })),
     el("div", { class: "stat" }, el("b", { text: state.runs.size }), el("span", { text: "runs" })));
@@ -261,6 +277,8 @@ function renderRunHeader(run) {
     ["population", run.population], ["trials / genome", run.trials_per_genome],
     ["best fitness", fmt(run.best_fitness)], ["mean fitness", fmt(run.mean_fitness)],
     ["jobs", `${run.jobs_done} / ${run.jobs_total}`],
+    ["evaluations / s", fmt(activityOf(run.run_id).evaluations_per_second, 1)],
+    ["live workers", activityOf(run.run_id).live_workers],
   ];
   header.replaceChildren(...rows.flatMap(([k, v]) => [el("dt", { text: k }), el("dd", { text: v })]));
   if (run.output_genome_id) {
@@ -559,6 +577,7 @@ class Replay {
       if (this.ethogramBase) eg.putImageData(this.ethogramBase, 0, 0);
       const x = (this.frame / frames.length) * ethogram.width;
       eg.fillStyle = "#1d2430"; eg.fillRect(x, 0, 2, ethogram.height);
+      ethogram.dataset.cursor = x.toFixed(2);
     }
     document.getElementById("motors").textContent = `wheels ${fmt(f.left, 1)} / ${fmt(f.right, 1)}` + (f.collision ? " · touching" : "");
   }
