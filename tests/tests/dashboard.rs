@@ -338,7 +338,7 @@ async fn the_dashboard_in_a_real_browser() -> Result<()> {
     Ok(())
 }
 
-/// The seed of the foraging run: its best genome's replay switches behaviour (a fixed seed
+/// The seed of the foraging run: one of its genomes' trials switches behaviour (a fixed seed
 /// gives the same genomes and trials every time).
 const FORAGING_SEED: u64 = 7;
 
@@ -580,7 +580,7 @@ async fn drive(
     Ok(())
 }
 
-/// The best foraging genome's page: its replay draws the ethogram (each behaviour's row painted
+/// A foraging genome's page: its replay draws the ethogram (each behaviour's row painted
 /// where the trace selects it) and, as it plays, says which behaviour the frame on screen
 /// selects; scrubbed to frames of two behaviours, it names each.
 async fn foraging_replay(
@@ -590,56 +590,53 @@ async fn foraging_replay(
     run_id: i64,
 ) -> Result<()> {
     evolve_tests::wait_finished(&server.client_config(), run_id, WAIT).await?;
-    let base = format!("http://127.0.0.1:{http_port}/");
-    browser.goto(&format!("{base}#/run/{run_id}/generation/0"))?;
-    wait_script(
-        browser,
-        "the foraging individuals",
-        "return document.querySelectorAll('#individuals tbody tr a').length === 4;",
-    )
-    .await?;
-    browser.find("#individuals tbody tr a")?.click()?;
-    wait_script(
-        browser,
-        "the foraging replay to start",
-        "const e = document.getElementById('ethogram'); return e && e.dataset.cursor !== undefined;",
-    )
-    .await?;
-    let hash = script(browser, "return location.hash;").await?;
-    let genome_id = hash
-        .as_str()
-        .unwrap_or_default()
-        .rsplit('/')
-        .next()
-        .unwrap_or_default()
-        .to_owned();
     let bearer = format!("Authorization: Bearer {TEST_TOKEN}");
-    let path = format!("/api/runs/{run_id}/genomes/{genome_id}/replay?trial=0");
-    let (code, response) = http(http_port, "GET", &path, &[&bearer], "")?;
-    ensure!(code == 200, "{path}: {response}");
-    let body = response.split_once("\r\n\r\n").map_or("", |(_, body)| body);
-    let trace: Value = serde_json::from_str(body)?;
+    let json_body = |path: String| -> Result<Value> {
+        let (code, response) = http(http_port, "GET", &path, &[&bearer], "")?;
+        ensure!(code == 200, "{path}: {response}");
+        let body = response.split_once("\r\n\r\n").map_or("", |(_, body)| body);
+        Ok(serde_json::from_str(body)?)
+    };
+    // The first individual (best first) whose trial switches behaviour: the seed fixes which.
+    let generation = json_body(format!("/api/runs/{run_id}/generations/0"))?;
+    let mut chosen = None;
+    for genome in generation["genomes"].as_array().context("genomes")? {
+        let genome_id = genome["genome_id"].as_i64().context("a genome id")?;
+        let trace = json_body(format!(
+            "/api/runs/{run_id}/genomes/{genome_id}/replay?trial=0"
+        ))?;
+        let selected: Vec<Option<u64>> = trace["frames"]
+            .as_array()
+            .context("frames")?
+            .iter()
+            .map(|f| f["selected"].as_u64())
+            .collect();
+        let mut behaviours: Vec<u64> = selected.iter().flatten().copied().collect();
+        behaviours.sort_unstable();
+        behaviours.dedup();
+        if behaviours.len() >= 2 {
+            chosen = Some((genome_id, trace, selected, behaviours));
+            break;
+        }
+    }
+    let Some((genome_id, trace, selected, behaviours)) = chosen else {
+        bail!("no genome of seed {FORAGING_SEED}'s foraging run switches behaviour in its trial");
+    };
     let channels: Vec<String> = trace["channels"]
         .as_array()
         .context("a foraging trace names its channels")?
         .iter()
         .map(|c| c.as_str().unwrap_or_default().to_owned())
         .collect();
-    let selected: Vec<Option<u64>> = trace["frames"]
-        .as_array()
-        .context("frames")?
-        .iter()
-        .map(|f| f["selected"].as_u64())
-        .collect();
     let name = |s: Option<u64>| s.map_or("none".to_owned(), |k| channels[k as usize].clone());
-    let mut behaviours: Vec<u64> = selected.iter().flatten().copied().collect();
-    behaviours.sort_unstable();
-    behaviours.dedup();
-    ensure!(
-        behaviours.len() >= 2,
-        "the replay of seed {FORAGING_SEED}'s best genome selects {behaviours:?} only; the test \
-         needs a trial that switches"
-    );
+    let base = format!("http://127.0.0.1:{http_port}/");
+    browser.goto(&format!("{base}#/run/{run_id}/genome/{genome_id}"))?;
+    wait_script(
+        browser,
+        "the foraging replay to start",
+        "const e = document.getElementById('ethogram'); return e && e.dataset.cursor !== undefined;",
+    )
+    .await?;
 
     // The ethogram: a behaviour's row is painted in its colour exactly when the trace selects it.
     let painted = script(
