@@ -10,6 +10,12 @@
 //! tls_cert = "server.pem"
 //! tls_key = "server.key"
 //! lease_seconds = 30
+//! max_connections = 1024                 # the connection limits (connections.rs); these are
+//! idle_timeout_seconds = 60.0            # the defaults
+//! keepalive_interval_seconds = 20.0
+//! keepalive_timeout_seconds = 20.0
+//! max_streams_per_connection = 100
+//! max_health_watches = 64
 //!
 //! [experiment.wall_seek]                 # the default experiment's runs; unset = defaults
 //! generations = 23
@@ -29,6 +35,7 @@ use thiserror::Error;
 
 use crate::{
     clock::{Clock, SystemClock},
+    connections::{ConnectionLimits, LimitError},
     experiment::ExperimentConfig,
 };
 
@@ -88,6 +95,8 @@ pub enum ConfigError {
     OpenToTheNetwork(SocketAddr),
     #[error("lease_seconds must be in 1..=86400, got {0}")]
     LeaseSeconds(u32),
+    #[error(transparent)]
+    Connections(#[from] LimitError),
 }
 
 /// The TOML config file.
@@ -106,6 +115,12 @@ pub struct FileConfig {
     pub tls_key: Option<PathBuf>,
     pub insecure: Option<bool>,
     pub lease_seconds: Option<u32>,
+    pub max_connections: Option<usize>,
+    pub idle_timeout_seconds: Option<f64>,
+    pub keepalive_interval_seconds: Option<f64>,
+    pub keepalive_timeout_seconds: Option<f64>,
+    pub max_streams_per_connection: Option<u32>,
+    pub max_health_watches: Option<usize>,
     #[serde(default)]
     pub experiment: ExperimentConfig,
 }
@@ -161,6 +176,8 @@ pub struct ServerConfig {
     pub admin_token: Option<String>,
     pub tls: Option<TlsPem>,
     pub lease_seconds: u32,
+    /// How many connections, for how long, with how many calls each (`connections.rs`).
+    pub connections: ConnectionLimits,
     /// How often the reaper looks for expired leases.
     pub reaper_interval: Duration,
     /// How often the progress feed sends job progress (when something changed).
@@ -181,6 +198,7 @@ impl ServerConfig {
             admin_token: None,
             tls: None,
             lease_seconds: DEFAULT_LEASE_SECONDS,
+            connections: ConnectionLimits::default(),
             reaper_interval: Duration::from_secs(1),
             progress_interval: Duration::from_secs(1),
             create_default_experiment: true,
@@ -194,6 +212,7 @@ impl ServerConfig {
         if self.lease_seconds == 0 || self.lease_seconds > 86_400 {
             return Err(ConfigError::LeaseSeconds(self.lease_seconds));
         }
+        self.connections.validate()?;
         for (what, token) in [
             ("token", &self.token),
             ("worker token", &self.worker_token),

@@ -8,15 +8,18 @@
 //! [`store`] (SQLite, every state change, in the coordinator's own types), [`wire`] (those types
 //! to and from the protocol's messages), [`service`] (the gRPC services), [`params`] (run
 //! parameters and their defaults), [`experiment`] (the default experiment), [`auth`],
-//! [`config`], [`clock`]; [`certificates`] makes the TLS files `evolve-server tls init` writes.
+//! [`config`], [`clock`], [`connections`] (the accept loop and the connection limits),
+//! [`health_watches`] (the bound on health Watch streams); [`certificates`] makes the TLS files `evolve-server tls init` writes.
 
 pub mod auth;
 pub mod certificates;
 pub mod clock;
 pub mod config;
+pub mod connections;
 pub mod dashboard;
 pub mod error;
 pub mod experiment;
+pub mod health_watches;
 pub mod lock;
 pub mod oversized;
 pub mod params;
@@ -34,7 +37,7 @@ use thiserror::Error;
 use tokio::net::TcpListener;
 use tonic::{
     service::interceptor::InterceptedService,
-    transport::{Identity, Server, ServerTlsConfig, server::TcpIncoming},
+    transport::{Identity, Server, ServerTlsConfig},
 };
 
 pub use config::{ConfigError, FileConfig, ServerConfig};
@@ -44,6 +47,7 @@ pub use store::Store;
 use crate::{
     auth::TokenCheck,
     config::MAX_MESSAGE_BYTES,
+    health_watches::BoundedWatches,
     oversized::SizeLimitStatus,
     service::{Shared, UserApi, WorkerApi},
 };
@@ -145,6 +149,7 @@ async fn serve(
     let checkpointer = tokio::spawn(checkpoint(store.clone()));
 
     let (health_reporter, health_service) = tonic_health::server::health_reporter();
+    let health_service = BoundedWatches::new(health_service, config.connections.max_health_watches);
     health_reporter
         .set_serving::<WorkerServiceServer<WorkerApi>>()
         .await;
@@ -181,10 +186,19 @@ async fn serve(
         TokenCheck::new(config.worker_role_token().map(str::to_owned)),
     ));
 
-    let mut builder = Server::builder();
+    let limits = &config.connections;
+    // A live peer answers the pings, so it is never idle for long (connections.rs); one that
+    // does not answer within the keepalive timeout is closed.
+    let mut builder = Server::builder()
+        .http2_keepalive_interval(Some(limits.keepalive_interval))
+        .http2_keepalive_timeout(Some(limits.keepalive_timeout))
+        .max_concurrent_streams(limits.max_streams_per_connection);
     if let Some(tls) = &config.tls {
-        builder = builder
-            .tls_config(ServerTlsConfig::new().identity(Identity::from_pem(&tls.cert, &tls.key)))?;
+        builder = builder.tls_config(
+            ServerTlsConfig::new()
+                .identity(Identity::from_pem(&tls.cert, &tls.key))
+                .timeout(limits.idle_timeout),
+        )?;
     }
     let address = listener.local_addr().ok();
     tracing::info!(
@@ -203,14 +217,10 @@ async fn serve(
         .add_service(workers)
         .add_service(users)
         .add_service(replay_service)
-        .serve_with_incoming_shutdown(
-            // Small RPCs back to back: without TCP_NODELAY each waits ~40 ms on Nagle's timer.
-            TcpIncoming::from(listener).with_nodelay(Some(true)),
-            async move {
-                shutdown.await;
-                let _ = stop_sender.send(true);
-            },
-        )
+        .serve_with_incoming_shutdown(connections::incoming(listener, limits), async move {
+            shutdown.await;
+            let _ = stop_sender.send(true);
+        })
         .await;
     reaper.abort();
     checkpointer.abort();

@@ -9,6 +9,7 @@ use evolve_server::{
     FileConfig, ServerConfig,
     certificates::{self, TlsInit},
     config::{self, DEFAULT_DB, DEFAULT_LEASE_SECONDS, DEFAULT_LISTEN, TlsPem},
+    connections::{self, ConnectionLimits},
 };
 
 #[derive(Parser)]
@@ -119,6 +120,26 @@ struct StartArgs {
     /// non-loopback address needs a token or --insecure, as --listen does [default: off].
     #[arg(long, value_name = "ADDR")]
     http_listen: Option<SocketAddr>,
+    /// Connections open at once; past it, new ones wait until one closes [default: 1024].
+    #[arg(long, value_name = "N")]
+    max_connections: Option<usize>,
+    /// Seconds after which a connection that sent nothing is closed; live clients answer the
+    /// keepalive pings, so only silent or dead ones are [default: 60].
+    #[arg(long, value_name = "SECONDS")]
+    idle_timeout_seconds: Option<f64>,
+    /// Seconds of silence after which the server pings a connection (HTTP/2 PING); less than
+    /// the idle timeout [default: 20].
+    #[arg(long, value_name = "SECONDS")]
+    keepalive_interval_seconds: Option<f64>,
+    /// Seconds a ping may go unanswered before the connection is closed [default: 20].
+    #[arg(long, value_name = "SECONDS")]
+    keepalive_timeout_seconds: Option<f64>,
+    /// Concurrent calls (HTTP/2 streams) one connection may have open [default: 100].
+    #[arg(long, value_name = "N")]
+    max_streams_per_connection: Option<u32>,
+    /// grpc.health.v1 Watch streams open at once over all connections [default: 64].
+    #[arg(long, value_name = "N")]
+    max_health_watches: Option<usize>,
 }
 
 /// Parses the command line; every flag that takes a value takes a negative number too
@@ -255,6 +276,7 @@ async fn start(args: StartArgs) -> anyhow::Result<()> {
         .lease_seconds
         .or(file.lease_seconds)
         .unwrap_or(DEFAULT_LEASE_SECONDS);
+    config.connections = connection_limits(&args, &file)?;
     config.experiment = file.experiment;
     config.validate()?;
     config::check_exposure(listen, config.worker_role_token(), insecure)?;
@@ -276,6 +298,47 @@ async fn start(args: StartArgs) -> anyhow::Result<()> {
     };
     evolve_server::run_with_dashboard(config, listener, dashboard, shutdown_signal()).await?;
     Ok(())
+}
+
+/// The connection limits from the flags, the config file, or their defaults, in that order.
+fn connection_limits(args: &StartArgs, file: &FileConfig) -> anyhow::Result<ConnectionLimits> {
+    let defaults = ConnectionLimits::default();
+    let duration = |what, flag: Option<f64>, value: Option<f64>, default| match flag.or(value) {
+        Some(seconds) => connections::seconds(what, seconds),
+        None => Ok(default),
+    };
+    Ok(ConnectionLimits {
+        max_connections: args
+            .max_connections
+            .or(file.max_connections)
+            .unwrap_or(defaults.max_connections),
+        idle_timeout: duration(
+            "idle_timeout_seconds",
+            args.idle_timeout_seconds,
+            file.idle_timeout_seconds,
+            defaults.idle_timeout,
+        )?,
+        keepalive_interval: duration(
+            "keepalive_interval_seconds",
+            args.keepalive_interval_seconds,
+            file.keepalive_interval_seconds,
+            defaults.keepalive_interval,
+        )?,
+        keepalive_timeout: duration(
+            "keepalive_timeout_seconds",
+            args.keepalive_timeout_seconds,
+            file.keepalive_timeout_seconds,
+            defaults.keepalive_timeout,
+        )?,
+        max_streams_per_connection: args
+            .max_streams_per_connection
+            .or(file.max_streams_per_connection)
+            .unwrap_or(defaults.max_streams_per_connection),
+        max_health_watches: args
+            .max_health_watches
+            .or(file.max_health_watches)
+            .unwrap_or(defaults.max_health_watches),
+    })
 }
 
 /// A token from its flag, its flag's file, the config file's value or its file, in that order.

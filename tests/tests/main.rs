@@ -3,6 +3,7 @@
 
 mod automatic_controller;
 mod bad_input_binaries;
+mod connections;
 mod dashboard;
 mod evolution;
 mod faults;
