@@ -241,6 +241,7 @@ async fn start(args: StartArgs) -> anyhow::Result<()> {
         Some(addr) => addr,
         None => DEFAULT_LISTEN.parse().context("default listen address")?,
     };
+    let connections = connection_limits(&args, &file)?;
     let token = resolve_token(&args.token, &args.token_file, &file.token, &file.token_file)?;
     let worker_token = resolve_token(
         &args.worker_token,
@@ -276,7 +277,7 @@ async fn start(args: StartArgs) -> anyhow::Result<()> {
         .lease_seconds
         .or(file.lease_seconds)
         .unwrap_or(DEFAULT_LEASE_SECONDS);
-    config.connections = connection_limits(&args, &file)?;
+    config.connections = connections;
     config.experiment = file.experiment;
     config.validate()?;
     config::check_exposure(listen, config.worker_role_token(), insecure)?;

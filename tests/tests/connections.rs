@@ -190,12 +190,16 @@ async fn idle_connections_are_closed_while_live_clients_carry_on() {
             open_files(pid)
         )
     });
+    // The server's first bytes (its HTTP/2 settings) and then the end of the stream.
     for mut connection in connections.into_iter().step_by(100) {
-        let mut byte = [0u8; 1];
-        let read = tokio::time::timeout(Duration::from_secs(2), connection.read(&mut byte))
-            .await
-            .expect("the server closed the idle connection");
-        assert!(matches!(read, Ok(0) | Err(_)), "{read:?}");
+        let mut received = Vec::new();
+        tokio::time::timeout(
+            Duration::from_secs(2),
+            connection.read_to_end(&mut received),
+        )
+        .await
+        .expect("the server closed the idle connection")
+        .ok();
     }
 
     // The progress stream and its channel were quiet for longer than the idle timeout; they
