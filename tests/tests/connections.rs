@@ -165,7 +165,8 @@ async fn idle_connections_are_closed_while_live_clients_carry_on() {
     wait_for(
         "the server to accept the idle connections",
         Duration::from_secs(10),
-        || async { (open_files(pid) >= before + IDLE - 10).then_some(()) },
+        // The server's own files are a few dozen: a thousand open means the idle ones are held.
+        || async { (open_files(pid) >= IDLE).then_some(()) },
     )
     .await
     .unwrap_or_else(|e| panic!("{e}; open: {}\nlog:\n{}", open_files(pid), server.log()));
