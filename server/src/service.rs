@@ -430,7 +430,7 @@ impl pb::user_service_server::UserService for UserApi {
     ) -> Result<Response<pb::Genome>, Status> {
         let request = request.into_inner();
         let behaviour = wire::behaviour_from_wire(request.behaviour)?;
-        let run_id = wire::run_id_from_wire(request.run_id);
+        let run_id = wire::run_id_from_wire(request.run_id)?;
         if behaviour.is_none() && run_id.is_none() {
             return Err(Status::invalid_argument("give a behaviour or a run id"));
         }

@@ -121,9 +121,15 @@ pub fn params_from_wire(wire: &pb::RunParameters) -> Result<RunParams> {
     Ok(params)
 }
 
-/// A run id from the wire; 0 (unset) is none.
-pub fn run_id_from_wire(value: i64) -> Option<RunId> {
-    (value > 0).then_some(RunId(value))
+/// A run id from the wire; 0 (unset) is none, a negative one an error (it would otherwise be
+/// taken for "none" and answer for the newest run instead).
+pub fn run_id_from_wire(value: i64) -> Result<Option<RunId>> {
+    if value < 0 {
+        return Err(Error::InvalidArgument(format!(
+            "run_id {value} is negative; run ids are positive (0: the newest run of the behaviour)"
+        )));
+    }
+    Ok((value > 0).then_some(RunId(value)))
 }
 
 /// The wire form of a run.
