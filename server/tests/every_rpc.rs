@@ -10,8 +10,8 @@ use crate::common;
 
 use common::*;
 use proto::v1::{
-    self as pb, replay_service_client::ReplayServiceClient,
-    user_service_client::UserServiceClient, worker_service_client::WorkerServiceClient,
+    self as pb, replay_service_client::ReplayServiceClient, user_service_client::UserServiceClient,
+    worker_service_client::WorkerServiceClient,
 };
 use sqlx::{Connection, Row, sqlite::SqliteConnectOptions};
 use tonic::{Code, Request, Status, transport::Channel};
@@ -562,7 +562,11 @@ async fn every_rpc_answers_bad_input_with_its_exact_status_and_stores_nothing() 
         ),
         (
             "release: a job without its token",
-            release_as(&worker, &[held.job_id, jobs[2].job_id], &[held.lease_token.as_str()]),
+            release_as(
+                &worker,
+                &[held.job_id, jobs[2].job_id],
+                &[held.lease_token.as_str()],
+            ),
             invalid,
             "2 job ids and 1 lease tokens: each job is handed back under its lease token".into(),
         ),
@@ -628,8 +632,7 @@ async fn every_rpc_answers_bad_input_with_its_exact_status_and_stores_nothing() 
                 ..Default::default()
             }),
             Code::FailedPrecondition,
-            "a salience run needs a corner-seek run to take its genome from; there is none"
-                .into(),
+            "a salience run needs a corner-seek run to take its genome from; there is none".into(),
         ),
         (
             "create: a foraging selection round without a corner-seek run",

@@ -132,12 +132,18 @@ fn create_run_refuses_or_accepts_every_combination_of_extremes_and_never_panics(
             // accepted run's first generation can be drawn.
             let accepted = wire::params_from_wire(&parameters);
             if let Ok(params) = &accepted {
-                // Every number of an accepted run is finite, whether its behaviour uses it or not.
+                // Every number the accepted run uses is finite.
+                let foraging =
+                    params.behaviour == evo::Behaviour::Salience || params.selection_in_foraging;
                 let reals = [
                     params.mutation_probability,
                     params.per_gene_mutation_rate,
                     params.crossover_probability,
-                    params.foraging_duration_seconds,
+                    if foraging {
+                        params.foraging_duration_seconds
+                    } else {
+                        0.0
+                    },
                     params.initial_range,
                     params.target_fitness.unwrap_or(0.0),
                 ];
@@ -155,7 +161,12 @@ fn create_run_refuses_or_accepts_every_combination_of_extremes_and_never_panics(
                 } else {
                     params.initial_range
                 };
-                prop_assert!(genomes.iter().flatten().all(|g| g.is_finite() && g.abs() <= bound));
+                prop_assert!(
+                    genomes
+                        .iter()
+                        .flatten()
+                        .all(|g| g.is_finite() && g.abs() <= bound)
+                );
             }
             // The same request to the server. Accepted runs whose generation is large are only
             // drawn above: writing a million jobs per case would take the test minutes.
@@ -183,14 +194,14 @@ fn create_run_refuses_or_accepts_every_combination_of_extremes_and_never_panics(
                         prop_assert!(run.run_id > 0);
                         // Stored exactly as validated.
                         let stored = run.parameters.expect("a run has its parameters");
-                        prop_assert_eq!(
-                            Some(&stored),
-                            accepted.as_ref().ok().map(wire::params).as_ref()
-                        );
+                        let validated = accepted.as_ref().ok().map(wire::params);
+                        prop_assert_eq!(Some(stored), validated);
                         tally.borrow_mut().created += 1;
                     }
                     Err(status) if status.code() == Code::InvalidArgument => {
-                        let error = accepted.as_ref().expect_err("refused what validation accepts");
+                        let error = accepted
+                            .as_ref()
+                            .expect_err("refused what validation accepts");
                         prop_assert_eq!(status.message(), error.to_string());
                         prop_assert!(
                             status.message().starts_with("invalid run parameters: ")

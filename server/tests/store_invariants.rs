@@ -12,8 +12,8 @@ use std::{
     path::Path,
 };
 
-use evo::{Behaviour, JobId, RunId};
 use evo::run::RunState;
+use evo::{Behaviour, JobId, RunId};
 use evolve_server::{
     Error, Store,
     params::RunParams,
@@ -227,7 +227,10 @@ async fn finish(store: &Store, run_id: RunId, worker: &WorkerKey, now: i64) -> R
             return store.history(run_id, true).await.unwrap();
         }
         let jobs = store.lease_jobs(worker, 100, now).await.unwrap();
-        assert!(!jobs.is_empty(), "the run is not finished but no job is pending");
+        assert!(
+            !jobs.is_empty(),
+            "the run is not finished but no job is pending"
+        );
         let results: Vec<JobResult> = jobs.iter().map(result_of).collect();
         store.submit_results(worker, &results, now).await.unwrap();
     }
@@ -313,9 +316,10 @@ async fn play(steps: &[Step], dir: &Path, reference: &RunHistory) {
                     .iter()
                     .copied()
                     .filter(|id| {
-                        model.leases.get(id).is_some_and(|lease| {
-                            lease.worker == worker && lease.deadline >= now
-                        })
+                        model
+                            .leases
+                            .get(id)
+                            .is_some_and(|lease| lease.worker == worker && lease.deadline >= now)
                     })
                     .collect();
                 expected.sort_unstable();
@@ -449,7 +453,11 @@ async fn play(steps: &[Step], dir: &Path, reference: &RunHistory) {
                     .map(|(id, _)| *id)
                     .collect();
                 let requeued = store.requeue_expired(model.now).await.unwrap();
-                assert_eq!(requeued, expired.len() as u64, "leases the reaper re-queued");
+                assert_eq!(
+                    requeued,
+                    expired.len() as u64,
+                    "leases the reaper re-queued"
+                );
                 for id in expired {
                     model.lose(id);
                 }
@@ -459,7 +467,11 @@ async fn play(steps: &[Step], dir: &Path, reference: &RunHistory) {
                 drop(store);
                 let (reopened, requeued) = open(&path).await;
                 store = reopened;
-                assert_eq!(requeued, model.leases.len() as u64, "leases void after a crash");
+                assert_eq!(
+                    requeued,
+                    model.leases.len() as u64,
+                    "leases void after a crash"
+                );
                 let ids: Vec<JobId> = model.leases.keys().copied().collect();
                 for id in ids {
                     model.lose(id);
