@@ -233,9 +233,10 @@ async fn every_rpc_answers_bad_input_with_its_exact_status_and_stores_nothing() 
     let mut workers = server.workers().await;
     users.create_run(tiny_run(4, 3, 1, 5)).await.unwrap();
     let worker = register(&mut workers).await;
-    let other = register(&mut workers).await;
+    // Leased while the worker is the only one live, so that its share is the whole request.
     let jobs = lease(&mut workers, &worker, 3).await;
     assert_eq!(jobs.len(), 3);
+    let other = register(&mut workers).await;
     workers
         .submit_results(worker.submit(vec![result_for(&jobs[0])]))
         .await
