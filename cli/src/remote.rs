@@ -199,7 +199,7 @@ pub async fn run_history(
     };
     let mut history: Option<pb::RunHistory> = None;
     loop {
-        let page = match client.get_run_history(request.clone()).await {
+        let page = match client.get_run_history(request).await {
             Ok(response) => response.into_inner(),
             Err(status) if status.code() == Code::NotFound => {
                 return Err(anyhow!("no run {run_id} on {}", config.server));

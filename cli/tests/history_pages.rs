@@ -1,4 +1,4 @@
-//! A run too big for one message: 15 generations of 1000 corner-seek genomes (about 8 MB of
+//! A run too big for one message: 15 generations of 1000 corner-seek genomes (about 5 MB of
 //! weights against the 4 MiB message limit). `GetRunHistory` pages its genomes, each page below the
 //! limit, every genome once and in order, and `evolve-cli fetch-best --reevaluate` (which reads
 //! every genome of the run) works on it.
@@ -11,46 +11,13 @@ use proto::v1::{
 };
 use tonic::transport::Channel;
 
+use crate::server_commands::{Server, start_server_with};
+
 const POPULATION: u32 = 1000;
 const GENERATIONS: u32 = 15;
 
-/// A coordinator on 127.0.0.1 with an empty database (no default experiment), its URL, and what
-/// stops it when dropped.
-struct Coordinator {
-    url: String,
-    runtime: tokio::runtime::Runtime,
-    _dir: tempfile::TempDir,
-    _stop: tokio::sync::oneshot::Sender<()>,
-}
-
-fn start() -> Coordinator {
-    let dir = tempfile::tempdir().expect("temp dir");
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
-    let listener = runtime
-        .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-        .expect("bind");
-    let url = format!("http://{}", listener.local_addr().expect("address"));
-    let mut config = evolve_server::ServerConfig::new(dir.path().join("evolve.db"));
-    config.create_default_experiment = false;
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    runtime.spawn(async move {
-        let shutdown = async move {
-            let _ = stopped.await;
-        };
-        if let Err(error) = evolve_server::run(config, listener, shutdown).await {
-            eprintln!("server stopped: {error}");
-        }
-    });
-    Coordinator {
-        url,
-        runtime,
-        _dir: dir,
-        _stop: stop,
-    }
+fn start() -> Server {
+    start_server_with(|config| config.create_default_experiment = false)
 }
 
 async fn channel(url: &str) -> Channel {
@@ -204,7 +171,7 @@ fn a_history_bigger_than_a_message_comes_in_pages_and_fetch_best_reads_it_all() 
             genome_offset: 10,
             max_genomes: 7,
         };
-        let small = users.get_run_history(request.clone()).await.expect("small");
+        let small = users.get_run_history(request).await.expect("small");
         request.genome_offset = u64::MAX;
         let past_end = users.get_run_history(request).await.expect("past the end");
         (small.into_inner(), past_end.into_inner())

@@ -3,9 +3,10 @@
 
 use std::process::{Command, Output};
 
-struct Server {
-    url: String,
-    _runtime: tokio::runtime::Runtime,
+/// A coordinator run in-process on 127.0.0.1 with a temporary database, stopped when dropped.
+pub(crate) struct Server {
+    pub(crate) url: String,
+    pub(crate) runtime: tokio::runtime::Runtime,
     _dir: tempfile::TempDir,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
 }
@@ -21,6 +22,13 @@ impl Drop for Server {
 const TOKEN: &str = "test-token";
 
 fn start_server() -> Server {
+    start_server_with(|config| config.token = Some(TOKEN.to_owned()))
+}
+
+/// A coordinator with the defaults but what `configure` changes.
+pub(crate) fn start_server_with(
+    configure: impl FnOnce(&mut evolve_server::ServerConfig),
+) -> Server {
     let dir = tempfile::tempdir().expect("temp dir");
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
@@ -32,7 +40,7 @@ fn start_server() -> Server {
         .expect("bind");
     let url = format!("http://{}", listener.local_addr().expect("address"));
     let mut config = evolve_server::ServerConfig::new(dir.path().join("evolve.db"));
-    config.token = Some(TOKEN.to_owned());
+    configure(&mut config);
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     runtime.spawn(async move {
         let shutdown = async move {
@@ -44,7 +52,7 @@ fn start_server() -> Server {
     });
     Server {
         url,
-        _runtime: runtime,
+        runtime,
         _dir: dir,
         stop: Some(stop),
     }

@@ -87,9 +87,11 @@ pub fn params_from_wire(wire: &pb::RunParameters) -> Result<RunParams> {
         ("foraging_duration_seconds", wire.foraging_duration_seconds),
         ("initial_range", wire.initial_range),
     ] {
-        if value.is_nan() || value < 0.0 {
+        // Stored even when the run does not use it (foraging_duration_seconds of a fitness
+        // run), so finite in every case.
+        if !value.is_finite() || value < 0.0 {
             return Err(Error::InvalidArgument(format!(
-                "invalid run parameters: {name} must be a non-negative number, got {value}"
+                "invalid run parameters: {name} must be a finite non-negative number, got {value}"
             )));
         }
     }

@@ -159,7 +159,6 @@ fn heartbeat_as(worker: &TestWorker, job_ids: &[i64]) -> Call {
         worker_id: worker.id.clone(),
         worker_secret: worker.secret.clone(),
         job_ids: job_ids.to_vec(),
-        ..Default::default()
     })
 }
 
@@ -178,7 +177,6 @@ fn release_as(worker: &TestWorker, job_ids: &[i64], tokens: &[&str]) -> Call {
         worker_secret: worker.secret.clone(),
         job_ids: job_ids.to_vec(),
         lease_tokens: tokens.iter().map(|t| t.to_string()).collect(),
-        ..Default::default()
     })
 }
 
@@ -187,7 +185,6 @@ fn register_with(hostname: &str, threads: u32, version: &str) -> Call {
         hostname: hostname.into(),
         threads,
         version: version.into(),
-        ..Default::default()
     })
 }
 
@@ -195,7 +192,6 @@ fn best_of(behaviour: pb::Behaviour, run_id: i64) -> Call {
     Call::GetBestGenome(pb::GetBestGenomeRequest {
         behaviour: behaviour as i32,
         run_id,
-        ..Default::default()
     })
 }
 
@@ -212,7 +208,6 @@ fn replay_answer(replay_id: u64, trace_json: &str, error: &str) -> Call {
         replay_id,
         trace_json: trace_json.into(),
         error: error.into(),
-        ..Default::default()
     })
 }
 
@@ -844,10 +839,8 @@ async fn every_rpc_answers_bad_input_with_its_exact_status_and_stores_nothing() 
     // answered with no replay.
     let waited = tokio::time::timeout(
         std::time::Duration::from_secs(30),
-        ReplayServiceClient::new(channel.clone()).lease_replay(pb::LeaseReplayRequest {
-            wait_ms: u32::MAX,
-            ..Default::default()
-        }),
+        ReplayServiceClient::new(channel.clone())
+            .lease_replay(pb::LeaseReplayRequest { wait_ms: u32::MAX }),
     )
     .await
     .expect("a replay lease is held at most the server's cap")
@@ -862,7 +855,6 @@ async fn every_rpc_answers_bad_input_with_its_exact_status_and_stores_nothing() 
             worker_secret: "s".into(),
             max_jobs: u32::MAX,
             wait_ms: u32::MAX,
-            ..Default::default()
         })
         .await
         .unwrap_err();

@@ -95,7 +95,6 @@ prop_compose! {
             selection_finalists: rounds[2],
             selection_final_trials: rounds[3],
             selection_in_foraging,
-            ..Default::default()
         }
     }
 }
@@ -184,7 +183,7 @@ fn create_run_refuses_or_accepts_every_combination_of_extremes_and_never_panics(
                 let before = all_runs(&mut users).await;
                 let request = pb::CreateRunRequest {
                     name: "extreme".into(),
-                    parameters: Some(parameters.clone()),
+                    parameters: Some(parameters),
                 };
                 match users.create_run(request).await {
                     Ok(run) => {

@@ -17,12 +17,18 @@ use evo::{Behaviour, JobId, RunId};
 use evolve_server::{
     Error, Store,
     params::RunParams,
-    store::{JobResult, LeasedJob, RunHistory, TaskSpec, WorkerKey},
+    store::{GenomePage, JobResult, LeasedJob, RunHistory, TaskSpec, WorkerKey},
 };
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 
 use crate::every_rpc::database_fingerprint;
+
+/// A history's genomes, all on one page.
+const EVERY_GENOME: GenomePage = GenomePage {
+    offset: 0,
+    limit: u64::MAX,
+};
 
 const T0: i64 = 1_800_000_000_000;
 const LEASE_SECONDS: u32 = 10;
@@ -224,7 +230,7 @@ async fn start(path: &Path) -> (Store, RunId, Vec<WorkerKey>) {
 async fn finish(store: &Store, run_id: RunId, worker: &WorkerKey, now: i64) -> RunHistory {
     for _ in 0..1000 {
         if store.run(run_id).await.unwrap().state == RunState::Finished {
-            return store.history(run_id, true).await.unwrap();
+            return store.history(run_id, Some(EVERY_GENOME)).await.unwrap();
         }
         let jobs = store.lease_jobs(worker, 100, now).await.unwrap();
         assert!(
@@ -258,7 +264,7 @@ async fn check(store: &Store, run_id: RunId, model: &Model, last: &mut RunHistor
         run.jobs_total,
         "a job is neither pending, leased nor done"
     );
-    let history = store.history(run_id, true).await.unwrap();
+    let history = store.history(run_id, Some(EVERY_GENOME)).await.unwrap();
     assert!(
         history.generations.starts_with(&last.generations),
         "a completed generation's statistics changed"
@@ -283,7 +289,7 @@ async fn play(steps: &[Step], dir: &Path, reference: &RunHistory) {
         stale: Default::default(),
         done: BTreeSet::new(),
     };
-    let mut last = store.history(run_id, true).await.unwrap();
+    let mut last = store.history(run_id, Some(EVERY_GENOME)).await.unwrap();
     for step in steps {
         let now = model.now;
         match *step {

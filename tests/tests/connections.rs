@@ -145,7 +145,7 @@ async fn idle_connections_are_closed_while_live_clients_carry_on() {
     // A client that stays connected through it all: a run and its progress stream.
     let mut user = server.user_client().await.expect("client");
     let parameters = small_run(Behaviour::WallSeek, 8, 1, 1, 200, 7);
-    let first = create_run(&mut user, "before the flood", parameters.clone())
+    let first = create_run(&mut user, "before the flood", parameters)
         .await
         .expect("create run");
     let mut progress = user

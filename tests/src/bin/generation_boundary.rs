@@ -76,7 +76,7 @@ async fn measure(jobs: u32) -> Result<(Duration, Duration)> {
 
     // Past the largest population, several trials a genome.
     let population = jobs.min(MAX_POPULATION);
-    if jobs % population != 0 {
+    if !jobs.is_multiple_of(population) {
         bail!("{jobs} jobs is not a whole number of trials of {population} genomes");
     }
     let started = Instant::now();
