@@ -1,15 +1,35 @@
-//! Embeds `migrations/*.sql` in the server: writes `$OUT_DIR/migrations.rs`, the list of
-//! (version, description, SQL) the store's migrator runs, in the file-name convention sqlx uses
-//! (`0001_initial.sql` is version 1, description "initial").
-use std::{env, fmt::Write, fs, path::PathBuf};
+//! Embeds `migrations/*.sql` (SQLite) and `migrations/postgres/*.sql` (PostgreSQL) in the server:
+//! writes `$OUT_DIR/migrations.rs`, the lists of (version, description, SQL) the store's
+//! migrators run, in the file-name convention sqlx uses (`0001_initial.sql` is version 1,
+//! description "initial").
+use std::{
+    env,
+    fmt::Write,
+    fs,
+    path::{Path, PathBuf},
+};
 
 fn main() {
-    let folder = PathBuf::from(env::var("CARGO_MANIFEST_DIR").expect("cargo sets it"))
+    let root = PathBuf::from(env::var("CARGO_MANIFEST_DIR").expect("cargo sets it"))
         .join("../migrations")
         .canonicalize()
         .expect("the migrations folder exists beside the server crate");
+    let mut code = String::new();
+    embed(&mut code, "MIGRATIONS", "migrations/", &root);
+    embed(
+        &mut code,
+        "POSTGRES_MIGRATIONS",
+        "migrations/postgres/",
+        &root.join("postgres"),
+    );
+    let out = PathBuf::from(env::var("OUT_DIR").expect("cargo sets it")).join("migrations.rs");
+    fs::write(out, code).expect("OUT_DIR is writable");
+}
+
+/// Appends the constant `name`: every `.sql` file of `folder`, in version order.
+fn embed(code: &mut String, name: &str, shown: &str, folder: &Path) {
     println!("cargo:rerun-if-changed={}", folder.display());
-    let mut migrations: Vec<(i64, String, PathBuf)> = fs::read_dir(&folder)
+    let mut migrations: Vec<(i64, String, PathBuf)> = fs::read_dir(folder)
         .expect("the migrations folder is readable")
         .map(|entry| entry.expect("a readable folder entry").path())
         .filter(|path| path.extension().is_some_and(|extension| extension == "sql"))
@@ -36,9 +56,12 @@ fn main() {
             pair[0].0
         );
     }
-    let mut code =
-        String::from("/// (version, description, SQL) of every file in migrations/, in order.\n");
-    code.push_str("pub(crate) const MIGRATIONS: &[(i64, &str, &str)] = &[\n");
+    writeln!(
+        code,
+        "/// (version, description, SQL) of every file in {shown}, in order.\n\
+         pub(crate) const {name}: &[(i64, &str, &str)] = &["
+    )
+    .expect("writing to a String");
     for (version, description, path) in &migrations {
         writeln!(
             code,
@@ -48,6 +71,4 @@ fn main() {
         .expect("writing to a String");
     }
     code.push_str("];\n");
-    let out = PathBuf::from(env::var("OUT_DIR").expect("cargo sets it")).join("migrations.rs");
-    fs::write(out, code).expect("OUT_DIR is writable");
 }

@@ -3,7 +3,7 @@
 //!
 //! ```toml
 //! listen = "0.0.0.0:50051"
-//! db = "/var/lib/evolve/evolve.db"
+//! db = "/var/lib/evolve/evolve.db"      # or "postgres://evolve@db.example/evolve"
 //! token_file = "/etc/evolve/token"      # or token = "..."; serves both roles
 //! # worker_token_file = "/etc/evolve/worker-token"  # the worker service only
 //! # admin_token_file = "/etc/evolve/admin-token"    # the user service only
@@ -104,7 +104,7 @@ pub enum ConfigError {
 #[serde(deny_unknown_fields)]
 pub struct FileConfig {
     pub listen: Option<SocketAddr>,
-    pub db: Option<PathBuf>,
+    pub db: Option<Database>,
     pub token: Option<String>,
     pub token_file: Option<PathBuf>,
     pub worker_token: Option<String>,
@@ -163,10 +163,106 @@ impl TlsPem {
     }
 }
 
+/// Where the coordinator's state lives [choice: SQLite by default, a file beside the server,
+/// nothing to install; PostgreSQL when the state should live apart from the coordinator's
+/// machine]. Written as a path or `sqlite://PATH` for a SQLite file, `postgres://…` or
+/// `postgresql://…` for a PostgreSQL database (the URL as libpq reads it).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Database {
+    Sqlite(PathBuf),
+    Postgres(String),
+}
+
+impl Database {
+    /// The database a `--db` value or a config file's `db` names.
+    pub fn parse(text: &str) -> Result<Database, String> {
+        if text.is_empty() {
+            return Err("the database is empty: give a file path or a postgres:// URL".into());
+        }
+        if text.starts_with("postgres://") || text.starts_with("postgresql://") {
+            return Ok(Database::Postgres(text.to_owned()));
+        }
+        if let Some(path) = text.strip_prefix("sqlite://") {
+            if path.is_empty() {
+                return Err("sqlite:// names no file".into());
+            }
+            return Ok(Database::Sqlite(PathBuf::from(path)));
+        }
+        if let Some((scheme, _)) = text.split_once("://") {
+            return Err(format!(
+                "unknown database scheme {scheme}://: give a file path, sqlite://PATH or \
+                 postgres://URL"
+            ));
+        }
+        Ok(Database::Sqlite(PathBuf::from(text)))
+    }
+
+    /// The SQLite file, if that is the engine.
+    pub fn sqlite_path(&self) -> Option<&Path> {
+        match self {
+            Database::Sqlite(path) => Some(path),
+            Database::Postgres(_) => None,
+        }
+    }
+}
+
+impl std::str::FromStr for Database {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Database, String> {
+        Database::parse(text)
+    }
+}
+
+impl<'de> Deserialize<'de> for Database {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Database, D::Error> {
+        let text = String::deserialize(deserializer)?;
+        Database::parse(&text).map_err(serde::de::Error::custom)
+    }
+}
+
+/// Shown in logs: a SQLite path, or a PostgreSQL URL without its password.
+impl std::fmt::Display for Database {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Database::Sqlite(path) => write!(f, "{}", path.display()),
+            Database::Postgres(url) => {
+                let Some((scheme, rest)) = url.split_once("://") else {
+                    return write!(f, "{url}");
+                };
+                match rest.split_once('@') {
+                    Some((credentials, host)) if credentials.contains(':') => {
+                        let user = credentials.split(':').next().unwrap_or_default();
+                        write!(f, "{scheme}://{user}:***@{host}")
+                    }
+                    _ => write!(f, "{url}"),
+                }
+            }
+        }
+    }
+}
+
+impl From<PathBuf> for Database {
+    fn from(path: PathBuf) -> Database {
+        Database::Sqlite(path)
+    }
+}
+
+impl From<&PathBuf> for Database {
+    fn from(path: &PathBuf) -> Database {
+        Database::Sqlite(path.clone())
+    }
+}
+
+impl From<&Path> for Database {
+    fn from(path: &Path) -> Database {
+        Database::Sqlite(path.to_owned())
+    }
+}
+
 /// Everything [`crate::run`] needs besides the listener.
 #[derive(Clone, Debug)]
 pub struct ServerConfig {
-    pub db_path: PathBuf,
+    pub db: Database,
     /// Required `authorization: Bearer` token of both services (unless a role's own is set);
     /// `None` and no role token = open.
     pub token: Option<String>,
@@ -189,10 +285,10 @@ pub struct ServerConfig {
 }
 
 impl ServerConfig {
-    /// Defaults with the database at `db_path`.
-    pub fn new(db_path: impl Into<PathBuf>) -> ServerConfig {
+    /// Defaults with the database `db` (a SQLite file's path, or a [`Database`]).
+    pub fn new(db: impl Into<Database>) -> ServerConfig {
         ServerConfig {
-            db_path: db_path.into(),
+            db: db.into(),
             token: None,
             worker_token: None,
             admin_token: None,
@@ -308,6 +404,52 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_database_is_a_path_a_sqlite_url_or_a_postgres_url() {
+        assert_eq!(
+            Database::parse("runs/evolve.db"),
+            Ok(Database::Sqlite(PathBuf::from("runs/evolve.db")))
+        );
+        assert_eq!(
+            Database::parse("sqlite:///var/lib/evolve.db"),
+            Ok(Database::Sqlite(PathBuf::from("/var/lib/evolve.db")))
+        );
+        for url in [
+            "postgres://u@h/db",
+            "postgresql://u:p@h:5433/db?sslmode=require",
+        ] {
+            assert_eq!(Database::parse(url), Ok(Database::Postgres(url.into())));
+        }
+        let refused = Database::parse("mysql://u@h/db").unwrap_err();
+        assert!(
+            refused.contains("unknown database scheme mysql://"),
+            "{refused}"
+        );
+        assert!(Database::parse("").is_err());
+        assert!(Database::parse("sqlite://").is_err());
+        // In a config file too.
+        let file: FileConfig = toml::from_str("db = \"postgres://u@h/db\"").unwrap();
+        assert_eq!(
+            file.db,
+            Some(Database::Postgres("postgres://u@h/db".into()))
+        );
+        assert!(toml::from_str::<FileConfig>("db = \"mysql://u@h/db\"").is_err());
+    }
+
+    #[test]
+    fn a_postgres_password_is_never_shown() {
+        let shown = Database::Postgres("postgres://evolve:hunter2@db.example:5432/evolve".into());
+        assert_eq!(
+            shown.to_string(),
+            "postgres://evolve:***@db.example:5432/evolve"
+        );
+        let no_password = Database::Postgres("postgres://evolve@db.example/evolve".into());
+        assert_eq!(
+            no_password.to_string(),
+            "postgres://evolve@db.example/evolve"
+        );
+    }
+
+    #[test]
     fn a_config_file_parses_and_mistakes_are_named() {
         let config: FileConfig = toml::from_str(
             "listen = \"0.0.0.0:6000\"\nlease_seconds = 5\n[experiment.wall_seek]\ngenerations = 3\n",
@@ -327,7 +469,7 @@ mod tests {
 
     #[test]
     fn tokens_of_white_space_and_half_roles_are_refused() {
-        let mut config = ServerConfig::new("x.db");
+        let mut config = ServerConfig::new(PathBuf::from("x.db"));
         config.token = Some("   ".into());
         assert!(matches!(
             config.validate(),

@@ -103,14 +103,18 @@ async fn serve(
     shutdown: std::pin::Pin<Box<dyn Future<Output = ()> + Send>>,
 ) -> Result<(), ServerError> {
     config.validate()?;
-    let db = config.db_path.display().to_string();
+    let db = config.db.to_string();
     let store_error = |source| ServerError::Store {
         path: db.clone(),
         source,
     };
-    // Held until this function returns or its future is dropped: one coordinator per database.
-    let _lock = lock::DatabaseLock::acquire(&config.db_path)?;
-    let store = Store::open(&config.db_path, config.lease_seconds)
+    // Held until this function returns or its future is dropped: one coordinator per database
+    // (a PostgreSQL store holds its own lock, on the database).
+    let _lock = match config.db.sqlite_path() {
+        Some(path) => Some(lock::DatabaseLock::acquire(path)?),
+        None => None,
+    };
+    let store = Store::connect(&config.db, config.lease_seconds)
         .await
         .map_err(store_error)?;
     let requeued = store.requeue_all_leases().await.map_err(store_error)?;

@@ -63,9 +63,10 @@ struct StartArgs {
     /// Address to listen on [default: 127.0.0.1:50051].
     #[arg(long)]
     listen: Option<SocketAddr>,
-    /// SQLite database file (created if missing) [default: ./evolve.db].
-    #[arg(long)]
-    db: Option<PathBuf>,
+    /// The database: a SQLite file (created if missing; a path or sqlite://PATH) or a
+    /// PostgreSQL database (postgres://USER[:PASSWORD]@HOST[:PORT]/NAME) [default: ./evolve.db].
+    #[arg(long, value_name = "PATH|URL")]
+    db: Option<config::Database>,
     /// TOML config file (same settings, plus the default experiment's parameters).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -267,7 +268,7 @@ async fn start(args: StartArgs) -> anyhow::Result<()> {
     let mut config = ServerConfig::new(
         args.db
             .or(file.db)
-            .unwrap_or_else(|| PathBuf::from(DEFAULT_DB)),
+            .unwrap_or_else(|| config::Database::Sqlite(PathBuf::from(DEFAULT_DB))),
     );
     config.token = token;
     config.worker_token = worker_token;

@@ -26,7 +26,8 @@ use anyhow::{Context, Result, bail};
 use evolve_worker::{ClientConfig, UserClient};
 use proto::v1::{Behaviour, CreateRunRequest, GetStatusRequest, Run, RunParameters, RunState};
 use sqlx::{
-    Row,
+    PgPool, Row,
+    postgres::PgPoolOptions,
     sqlite::{SqliteConnectOptions, SqlitePool, SqlitePoolOptions},
 };
 
@@ -138,6 +139,9 @@ pub struct ServerOptions {
     pub extra_args: Vec<String>,
     /// Serve TLS with these files (clients then use `https://` and trust the CA).
     pub tls: Option<TlsFiles>,
+    /// Keep the state in this PostgreSQL database (a `postgres://` URL) instead of a SQLite
+    /// file in the test's folder.
+    pub postgres: Option<String>,
 }
 
 impl Default for ServerOptions {
@@ -147,6 +151,7 @@ impl Default for ServerOptions {
             empty: true,
             extra_args: Vec::new(),
             tls: None,
+            postgres: None,
         }
     }
 }
@@ -267,7 +272,7 @@ impl ServerProcess {
             "--listen".to_owned(),
             format!("127.0.0.1:{}", self.port),
             "--db".to_owned(),
-            self.db_path.display().to_string(),
+            self.db_url(),
             "--token".to_owned(),
             TEST_TOKEN.to_owned(),
             "--lease-seconds".to_owned(),
@@ -285,6 +290,22 @@ impl ServerProcess {
         }
         args.extend(self.options.extra_args.iter().cloned());
         args
+    }
+
+    /// What `--db` names: the PostgreSQL URL, or the SQLite file in the test's folder.
+    pub fn db_url(&self) -> String {
+        match &self.options.postgres {
+            Some(url) => url.clone(),
+            None => self.db_path.display().to_string(),
+        }
+    }
+
+    /// The server's store, opened read-only (SQLite) or on a connection of its own (PostgreSQL).
+    pub async fn store(&self) -> Result<Store> {
+        match &self.options.postgres {
+            Some(url) => Store::open_postgres(url).await,
+            None => Store::open(&self.db_path).await,
+        }
     }
 
     fn config_path(&self) -> PathBuf {
@@ -735,13 +756,30 @@ pub type GenomeHistory = (i64, i64, Vec<u64>, Option<u64>, Vec<(i64, i64)>);
 /// (generation, index, trial, seed, state, fitness bits).
 pub type JobHistory = (i64, i64, i64, u64, String, Option<u64>);
 
-/// The store, opened read-only.
+/// The store, opened read-only (SQLite) or on a connection of its own (PostgreSQL).
 pub struct Store {
-    pool: SqlitePool,
+    pool: Pool,
+}
+
+enum Pool {
+    Sqlite(SqlitePool),
+    Postgres(PgPool),
+}
+
+/// Runs one query with its binds on whichever engine the store is, mapping every row.
+macro_rules! rows {
+    ($store:expr, $sql:expr, [$($bind:expr),*], |$row:ident| $map:expr) => {
+        match &$store.pool {
+            Pool::Sqlite(pool) => sqlx::query($sql)$(.bind($bind))*.fetch_all(pool).await?
+                .iter().map(|$row| $map).collect::<Vec<_>>(),
+            Pool::Postgres(pool) => sqlx::query($sql)$(.bind($bind))*.fetch_all(pool).await?
+                .iter().map(|$row| $map).collect::<Vec<_>>(),
+        }
+    };
 }
 
 impl Store {
-    /// Opens the database at `path` read-only.
+    /// Opens the SQLite database at `path` read-only.
     pub async fn open(path: &Path) -> Result<Store> {
         let options = SqliteConnectOptions::new().filename(path).read_only(true);
         let pool = SqlitePoolOptions::new()
@@ -749,30 +787,53 @@ impl Store {
             .connect_with(options)
             .await
             .with_context(|| format!("open {} read-only", path.display()))?;
-        Ok(Store { pool })
+        Ok(Store {
+            pool: Pool::Sqlite(pool),
+        })
     }
 
-    /// `PRAGMA integrity_check`'s answer (`"ok"` when sound).
+    /// Connects to the PostgreSQL database at `url`.
+    pub async fn open_postgres(url: &str) -> Result<Store> {
+        let pool = PgPoolOptions::new()
+            .max_connections(1)
+            .connect(url)
+            .await
+            .with_context(|| format!("connect to {url}"))?;
+        Ok(Store {
+            pool: Pool::Postgres(pool),
+        })
+    }
+
+    /// `PRAGMA integrity_check`'s answer (`"ok"` when sound); on PostgreSQL, `"ok"` when every
+    /// table reads through.
     pub async fn integrity_check(&self) -> Result<String> {
-        let rows = sqlx::query("PRAGMA integrity_check")
-            .fetch_all(&self.pool)
-            .await?;
-        let lines: Vec<String> = rows.iter().map(|row| row.get::<String, _>(0)).collect();
-        Ok(lines.join("\n"))
+        match &self.pool {
+            Pool::Sqlite(pool) => {
+                let rows = sqlx::query("PRAGMA integrity_check")
+                    .fetch_all(pool)
+                    .await?;
+                let lines: Vec<String> = rows.iter().map(|row| row.get::<String, _>(0)).collect();
+                Ok(lines.join("\n"))
+            }
+            Pool::Postgres(pool) => {
+                for table in ["runs", "generations", "genomes", "jobs", "workers"] {
+                    sqlx::query(sqlx::AssertSqlSafe(format!("SELECT COUNT(*) FROM {table}")))
+                        .fetch_one(pool)
+                        .await?;
+                }
+                Ok("ok".into())
+            }
+        }
     }
 
     /// Every job of a run, by job id.
     pub async fn jobs(&self, run_id: i64) -> Result<Vec<JobRow>> {
-        let rows = sqlx::query(
-            "SELECT job_id, genome_id, generation, trial, seed, state, fitness, steps, termination \
-             FROM jobs WHERE run_id = ? ORDER BY job_id",
-        )
-        .bind(run_id)
-        .fetch_all(&self.pool)
-        .await?;
-        Ok(rows
-            .iter()
-            .map(|row| JobRow {
+        Ok(rows!(
+            self,
+            "SELECT job_id, genome_id, generation, trial, seed, state, fitness, steps, \
+             termination FROM jobs WHERE run_id = $1 ORDER BY job_id",
+            [run_id],
+            |row| JobRow {
                 job_id: row.get(0),
                 genome_id: row.get(1),
                 generation: row.get(2),
@@ -782,74 +843,71 @@ impl Store {
                 fitness: row.get(6),
                 steps: row.get(7),
                 termination: row.get(8),
-            })
-            .collect())
+            }
+        ))
     }
 
     /// Every genome of a run, by generation and index.
     pub async fn genomes(&self, run_id: i64) -> Result<Vec<GenomeRow>> {
-        let rows = sqlx::query(
-            "SELECT genome_id, generation, idx, weights, fitness, parent_a, parent_b FROM genomes \
-             WHERE run_id = ? ORDER BY generation, idx",
-        )
-        .bind(run_id)
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter()
-            .map(|row| {
+        rows!(
+            self,
+            "SELECT genome_id, generation, idx, weights, fitness, parent_a, parent_b \
+             FROM genomes WHERE run_id = $1 ORDER BY generation, idx",
+            [run_id],
+            |row| {
                 let blob: Vec<u8> = row.get(3);
-                if !blob.len().is_multiple_of(8) {
-                    bail!("genome weights blob of {} bytes", blob.len());
-                }
-                let weights = blob
-                    .chunks_exact(8)
-                    .map(|chunk| f64::from_le_bytes(chunk.try_into().expect("8 bytes")))
-                    .collect();
                 Ok(GenomeRow {
                     genome_id: row.get(0),
                     generation: row.get(1),
                     index: row.get(2),
-                    weights,
+                    weights: weights_of(&blob)?,
                     fitness: row.get(4),
                     parent_a: row.get(5),
                     parent_b: row.get(6),
                 })
-            })
-            .collect()
+            }
+        )
+        .into_iter()
+        .collect()
     }
 
     /// The weights of a genome.
     pub async fn genome_weights(&self, genome_id: i64) -> Result<Vec<f64>> {
-        let blob: Vec<u8> = sqlx::query("SELECT weights FROM genomes WHERE genome_id = ?")
-            .bind(genome_id)
-            .fetch_one(&self.pool)
-            .await?
-            .get(0);
-        Ok(blob
-            .chunks_exact(8)
-            .map(|chunk| f64::from_le_bytes(chunk.try_into().expect("8 bytes")))
-            .collect())
+        let blobs = rows!(
+            self,
+            "SELECT weights FROM genomes WHERE genome_id = $1",
+            [genome_id],
+            |row| row.get::<Vec<u8>, _>(0)
+        );
+        let blob = blobs.first().context("no such genome")?;
+        weights_of(blob)
     }
 
     /// A salience run's behaviour genome ids: wall-seek, corner-seek, cylinder-seek.
     pub async fn behaviour_genome_ids(&self, run_id: i64) -> Result<[Option<i64>; 3]> {
-        let row = sqlx::query(
-            "SELECT wall_seek_genome_id, corner_seek_genome_id, cylinder_seek_genome_id FROM runs \
-             WHERE run_id = ?",
+        rows!(
+            self,
+            "SELECT wall_seek_genome_id, corner_seek_genome_id, cylinder_seek_genome_id \
+             FROM runs WHERE run_id = $1",
+            [run_id],
+            |row| [row.get(0), row.get(1), row.get(2)]
         )
-        .bind(run_id)
-        .fetch_one(&self.pool)
-        .await?;
-        Ok([row.get(0), row.get(1), row.get(2)])
+        .into_iter()
+        .next()
+        .context("no such run")
     }
 
     /// A run's state column (`waiting`, `running`, `finished`).
     pub async fn run_state(&self, run_id: i64) -> Result<String> {
-        Ok(sqlx::query("SELECT state FROM runs WHERE run_id = ?")
-            .bind(run_id)
-            .fetch_one(&self.pool)
-            .await?
-            .get(0))
+        rows!(
+            self,
+            "SELECT state FROM runs WHERE run_id = $1",
+            [run_id],
+            |row| row.get::<String, _>(0)
+        )
+        .into_iter()
+        .next()
+        .context("no such run")
     }
 
     /// The run's history in comparable form.
@@ -899,8 +957,22 @@ impl Store {
 
     /// Closes the pool.
     pub async fn close(self) {
-        self.pool.close().await;
+        match self.pool {
+            Pool::Sqlite(pool) => pool.close().await,
+            Pool::Postgres(pool) => pool.close().await,
+        }
     }
+}
+
+/// Weights as stored: little-endian f64s.
+fn weights_of(blob: &[u8]) -> Result<Vec<f64>> {
+    if !blob.len().is_multiple_of(8) {
+        bail!("genome weights blob of {} bytes", blob.len());
+    }
+    Ok(blob
+        .chunks_exact(8)
+        .map(|chunk| f64::from_le_bytes(chunk.try_into().expect("8 bytes")))
+        .collect())
 }
 
 /// Checks the bookkeeping of a finished run: every job done exactly once with a finite fitness

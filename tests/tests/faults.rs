@@ -4,7 +4,8 @@
 //! (SIGSTOP) loses its leases, which are re-queued, and its late results are refused; a result
 //! submitted after its lease expired is refused with FAILED_PRECONDITION and nothing is stored.
 //! Every run ends complete, with each job done once and the database passing
-//! `PRAGMA integrity_check`.
+//! `PRAGMA integrity_check`. On a PostgreSQL store the history is the same, bit for bit, as on
+//! SQLite, with 1 and 3 workers and under the same SIGKILLs.
 
 use std::time::Duration;
 
@@ -71,7 +72,7 @@ async fn finish_and_collect(server: &ServerProcess, run_id: i64) -> Outcome {
         .await
         .expect("best genome")
         .into_inner();
-    let store = Store::open(&server.db_path).await.expect("store");
+    let store = server.store().await.expect("store");
     let jobs = store.jobs(run_id).await.expect("jobs");
     let genomes = store.genomes(run_id).await.expect("genomes");
     let count = check_jobs_and_fitness(&jobs, &genomes, i64::from(TRIALS)).expect("bookkeeping");
@@ -91,10 +92,26 @@ async fn finish_and_collect(server: &ServerProcess, run_id: i64) -> Outcome {
     }
 }
 
+/// Where a run's state lives: a SQLite file, or a fresh PostgreSQL database.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Engine {
+    Sqlite,
+    Postgres,
+}
+
+impl Engine {
+    fn options(self) -> ServerOptions {
+        ServerOptions {
+            postgres: (self == Engine::Postgres).then(|| testpg::tests().fresh_database()),
+            ..ServerOptions::default()
+        }
+    }
+}
+
 /// Runs the reference parameters on `workers` workers, undisturbed.
-async fn undisturbed(workers: usize) -> Outcome {
+async fn undisturbed(workers: usize, engine: Engine) -> Outcome {
     let dir = tempfile::tempdir().expect("temp dir");
-    let server = ServerProcess::start(dir.path(), ServerOptions::default())
+    let server = ServerProcess::start(dir.path(), engine.options())
         .await
         .expect("server");
     let mut client = server.user_client().await.expect("client");
@@ -116,12 +133,12 @@ async fn undisturbed(workers: usize) -> Outcome {
 
 /// Runs the reference parameters on two workers while SIGKILLing workers and the server at
 /// seeded random points; returns the outcome and the number of kills.
-async fn under_fire(seed: u64) -> (Outcome, usize) {
+async fn under_fire(seed: u64, engine: Engine) -> (Outcome, usize) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let dir = tempfile::tempdir().expect("temp dir");
     let options = ServerOptions {
         lease_seconds: 1,
-        ..ServerOptions::default()
+        ..engine.options()
     };
     let mut server = ServerProcess::start(dir.path(), options)
         .await
@@ -169,16 +186,35 @@ async fn under_fire(seed: u64) -> (Outcome, usize) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_history_is_identical_whatever_the_workers_and_the_crashes() {
-    let reference = undisturbed(1).await;
+    let reference = undisturbed(1, Engine::Sqlite).await;
     assert_eq!(
         reference.history.genomes.len() as u32,
         POPULATION * GENERATIONS
     );
-    let two = undisturbed(2).await;
+    let two = undisturbed(2, Engine::Sqlite).await;
     assert!(two == reference, "2 workers changed the history");
-    let four = undisturbed(4).await;
+    let four = undisturbed(4, Engine::Sqlite).await;
     assert!(four == reference, "4 workers changed the history");
-    let (crashed, kills) = under_fire(17).await;
+    let (crashed, kills) = under_fire(17, Engine::Sqlite).await;
+    assert_same_history(&crashed, kills, &reference);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn on_postgres_the_history_is_sqlites_whatever_the_workers_and_the_crashes() {
+    let reference = undisturbed(1, Engine::Sqlite).await;
+    let one = undisturbed(1, Engine::Postgres).await;
+    assert!(one == reference, "PostgreSQL changed the history");
+    let three = undisturbed(3, Engine::Postgres).await;
+    assert!(
+        three == reference,
+        "3 workers on PostgreSQL changed the history"
+    );
+    let (crashed, kills) = under_fire(23, Engine::Postgres).await;
+    assert_same_history(&crashed, kills, &reference);
+}
+
+/// Panics unless a run under `kills` crashes (at least 4) left the reference's history.
+fn assert_same_history(crashed: &Outcome, kills: usize, reference: &Outcome) {
     assert!(
         kills >= 4,
         "only {kills} kills landed before the run finished"

@@ -7,23 +7,23 @@ use std::collections::BTreeMap;
 use evo::{JobId, RunId};
 use sqlx::Row;
 
-use super::Store;
+use super::{Engine, json_ids};
 use crate::error::Result;
 
 /// At most this many job ids per statement (SQLite's JSON functions take any length, but one
 /// statement per bounded chunk keeps each read short).
 const IDS_PER_QUERY: usize = 5000;
 
-impl Store {
+impl Engine {
     /// The run of each of `job_ids` (unknown ids are left out).
     pub async fn runs_of_jobs(&self, job_ids: &[JobId]) -> Result<BTreeMap<JobId, RunId>> {
         let mut runs = BTreeMap::new();
         for chunk in job_ids.chunks(IDS_PER_QUERY) {
             let ids: Vec<String> = chunk.iter().map(|id| id.0.to_string()).collect();
-            let rows = sqlx::query(
-                "SELECT job_id, run_id FROM jobs \
-                 WHERE job_id IN (SELECT value FROM json_each(?))",
-            )
+            let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+                "SELECT job_id, run_id FROM jobs WHERE job_id IN {}",
+                json_ids("$1")
+            )))
             .bind(format!("[{}]", ids.join(",")))
             .fetch_all(&self.reader)
             .await?;
@@ -38,7 +38,7 @@ impl Store {
     pub async fn lease_holders(&self, now: i64) -> Result<Vec<(RunId, String)>> {
         let rows = sqlx::query(
             "SELECT DISTINCT run_id, worker_id FROM jobs \
-             WHERE state = 'leased' AND deadline_unix_ms >= ? AND worker_id IS NOT NULL \
+             WHERE state = 'leased' AND deadline_unix_ms >= $1 AND worker_id IS NOT NULL \
              ORDER BY run_id, worker_id",
         )
         .bind(now)

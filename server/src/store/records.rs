@@ -141,3 +141,23 @@ pub struct ForagingSummary {
     pub behaviour_switches: u32,
     pub none_fraction: f64,
 }
+
+/// Which of a run's genomes a history carries: `limit` of them (at least one), after skipping
+/// `offset`, in generation then index order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GenomePage {
+    pub offset: u64,
+    pub limit: u64,
+}
+
+/// How long a registration may go unseen before it is retired: an hour, far past any lease.
+pub const WORKER_RETENTION_MS: i64 = 60 * 60 * 1000;
+
+/// What one clean-up did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RetiredWorkers {
+    /// Registrations deleted (no job names them).
+    pub deleted: u64,
+    /// Registrations kept as provenance of the jobs they evaluated, their secrets dropped.
+    pub revoked: u64,
+}

@@ -5,10 +5,10 @@
 use evo::{GenomeId, JobId, RunId};
 use sqlx::Row;
 
-use super::{Store, weights_from_blob};
+use super::{Engine, weights_from_blob};
 use crate::{error::Result, store::LeasedJob};
 
-impl Store {
+impl Engine {
     /// The job of trial `trial` of genome `genome_id`, with an empty lease token; `None` when
     /// the genome has no such trial.
     pub async fn trial_job(&self, genome_id: GenomeId, trial: u32) -> Result<Option<LeasedJob>> {
@@ -16,7 +16,7 @@ impl Store {
             "SELECT j.job_id, j.seed, j.run_id, g.weights, n.kind FROM jobs j \
              JOIN genomes g ON g.genome_id = j.genome_id \
              LEFT JOIN generations n ON n.run_id = j.run_id AND n.generation = j.generation \
-             WHERE j.genome_id = ? AND j.trial = ?",
+             WHERE j.genome_id = $1 AND j.trial = $2",
         )
         .bind(genome_id.0)
         .bind(i64::from(trial))

@@ -4,14 +4,14 @@
 
 use evo::run::{AfterGeneration, AfterSelection, JobState, RunState, Scored};
 use evo::{Behaviour, GenomeId, Parentage, RunId};
-use sqlx::{QueryBuilder, Row, Sqlite, SqliteConnection, sqlite::SqliteRow};
+use sqlx::{QueryBuilder, Row};
 
 /// Rows per multi-row INSERT (6 parameters each, far below SQLite's 32766).
 const INSERT_CHUNK: usize = 500;
 
 use super::{
-    Changes, GenerationRecord, GenomeRecord, RunHistory, RunSummary, Store, load_params,
-    params_from_row, weights_from_blob, weights_to_blob,
+    Changes, Conn, Db, DbRow, Engine, GenerationRecord, GenomePage, GenomeRecord, RunHistory,
+    RunSummary, behaviour_from_text, weights_from_blob, weights_to_blob,
 };
 use crate::{
     error::{Error, Result},
@@ -38,7 +38,7 @@ const RUN_QUERY: &str = "SELECT r.*, \
         AND g.kind = 'evolution') AS evolved_generations \
     FROM runs r";
 
-fn run_from_row(row: &SqliteRow) -> Result<RunSummary> {
+fn run_from_row(row: &DbRow) -> Result<RunSummary> {
     let params = params_from_row(row)?;
     let state: String = row.try_get("state")?;
     Ok(RunSummary {
@@ -76,7 +76,7 @@ pub(crate) struct ForagingInputs {
     pub cylinder_seek: Option<GenomeId>,
 }
 
-impl Store {
+impl Engine {
     /// Creates a run. With `depends_on` runs that have not all finished it waits; otherwise it
     /// starts at once (a salience run needs finished wall-seek, corner-seek and cylinder-seek runs
     /// among its dependencies). Returns the run id and the changes.
@@ -87,7 +87,7 @@ impl Store {
         depends_on: &[RunId],
         now: i64,
     ) -> Result<(RunId, Changes)> {
-        self.durable_write(async |conn: &mut SqliteConnection| {
+        self.durable_write(async |conn: &mut Conn| {
             create_run_in(conn, name, params, depends_on, now).await
         })
         .await
@@ -102,7 +102,7 @@ impl Store {
         weights: &[f64],
         now: i64,
     ) -> Result<(RunId, Changes)> {
-        self.durable_write(async |conn: &mut SqliteConnection| {
+        self.durable_write(async |conn: &mut Conn| {
             create_trained_run_in(conn, name, params, weights, now).await
         })
         .await
@@ -120,7 +120,7 @@ impl Store {
         now: i64,
     ) -> Result<(Vec<RunId>, Changes)> {
         let (ids, mut changes) = self
-            .durable_write(async |tx: &mut SqliteConnection| {
+            .durable_write(async |tx: &mut Conn| {
                 let mut created = vec![create_run_in(&mut *tx, "wall-seek", wall, &[], now).await?];
                 match cylinder_weights {
                     Some(weights) => {
@@ -173,7 +173,7 @@ impl Store {
     /// The newest run of a behaviour, if any.
     pub async fn newest_run_of(&self, behaviour: Behaviour) -> Result<Option<RunId>> {
         let newest: Option<i64> =
-            sqlx::query_scalar("SELECT MAX(run_id) FROM runs WHERE behaviour = ?")
+            sqlx::query_scalar("SELECT MAX(run_id) FROM runs WHERE behaviour = $1")
                 .bind(behaviour.name())
                 .fetch_one(&self.reader)
                 .await?;
@@ -193,7 +193,7 @@ impl Store {
     /// One run.
     pub async fn run(&self, run_id: RunId) -> Result<RunSummary> {
         let row = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "{RUN_QUERY} WHERE r.run_id = ?"
+            "{RUN_QUERY} WHERE r.run_id = $1"
         )))
         .bind(run_id.0)
         .fetch_optional(&self.reader)
@@ -225,7 +225,7 @@ impl Store {
             let behaviour = behaviour
                 .ok_or_else(|| Error::InvalidArgument("give a behaviour or a run id".to_owned()))?;
             let found: Option<i64> = sqlx::query_scalar(
-                "SELECT r.run_id FROM runs r WHERE r.behaviour = ? AND EXISTS (SELECT 1 FROM \
+                "SELECT r.run_id FROM runs r WHERE r.behaviour = $1 AND EXISTS (SELECT 1 FROM \
                  genomes g WHERE g.run_id = r.run_id AND (g.fitness IS NOT NULL OR \
                  r.behaviour = 'cylinder-seek')) ORDER BY r.run_id DESC LIMIT 1",
             )
@@ -265,7 +265,7 @@ impl Store {
         }
         let generations = sqlx::query(
             "SELECT generation, best_fitness, mean_fitness, worst_fitness FROM generations \
-             WHERE run_id = ? AND kind = 'evolution' AND completed_unix_ms IS NOT NULL \
+             WHERE run_id = $1 AND kind = 'evolution' AND completed_unix_ms IS NOT NULL \
              AND best_fitness IS NOT NULL ORDER BY generation",
         )
         .bind(run_id.0)
@@ -296,9 +296,9 @@ impl Store {
 
 /// A run's output: the genome its selection round chose, or else the evolved genome with the
 /// highest stored fitness (the lowest id on ties).
-async fn best_genome_id(conn: &mut SqliteConnection, run_id: RunId) -> Result<Option<GenomeId>> {
+async fn best_genome_id(conn: &mut Conn, run_id: RunId) -> Result<Option<GenomeId>> {
     let chosen: Option<i64> =
-        sqlx::query_scalar("SELECT output_genome_id FROM runs WHERE run_id = ?")
+        sqlx::query_scalar("SELECT output_genome_id FROM runs WHERE run_id = $1")
             .bind(run_id.0)
             .fetch_optional(&mut *conn)
             .await?
@@ -309,7 +309,7 @@ async fn best_genome_id(conn: &mut SqliteConnection, run_id: RunId) -> Result<Op
     let best: Option<i64> = sqlx::query_scalar(
         "SELECT g.genome_id FROM genomes g JOIN runs r ON r.run_id = g.run_id \
          JOIN generations n ON n.run_id = g.run_id AND n.generation = g.generation \
-         WHERE g.run_id = ? AND n.kind = 'evolution' \
+         WHERE g.run_id = $1 AND n.kind = 'evolution' \
          AND (g.fitness IS NOT NULL OR r.behaviour = 'cylinder-seek') \
          ORDER BY g.fitness DESC, g.genome_id LIMIT 1",
     )
@@ -329,17 +329,9 @@ enum GenomeFilter {
     EvolvedOf(RunId, GenomePage),
 }
 
-/// Which of a run's genomes a history carries: `limit` of them (at least one), after skipping
-/// `offset`, in generation then index order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct GenomePage {
-    pub offset: u64,
-    pub limit: u64,
-}
-
 /// A page of `run_id`'s evolved genomes, and where the next page starts if any genome is left.
 async fn load_genome_page(
-    conn: &mut SqliteConnection,
+    conn: &mut Conn,
     run_id: RunId,
     page: GenomePage,
 ) -> Result<(Vec<GenomeRecord>, Option<u64>)> {
@@ -367,14 +359,11 @@ async fn load_genome_page(
     ))
 }
 
-async fn load_genomes(
-    conn: &mut SqliteConnection,
-    filter: GenomeFilter,
-) -> Result<Vec<GenomeRecord>> {
+async fn load_genomes(conn: &mut Conn, filter: GenomeFilter) -> Result<Vec<GenomeRecord>> {
     let (filter, key, page) = match filter {
-        GenomeFilter::One(genome_id) => ("g.genome_id = ?", genome_id.0, None),
+        GenomeFilter::One(genome_id) => ("g.genome_id = $1", genome_id.0, None),
         GenomeFilter::EvolvedOf(run_id, page) => (
-            "g.run_id = ? AND EXISTS (SELECT 1 FROM generations n WHERE n.run_id = g.run_id \
+            "g.run_id = $1 AND EXISTS (SELECT 1 FROM generations n WHERE n.run_id = g.run_id \
              AND n.generation = g.generation AND n.kind = 'evolution')",
             run_id.0,
             Some(page),
@@ -385,7 +374,7 @@ async fn load_genomes(
          g.parent_b, r.behaviour FROM genomes g JOIN runs r ON r.run_id = g.run_id WHERE {filter} \
          ORDER BY g.generation, g.idx{}",
         if page.is_some() {
-            " LIMIT ? OFFSET ?"
+            " LIMIT $2 OFFSET $3"
         } else {
             ""
         }
@@ -421,7 +410,7 @@ async fn load_genomes(
 }
 
 async fn insert_run(
-    conn: &mut SqliteConnection,
+    conn: &mut Conn,
     name: &str,
     params: &RunParams,
     depends_on: &[RunId],
@@ -436,13 +425,14 @@ async fn insert_run(
             .collect::<Vec<_>>()
             .join(",")
     );
-    let result = sqlx::query(
+    let run_id: i64 = sqlx::query_scalar(
         "INSERT INTO runs (name, behaviour, state, population, generations, trials_per_genome, \
          seed, mutation_probability, per_gene_mutation_rate, crossover_probability, elites, \
          tournament_size, target_fitness, control_steps, foraging_duration_seconds, initial_range, \
          selection_candidates, selection_trials, selection_in_foraging, islands, depends_on, \
          created_unix_ms, selection_finalists, selection_final_trials) \
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20, $21, $22, $23, $24) \
+         RETURNING run_id",
     )
     .bind(name)
     .bind(params.behaviour.name())
@@ -468,14 +458,14 @@ async fn insert_run(
     .bind(now)
     .bind(i64::from(params.selection_finalists))
     .bind(i64::from(params.selection_final_trials))
-    .execute(&mut *conn)
+    .fetch_one(&mut *conn)
     .await?;
-    Ok(RunId(result.last_insert_rowid()))
+    Ok(RunId(run_id))
 }
 
-async fn dependencies_finished(conn: &mut SqliteConnection, depends_on: &[RunId]) -> Result<bool> {
+async fn dependencies_finished(conn: &mut Conn, depends_on: &[RunId]) -> Result<bool> {
     for &run_id in depends_on {
-        let state: Option<String> = sqlx::query_scalar("SELECT state FROM runs WHERE run_id = ?")
+        let state: Option<String> = sqlx::query_scalar("SELECT state FROM runs WHERE run_id = $1")
             .bind(run_id.0)
             .fetch_optional(&mut *conn)
             .await?;
@@ -487,10 +477,7 @@ async fn dependencies_finished(conn: &mut SqliteConnection, depends_on: &[RunId]
 }
 
 /// Starts every waiting run whose dependencies have all finished; returns their ids.
-pub(crate) async fn start_waiting_runs(
-    conn: &mut SqliteConnection,
-    now: i64,
-) -> Result<Vec<RunId>> {
+pub(crate) async fn start_waiting_runs(conn: &mut Conn, now: i64) -> Result<Vec<RunId>> {
     let waiting =
         sqlx::query("SELECT run_id, depends_on FROM runs WHERE state = 'waiting' ORDER BY run_id")
             .fetch_all(&mut *conn)
@@ -532,10 +519,10 @@ fn parse_depends(text: &str) -> Result<Vec<RunId>> {
 
 /// Moves a run to RUNNING and writes its first generation (a salience run first fixes the
 /// behaviour genomes its jobs carry: the best of its dependencies of each behaviour).
-async fn start_run(conn: &mut SqliteConnection, run_id: RunId, now: i64) -> Result<()> {
+async fn start_run(conn: &mut Conn, run_id: RunId, now: i64) -> Result<()> {
     let params = load_params(conn, run_id).await?;
     if params.behaviour == Behaviour::Salience || params.selection_in_foraging {
-        let depends: String = sqlx::query_scalar("SELECT depends_on FROM runs WHERE run_id = ?")
+        let depends: String = sqlx::query_scalar("SELECT depends_on FROM runs WHERE run_id = $1")
             .bind(run_id.0)
             .fetch_one(&mut *conn)
             .await?;
@@ -564,8 +551,8 @@ async fn start_run(conn: &mut SqliteConnection, run_id: RunId, now: i64) -> Resu
         }
         let [wall_seek, corner_seek, cylinder_seek] = found;
         sqlx::query(
-            "UPDATE runs SET wall_seek_genome_id = ?, corner_seek_genome_id = ?, \
-             cylinder_seek_genome_id = ? WHERE run_id = ?",
+            "UPDATE runs SET wall_seek_genome_id = $1, corner_seek_genome_id = $2, \
+             cylinder_seek_genome_id = $3 WHERE run_id = $4",
         )
         .bind(
             wall_seek
@@ -582,7 +569,7 @@ async fn start_run(conn: &mut SqliteConnection, run_id: RunId, now: i64) -> Resu
         .execute(&mut *conn)
         .await?;
     }
-    sqlx::query("UPDATE runs SET state = ? WHERE run_id = ?")
+    sqlx::query("UPDATE runs SET state = $1 WHERE run_id = $2")
         .bind(RunState::Running.as_str())
         .bind(run_id.0)
         .execute(&mut *conn)
@@ -598,10 +585,7 @@ async fn start_run(conn: &mut SqliteConnection, run_id: RunId, now: i64) -> Resu
 
 /// The output genome of each behaviour among `depends_on` (wall-seek, corner-seek,
 /// cylinder-seek), where there is one.
-async fn behaviour_inputs(
-    conn: &mut SqliteConnection,
-    depends_on: &[RunId],
-) -> Result<[Option<GenomeId>; 3]> {
+async fn behaviour_inputs(conn: &mut Conn, depends_on: &[RunId]) -> Result<[Option<GenomeId>; 3]> {
     let mut found = [None, None, None];
     for &dependency in depends_on {
         let params = load_params(conn, dependency).await?;
@@ -637,7 +621,7 @@ impl NewGenome {
 /// Writes generation `generation` of a run: its genomes (with parents), one job per trial, and
 /// the run's counters.
 async fn insert_generation(
-    conn: &mut SqliteConnection,
+    conn: &mut Conn,
     run_id: RunId,
     params: &RunParams,
     generation: u32,
@@ -686,7 +670,7 @@ impl GenerationKind {
 
 /// Writes one generation row, its genomes and the jobs the engine gave for them.
 async fn insert_round(
-    conn: &mut SqliteConnection,
+    conn: &mut Conn,
     run_id: RunId,
     generation: u32,
     kind: GenerationKind,
@@ -697,7 +681,7 @@ async fn insert_round(
     let jobs = trial_jobs.len() as i64;
     sqlx::query(
         "INSERT INTO generations (run_id, generation, jobs_total, created_unix_ms, kind) \
-         VALUES (?, ?, ?, ?, ?)",
+         VALUES ($1, $2, $3, $4, $5)",
     )
     .bind(run_id.0)
     .bind(i64::from(generation))
@@ -709,7 +693,7 @@ async fn insert_round(
     // Multi-row inserts: a generation of thousands of genomes is a few statements, not thousands.
     let mut genome_ids: Vec<Option<GenomeId>> = vec![None; genomes.len()];
     for (chunk_index, chunk) in genomes.chunks(INSERT_CHUNK).enumerate() {
-        let mut insert = QueryBuilder::<Sqlite>::new(
+        let mut insert = QueryBuilder::<Db>::new(
             "INSERT INTO genomes (run_id, generation, idx, weights, parent_a, parent_b) ",
         );
         insert.push_values(chunk.iter().enumerate(), |mut row, (i, genome)| {
@@ -735,7 +719,7 @@ async fn insert_round(
         .collect::<Option<Vec<GenomeId>>>()
         .ok_or_else(|| Error::Corrupt("a new genome was not inserted".into()))?;
     for chunk in trial_jobs.chunks(INSERT_CHUNK) {
-        let mut insert = QueryBuilder::<Sqlite>::new(
+        let mut insert = QueryBuilder::<Db>::new(
             "INSERT INTO jobs (genome_id, run_id, generation, trial, seed, state) ",
         );
         insert.push_values(chunk, |mut row, job| {
@@ -749,7 +733,7 @@ async fn insert_round(
         });
         insert.build().execute(&mut *conn).await?;
     }
-    sqlx::query("UPDATE runs SET generation = ?, jobs_total = jobs_total + ? WHERE run_id = ?")
+    sqlx::query("UPDATE runs SET generation = $1, jobs_total = jobs_total + $2 WHERE run_id = $3")
         .bind(i64::from(generation))
         .bind(jobs)
         .bind(run_id.0)
@@ -773,7 +757,7 @@ struct CompletedGenome {
 /// depended on it start). A completed selection round sets the run's output and ends it.
 /// Returns the ids of the runs whose state or generation changed.
 pub(crate) async fn complete_generation(
-    conn: &mut SqliteConnection,
+    conn: &mut Conn,
     run_id: RunId,
     generation: u32,
     now: i64,
@@ -781,7 +765,7 @@ pub(crate) async fn complete_generation(
     let params = load_params(conn, run_id).await?;
     let plan = params.plan();
     let kind: String =
-        sqlx::query_scalar("SELECT kind FROM generations WHERE run_id = ? AND generation = ?")
+        sqlx::query_scalar("SELECT kind FROM generations WHERE run_id = $1 AND generation = $2")
             .bind(run_id.0)
             .bind(i64::from(generation))
             .fetch_one(&mut *conn)
@@ -789,7 +773,7 @@ pub(crate) async fn complete_generation(
     let kind = GenerationKind::parse(&kind)?;
     let rows = sqlx::query(
         "SELECT g.genome_id, g.idx, g.weights, g.parent_a, j.trial, j.fitness FROM genomes g \
-         JOIN jobs j ON j.genome_id = g.genome_id WHERE g.run_id = ? AND g.generation = ? \
+         JOIN jobs j ON j.genome_id = g.genome_id WHERE g.run_id = $1 AND g.generation = $2 \
          ORDER BY g.idx, j.trial",
     )
     .bind(run_id.0)
@@ -823,8 +807,8 @@ pub(crate) async fn complete_generation(
     // A selection generation is the round, or its final when a round came before it.
     let is_final = kind == GenerationKind::Selection && {
         let earlier: i64 = sqlx::query_scalar(
-            "SELECT COUNT(*) FROM generations WHERE run_id = ? AND kind = 'selection' \
-             AND generation < ?",
+            "SELECT COUNT(*) FROM generations WHERE run_id = $1 AND kind = 'selection' \
+             AND generation < $2",
         )
         .bind(run_id.0)
         .bind(i64::from(generation))
@@ -853,7 +837,7 @@ pub(crate) async fn complete_generation(
     let fitnesses: Vec<(GenomeId, f64)> =
         ids.iter().copied().zip(fitness.iter().copied()).collect();
     for chunk in fitnesses.chunks(INSERT_CHUNK) {
-        let mut update = QueryBuilder::<Sqlite>::new("WITH f(id, fitness) AS (");
+        let mut update = QueryBuilder::<Db>::new("WITH f(id, fitness) AS (");
         update.push_values(chunk, |mut row, &(genome_id, fitness)| {
             row.push_bind(genome_id.0).push_bind(fitness);
         });
@@ -863,8 +847,8 @@ pub(crate) async fn complete_generation(
     }
     let stats = evo::run::statistics(&fitness);
     sqlx::query(
-        "UPDATE generations SET best_fitness = ?, mean_fitness = ?, worst_fitness = ?, \
-         completed_unix_ms = ? WHERE run_id = ? AND generation = ?",
+        "UPDATE generations SET best_fitness = $1, mean_fitness = $2, worst_fitness = $3, \
+         completed_unix_ms = $4 WHERE run_id = $5 AND generation = $6",
     )
     .bind(stats.best)
     .bind(stats.mean)
@@ -886,7 +870,7 @@ pub(crate) async fn complete_generation(
         };
         match after {
             AfterSelection::Output(chosen) => {
-                sqlx::query("UPDATE runs SET output_genome_id = ? WHERE run_id = ?")
+                sqlx::query("UPDATE runs SET output_genome_id = $1 WHERE run_id = $2")
                     .bind(original_of(chosen)?.0)
                     .bind(run_id.0)
                     .execute(&mut *conn)
@@ -948,8 +932,8 @@ pub(crate) async fn complete_generation(
 
 /// Marks a run finished and starts the waiting runs that were waiting only for it; returns their
 /// ids.
-async fn finish_run(conn: &mut SqliteConnection, run_id: RunId, now: i64) -> Result<Vec<RunId>> {
-    sqlx::query("UPDATE runs SET state = ?, finished_unix_ms = ? WHERE run_id = ?")
+async fn finish_run(conn: &mut Conn, run_id: RunId, now: i64) -> Result<Vec<RunId>> {
+    sqlx::query("UPDATE runs SET state = $1, finished_unix_ms = $2 WHERE run_id = $3")
         .bind(RunState::Finished.as_str())
         .bind(now)
         .bind(run_id.0)
@@ -968,7 +952,7 @@ struct EvolvedGenome {
 /// Writes the selection round as generation `round`: the engine's candidates from every
 /// evolved genome of the run, copied with their original as parent, and their held-out jobs.
 async fn start_selection_round(
-    conn: &mut SqliteConnection,
+    conn: &mut Conn,
     run_id: RunId,
     plan: &evo::run::RunPlan,
     round: u32,
@@ -977,7 +961,7 @@ async fn start_selection_round(
     let rows = sqlx::query(
         "SELECT g.genome_id, g.weights, g.fitness FROM genomes g JOIN generations n \
          ON n.run_id = g.run_id AND n.generation = g.generation \
-         WHERE g.run_id = ? AND n.kind = 'evolution' ORDER BY g.generation, g.idx",
+         WHERE g.run_id = $1 AND n.kind = 'evolution' ORDER BY g.generation, g.idx",
     )
     .bind(run_id.0)
     .fetch_all(&mut *conn)
@@ -1026,11 +1010,8 @@ async fn start_selection_round(
 }
 
 /// The weights of one genome.
-pub(crate) async fn genome_weights(
-    conn: &mut SqliteConnection,
-    genome_id: GenomeId,
-) -> Result<Vec<f64>> {
-    let blob: Vec<u8> = sqlx::query_scalar("SELECT weights FROM genomes WHERE genome_id = ?")
+pub(crate) async fn genome_weights(conn: &mut Conn, genome_id: GenomeId) -> Result<Vec<f64>> {
+    let blob: Vec<u8> = sqlx::query_scalar("SELECT weights FROM genomes WHERE genome_id = $1")
         .bind(genome_id.0)
         .fetch_optional(&mut *conn)
         .await?
@@ -1040,13 +1021,10 @@ pub(crate) async fn genome_weights(
 
 /// The behaviour genomes a salience run's jobs (or a foraging selection round's) carry, fixed
 /// when the run started; the run's own behaviour has none.
-pub(crate) async fn foraging_inputs_of(
-    conn: &mut SqliteConnection,
-    run_id: RunId,
-) -> Result<ForagingInputs> {
+pub(crate) async fn foraging_inputs_of(conn: &mut Conn, run_id: RunId) -> Result<ForagingInputs> {
     let row = sqlx::query(
         "SELECT wall_seek_genome_id, corner_seek_genome_id, cylinder_seek_genome_id FROM runs \
-         WHERE run_id = ?",
+         WHERE run_id = $1",
     )
     .bind(run_id.0)
     .fetch_one(&mut *conn)
@@ -1062,7 +1040,7 @@ pub(crate) async fn foraging_inputs_of(
 }
 
 async fn create_run_in(
-    conn: &mut SqliteConnection,
+    conn: &mut Conn,
     name: &str,
     params: &RunParams,
     depends_on: &[RunId],
@@ -1079,7 +1057,7 @@ async fn create_run_in(
     evo::run::first_generation(&params.plan())
         .map_err(|e| Error::InvalidArgument(format!("invalid run parameters: {e}")))?;
     for &dependency in depends_on {
-        let exists: Option<i64> = sqlx::query_scalar("SELECT run_id FROM runs WHERE run_id = ?")
+        let exists: Option<i64> = sqlx::query_scalar("SELECT run_id FROM runs WHERE run_id = $1")
             .bind(dependency.0)
             .fetch_optional(&mut *conn)
             .await?;
@@ -1099,7 +1077,7 @@ async fn create_run_in(
 }
 
 async fn create_trained_run_in(
-    conn: &mut SqliteConnection,
+    conn: &mut Conn,
     name: &str,
     params: &RunParams,
     weights: &[f64],
@@ -1116,19 +1094,19 @@ async fn create_trained_run_in(
     let run_id = insert_run(&mut *conn, name, params, &[], RunState::Finished, now).await?;
     sqlx::query(
         "INSERT INTO generations (run_id, generation, jobs_total, created_unix_ms, \
-         completed_unix_ms) VALUES (?, 0, 0, ?, ?)",
+         completed_unix_ms) VALUES ($1, 0, 0, $2, $3)",
     )
     .bind(run_id.0)
     .bind(now)
     .bind(now)
     .execute(&mut *conn)
     .await?;
-    sqlx::query("INSERT INTO genomes (run_id, generation, idx, weights) VALUES (?, 0, 0, ?)")
+    sqlx::query("INSERT INTO genomes (run_id, generation, idx, weights) VALUES ($1, 0, 0, $2)")
         .bind(run_id.0)
         .bind(weights_to_blob(weights))
         .execute(&mut *conn)
         .await?;
-    sqlx::query("UPDATE runs SET finished_unix_ms = ? WHERE run_id = ?")
+    sqlx::query("UPDATE runs SET finished_unix_ms = $1 WHERE run_id = $2")
         .bind(now)
         .bind(run_id.0)
         .execute(&mut *conn)
@@ -1138,4 +1116,41 @@ async fn create_trained_run_in(
         .runs
         .extend(start_waiting_runs(&mut *conn, now).await?);
     Ok((run_id, changes))
+}
+
+/// A run's parameters from its row.
+pub(crate) fn params_from_row(row: &DbRow) -> Result<RunParams> {
+    let behaviour: String = row.try_get("behaviour")?;
+    Ok(RunParams {
+        behaviour: behaviour_from_text(&behaviour)?,
+        population: row.try_get::<i64, _>("population")? as u32,
+        generations: row.try_get::<i64, _>("generations")? as u32,
+        trials_per_genome: row.try_get::<i64, _>("trials_per_genome")? as u32,
+        seed: row.try_get::<i64, _>("seed")? as u64,
+        mutation_probability: row.try_get("mutation_probability")?,
+        per_gene_mutation_rate: row.try_get("per_gene_mutation_rate")?,
+        crossover_probability: row.try_get("crossover_probability")?,
+        elites: row.try_get::<i64, _>("elites")? as u32,
+        tournament_size: row.try_get::<i64, _>("tournament_size")? as u32,
+        target_fitness: row.try_get("target_fitness")?,
+        control_steps: row.try_get::<i64, _>("control_steps")? as u32,
+        foraging_duration_seconds: row.try_get("foraging_duration_seconds")?,
+        initial_range: row.try_get("initial_range")?,
+        selection_candidates: row.try_get::<i64, _>("selection_candidates")? as u32,
+        selection_trials: row.try_get::<i64, _>("selection_trials")? as u32,
+        selection_finalists: row.try_get::<i64, _>("selection_finalists")? as u32,
+        selection_final_trials: row.try_get::<i64, _>("selection_final_trials")? as u32,
+        selection_in_foraging: row.try_get::<i64, _>("selection_in_foraging")? != 0,
+        islands: row.try_get::<i64, _>("islands")? as u32,
+    })
+}
+
+/// Loads one run's parameters.
+pub(crate) async fn load_params(conn: &mut Conn, run_id: RunId) -> Result<RunParams> {
+    let row = sqlx::query("SELECT * FROM runs WHERE run_id = $1")
+        .bind(run_id.0)
+        .fetch_optional(&mut *conn)
+        .await?
+        .ok_or_else(|| Error::NotFound(format!("no run {run_id}")))?;
+    params_from_row(&row)
 }

@@ -9,14 +9,13 @@ use crate::{error::Error, params::RunParams};
 const T0: i64 = 1_800_000_000_000;
 
 async fn store_with_run(
+    kind: Kind,
     population: u32,
     generations: u32,
     lease_seconds: u32,
-) -> (tempfile::TempDir, Store, RunId) {
-    let dir = tempfile::tempdir().unwrap();
-    let store = Store::open(&dir.path().join("s.db"), lease_seconds)
-        .await
-        .unwrap();
+) -> (Fixture, Store, RunId) {
+    let dir = Fixture::new(kind);
+    let store = dir.open(lease_seconds).await;
     let params = RunParams {
         population,
         generations,
@@ -27,6 +26,75 @@ async fn store_with_run(
     let (run_id, _) = store.create_run("t", &params, &[], T0).await.unwrap();
     (dir, store, run_id)
 }
+
+/// The engine a test runs on.
+#[derive(Clone, Copy, Debug)]
+enum Kind {
+    Sqlite,
+    Postgres,
+}
+
+/// Where a test's store lives: a SQLite file in a temporary folder, or a fresh database on this
+/// process's throwaway PostgreSQL cluster.
+struct Fixture {
+    dir: tempfile::TempDir,
+    postgres: Option<String>,
+}
+
+impl Fixture {
+    fn new(kind: Kind) -> Fixture {
+        Fixture {
+            dir: tempfile::tempdir().unwrap(),
+            postgres: match kind {
+                Kind::Sqlite => None,
+                Kind::Postgres => Some(testpg::tests().fresh_database()),
+            },
+        }
+    }
+
+    fn sqlite_path(&self) -> std::path::PathBuf {
+        self.dir.path().join("s.db")
+    }
+
+    async fn open(&self, lease_seconds: u32) -> Store {
+        match &self.postgres {
+            None => Store::open(&self.sqlite_path(), lease_seconds).await,
+            Some(url) => Store::open_postgres(url, lease_seconds).await,
+        }
+        .unwrap()
+    }
+}
+
+/// Runs each named test (an `async fn(Kind)`) on both engines.
+macro_rules! on_both_engines {
+    ($($name:ident),* $(,)?) => {
+        mod on_sqlite {
+            $(#[tokio::test]
+            async fn $name() {
+                super::$name(super::Kind::Sqlite).await
+            })*
+        }
+        mod on_postgres {
+            $(#[tokio::test]
+            async fn $name() {
+                super::$name(super::Kind::Postgres).await
+            })*
+        }
+    };
+}
+
+on_both_engines!(
+    the_reaper_requeues_only_expired_leases,
+    heartbeats_extend_leases_and_an_expired_lease_is_refused_before_the_reaper_runs,
+    a_batch_with_one_bad_result_stores_nothing,
+    leases_never_hand_a_job_out_twice,
+    leases_deal_a_generation_in_guided_shares_while_other_workers_are_live,
+    a_guided_share_is_at_least_a_job_per_thread,
+    every_lease_of_a_previous_process_is_requeued_at_start,
+    an_empty_lease_writes_nothing,
+    a_run_id_is_never_handed_out_twice,
+    idle_registrations_are_retired_and_provenance_is_kept,
+);
 
 fn counts(pending: u64, leased: u64, done: u64) -> JobCounts {
     JobCounts {
@@ -47,9 +115,8 @@ fn result(job: &LeasedJob, fitness: f64) -> JobResult {
     }
 }
 
-#[tokio::test]
-async fn the_reaper_requeues_only_expired_leases() {
-    let (_dir, store, _) = store_with_run(4, 2, 10).await;
+async fn the_reaper_requeues_only_expired_leases(kind: Kind) {
+    let (_dir, store, _) = store_with_run(kind, 4, 2, 10).await;
     let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
     let first = store.lease_jobs(&worker, 2, T0).await.unwrap();
     let second = store.lease_jobs(&worker, 2, T0 + 5_000).await.unwrap();
@@ -75,9 +142,10 @@ async fn the_reaper_requeues_only_expired_leases() {
     assert_eq!(store.job_counts().await.unwrap(), counts(0, 4, 0));
 }
 
-#[tokio::test]
-async fn heartbeats_extend_leases_and_an_expired_lease_is_refused_before_the_reaper_runs() {
-    let (_dir, store, _) = store_with_run(4, 2, 10).await;
+async fn heartbeats_extend_leases_and_an_expired_lease_is_refused_before_the_reaper_runs(
+    kind: Kind,
+) {
+    let (_dir, store, _) = store_with_run(kind, 4, 2, 10).await;
     let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
     let jobs = store.lease_jobs(&worker, 4, T0).await.unwrap();
     let ids: Vec<JobId> = jobs.iter().map(|j| j.job_id).collect();
@@ -107,9 +175,8 @@ async fn heartbeats_extend_leases_and_an_expired_lease_is_refused_before_the_rea
     assert_eq!(store.job_counts().await.unwrap(), counts(0, 3, 1));
 }
 
-#[tokio::test]
-async fn a_batch_with_one_bad_result_stores_nothing() {
-    let (_dir, store, run_id) = store_with_run(4, 2, 10).await;
+async fn a_batch_with_one_bad_result_stores_nothing(kind: Kind) {
+    let (_dir, store, run_id) = store_with_run(kind, 4, 2, 10).await;
     let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
     let jobs = store.lease_jobs(&worker, 4, T0).await.unwrap();
     let mut batch: Vec<JobResult> = jobs.iter().map(|j| result(j, 2.0)).collect();
@@ -139,9 +206,8 @@ async fn a_batch_with_one_bad_result_stores_nothing() {
     assert_eq!(store.run(run_id).await.unwrap().jobs_done, 4);
 }
 
-#[tokio::test]
-async fn leases_never_hand_a_job_out_twice() {
-    let (_dir, store, _) = store_with_run(10, 1, 10).await;
+async fn leases_never_hand_a_job_out_twice(kind: Kind) {
+    let (_dir, store, _) = store_with_run(kind, 10, 1, 10).await;
     let a = store.register_worker("a", 1, "v", T0).await.unwrap();
     let b = store.register_worker("b", 1, "v", T0).await.unwrap();
     // Each gets its guided share (a quarter of the 10 open jobs, rounded up), none twice.
@@ -172,9 +238,8 @@ async fn leases_never_hand_a_job_out_twice() {
     assert_eq!(store.job_counts().await.unwrap().pending, 5);
 }
 
-#[tokio::test]
-async fn leases_deal_a_generation_in_guided_shares_while_other_workers_are_live() {
-    let (_dir, store, _) = store_with_run(20, 2, 10).await;
+async fn leases_deal_a_generation_in_guided_shares_while_other_workers_are_live(kind: Kind) {
+    let (_dir, store, _) = store_with_run(kind, 20, 2, 10).await;
     let a = store.register_worker("a", 1, "v", T0).await.unwrap();
     // Alone, a worker gets what it asks for.
     assert_eq!(store.lease_jobs(&a, 6, T0).await.unwrap().len(), 6);
@@ -206,9 +271,8 @@ async fn leases_deal_a_generation_in_guided_shares_while_other_workers_are_live(
     ));
 }
 
-#[tokio::test]
-async fn a_guided_share_is_at_least_a_job_per_thread() {
-    let (_dir, store, _) = store_with_run(20, 2, 10).await;
+async fn a_guided_share_is_at_least_a_job_per_thread(kind: Kind) {
+    let (_dir, store, _) = store_with_run(kind, 20, 2, 10).await;
     let a = store.register_worker("a", 1, "v", T0).await.unwrap();
     assert_eq!(store.lease_jobs(&a, 4, T0).await.unwrap().len(), 4);
     let b = store.register_worker("b", 8, "v", T0).await.unwrap();
@@ -219,9 +283,8 @@ async fn a_guided_share_is_at_least_a_job_per_thread() {
     assert_eq!(store.job_counts().await.unwrap(), counts(0, 20, 0));
 }
 
-#[tokio::test]
-async fn every_lease_of_a_previous_process_is_requeued_at_start() {
-    let (_dir, store, _) = store_with_run(4, 1, 3600).await;
+async fn every_lease_of_a_previous_process_is_requeued_at_start(kind: Kind) {
+    let (_dir, store, _) = store_with_run(kind, 4, 1, 3600).await;
     let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
     store.lease_jobs(&worker, 3, T0).await.unwrap();
     assert_eq!(store.requeue_all_leases().await.unwrap(), 3);
@@ -230,28 +293,33 @@ async fn every_lease_of_a_previous_process_is_requeued_at_start() {
 
 #[tokio::test]
 async fn every_connection_plans_its_statements_once() {
-    let (_dir, store, _) = store_with_run(4, 2, 10).await;
-    for pool in [&store.writer, &store.reader, &store.checkpointer] {
+    let (_dir, store, _) = store_with_run(Kind::Sqlite, 4, 2, 10).await;
+    let engine = store.sqlite_engine();
+    for pool in [&engine.writer, &engine.reader, &engine.checkpointer] {
         let mut conn = pool.acquire().await.unwrap();
-        let (code, setting) = super::query_planner_stability(&mut conn, -1).await.unwrap();
+        let (code, setting) = super::sqlite::query_planner_stability(&mut conn, -1)
+            .await
+            .unwrap();
         assert_eq!((code, setting), (libsqlite3_sys::SQLITE_OK, 1));
     }
 }
 
-#[tokio::test]
-async fn an_empty_lease_writes_nothing() {
-    let (_dir, store, _) = store_with_run(2, 2, 10).await;
+async fn an_empty_lease_writes_nothing(kind: Kind) {
+    let (_dir, store, _) = store_with_run(kind, 2, 2, 10).await;
     let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
     assert_eq!(
         store.lease_jobs(&worker, 10, T0 + 1).await.unwrap().len(),
         2
     );
     let seen = |store: Store, worker: WorkerKey| async move {
-        sqlx::query_scalar::<_, i64>("SELECT last_seen_unix_ms FROM workers WHERE worker_id = ?")
-            .bind(worker.id)
-            .fetch_one(&store.reader)
+        store
+            .raw()
             .await
-            .unwrap()
+            .i64_of_text(
+                "SELECT last_seen_unix_ms FROM workers WHERE worker_id = $1",
+                &worker.id,
+            )
+            .await
     };
     assert_eq!(seen(store.clone(), worker.clone()).await, T0 + 1);
     assert!(
@@ -266,15 +334,15 @@ async fn an_empty_lease_writes_nothing() {
 
 #[tokio::test]
 async fn an_unknown_run_state_in_the_store_is_an_error_not_a_running_run() {
-    let (_dir, store, run_id) = store_with_run(4, 2, 10).await;
+    let (_dir, store, run_id) = store_with_run(Kind::Sqlite, 4, 2, 10).await;
     assert_eq!(store.run(run_id).await.unwrap().state, RunState::Running);
     // Only a store written by something else can hold such a text: the schema's CHECK refuses it.
-    let mut conn = store.writer.acquire().await.unwrap();
+    let mut conn = store.sqlite_engine().writer.acquire().await.unwrap();
     sqlx::query("PRAGMA ignore_check_constraints = ON")
         .execute(&mut *conn)
         .await
         .unwrap();
-    sqlx::query("UPDATE runs SET state = 'runing' WHERE run_id = ?")
+    sqlx::query("UPDATE runs SET state = 'runing' WHERE run_id = $1")
         .bind(run_id.0)
         .execute(&mut *conn)
         .await
@@ -290,19 +358,16 @@ async fn an_unknown_run_state_in_the_store_is_an_error_not_a_running_run() {
     }
 }
 
-#[tokio::test]
-async fn a_run_id_is_never_handed_out_twice() {
-    let (_dir, store, first) = store_with_run(4, 2, 10).await;
+async fn a_run_id_is_never_handed_out_twice(kind: Kind) {
+    let (_dir, store, first) = store_with_run(kind, 4, 2, 10).await;
     // The newest run's rows gone (as a hand edit, or a restore of an older copy of the file,
     // would leave them): the next run still gets an id never used before.
     for table in ["jobs", "genomes", "generations", "runs"] {
-        sqlx::query(sqlx::AssertSqlSafe(format!(
-            "DELETE FROM {table} WHERE run_id = ?"
-        )))
-        .bind(first.0)
-        .execute(&store.writer)
-        .await
-        .unwrap();
+        store
+            .raw()
+            .await
+            .execute_with_i64(&format!("DELETE FROM {table} WHERE run_id = $1"), first.0)
+            .await;
     }
     let params = RunParams {
         population: 4,
@@ -317,10 +382,10 @@ async fn a_run_id_is_never_handed_out_twice() {
 
 #[tokio::test]
 async fn a_corrupt_page_is_refused_when_the_store_opens() {
-    let (dir, store, _) = store_with_run(200, 2, 10).await;
+    let (dir, store, _) = store_with_run(Kind::Sqlite, 200, 2, 10).await;
     store.checkpoint().await.unwrap();
     store.close().await;
-    let path = dir.path().join("s.db");
+    let path = dir.sqlite_path();
     let mut bytes = std::fs::read(&path).unwrap();
     assert!(bytes.len() > 4 * 4096, "{} bytes", bytes.len());
     // Page 3 onwards (past the schema's first page) overwritten with garbage.
@@ -328,17 +393,16 @@ async fn a_corrupt_page_is_refused_when_the_store_opens() {
         *byte = 0xA5;
     }
     std::fs::write(&path, &bytes).unwrap();
-    let _ = std::fs::remove_file(dir.path().join("s.db-wal"));
-    let _ = std::fs::remove_file(dir.path().join("s.db-shm"));
+    let _ = std::fs::remove_file(path.with_extension("db-wal"));
+    let _ = std::fs::remove_file(path.with_extension("db-shm"));
     let error = Store::open(&path, 10).await.unwrap_err();
     assert!(matches!(error, Error::Corrupt(_)), "{error:?}");
     assert!(error.to_string().contains("quick check"), "{error}");
 }
 
-#[tokio::test]
-async fn idle_registrations_are_retired_and_provenance_is_kept() {
+async fn idle_registrations_are_retired_and_provenance_is_kept(kind: Kind) {
     use super::{RetiredWorkers, WORKER_RETENTION_MS};
-    let (_dir, store, _) = store_with_run(4, 2, 10).await;
+    let (_dir, store, _) = store_with_run(kind, 4, 2, 10).await;
     let evaluated = store.register_worker("h", 1, "v", T0).await.unwrap();
     let idle = store.register_worker("h", 1, "v", T0).await.unwrap();
     let holding = store.register_worker("h", 1, "v", T0).await.unwrap();
@@ -350,12 +414,13 @@ async fn idle_registrations_are_retired_and_provenance_is_kept() {
     let held = store.lease_jobs(&holding, 1, T0).await.unwrap();
     assert_eq!(held.len(), 1);
     let workers = |store: Store| async move {
-        sqlx::query_as::<_, (String, bool)>(
-            "SELECT worker_id, secret_sha256 IS NOT NULL FROM workers ORDER BY worker_id",
-        )
-        .fetch_all(&store.reader)
-        .await
-        .unwrap()
+        store
+            .raw()
+            .await
+            .text_bool_rows(
+                "SELECT worker_id, secret_sha256 IS NOT NULL FROM workers ORDER BY worker_id",
+            )
+            .await
     };
     let everyone = workers(store.clone()).await;
 
@@ -394,10 +459,80 @@ async fn idle_registrations_are_retired_and_provenance_is_kept() {
     let again = store.register_worker("h", 1, "v", past).await.unwrap();
     assert!(store.heartbeat(&again, &[], past).await.is_ok());
     // The done job still names the worker that evaluated it.
-    let named: String = sqlx::query_scalar("SELECT worker_id FROM jobs WHERE job_id = ?")
-        .bind(done[0].job_id.0)
-        .fetch_one(&store.reader)
+    let named = store
+        .raw()
         .await
-        .unwrap();
+        .text_of_i64(
+            "SELECT worker_id FROM jobs WHERE job_id = $1",
+            done[0].job_id.0,
+        )
+        .await;
     assert_eq!(named, evaluated.id);
+}
+
+/// Reads and writes behind the store's back, on whichever engine it runs (a test's own SQL).
+enum Raw {
+    Sqlite(sqlx::SqlitePool),
+    Postgres(sqlx::PgPool),
+}
+
+impl Store {
+    fn sqlite_engine(&self) -> &super::sqlite::Engine {
+        match &self.engine {
+            super::Backend::Sqlite(engine) => engine,
+            super::Backend::Postgres(_) => panic!("a SQLite test on a PostgreSQL store"),
+        }
+    }
+
+    async fn raw(&self) -> Raw {
+        match &self.engine {
+            super::Backend::Sqlite(engine) => Raw::Sqlite(engine.writer.clone()),
+            super::Backend::Postgres(engine) => Raw::Postgres(engine.writer.clone()),
+        }
+    }
+}
+
+impl Raw {
+    async fn i64_of_text(&self, sql: &'static str, bind: &str) -> i64 {
+        match self {
+            Raw::Sqlite(pool) => {
+                sqlx::query_scalar(sql)
+                    .bind(bind.to_owned())
+                    .fetch_one(pool)
+                    .await
+            }
+            Raw::Postgres(pool) => {
+                sqlx::query_scalar(sql)
+                    .bind(bind.to_owned())
+                    .fetch_one(pool)
+                    .await
+            }
+        }
+        .unwrap()
+    }
+
+    async fn text_of_i64(&self, sql: &'static str, bind: i64) -> String {
+        match self {
+            Raw::Sqlite(pool) => sqlx::query_scalar(sql).bind(bind).fetch_one(pool).await,
+            Raw::Postgres(pool) => sqlx::query_scalar(sql).bind(bind).fetch_one(pool).await,
+        }
+        .unwrap()
+    }
+
+    async fn execute_with_i64(&self, sql: &str, bind: i64) {
+        let sql = sqlx::AssertSqlSafe(sql.to_owned());
+        match self {
+            Raw::Sqlite(pool) => sqlx::query(sql).bind(bind).execute(pool).await.map(drop),
+            Raw::Postgres(pool) => sqlx::query(sql).bind(bind).execute(pool).await.map(drop),
+        }
+        .unwrap()
+    }
+
+    async fn text_bool_rows(&self, sql: &'static str) -> Vec<(String, bool)> {
+        match self {
+            Raw::Sqlite(pool) => sqlx::query_as(sql).fetch_all(pool).await,
+            Raw::Postgres(pool) => sqlx::query_as(sql).fetch_all(pool).await,
+        }
+        .unwrap()
+    }
 }

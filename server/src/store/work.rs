@@ -10,234 +10,24 @@ use std::{
 use evo::lease::LeaseDemand;
 use evo::run::JobState;
 use evo::{Behaviour, GenomeId, JobId, RunId};
-use sqlx::{QueryBuilder, Row, Sqlite};
+use sqlx::Row;
 
 /// Results per multi-row UPDATE (9 parameters each, far below SQLite's 32766).
 const UPDATE_CHUNK: usize = 500;
 
 use super::{
-    Changes, FitnessTask, ForagingTask, JobCounts, JobResult, LeasedJob, Store, TaskSpec,
-    WorkerSeen, load_params,
-    runs::{complete_generation, foraging_inputs_of, genome_weights},
+    Changes, Conn, DbRow, Engine, FitnessTask, ForagingTask, JSON_IDS_CLOSE, JSON_IDS_OPEN,
+    JobCounts, JobResult, LeasedJob, Statements, TaskSpec, WorkerSeen, json_id_token_pairs,
+    json_ids,
+    runs::{complete_generation, foraging_inputs_of, genome_weights, load_params},
     weights_from_blob,
 };
 use crate::error::{Error, Result};
 use crate::experiment::hand_picked_salience;
 
-/// Most jobs a single lease call hands out.
-pub const MAX_JOBS_PER_LEASE: u32 = 1000;
+use crate::store::requests::*;
 
-/// Most results a single submission may carry.
-pub const MAX_RESULTS_PER_SUBMISSION: usize = 5000;
-
-/// Most jobs a single heartbeat or hand-back may name [choice]: more than any worker holds
-/// ([`MAX_WORKER_THREADS`] threads with a few dozen jobs each).
-pub const MAX_JOBS_PER_CALL: usize = 100_000;
-
-/// Most trial threads a worker may declare [choice]: its lease share grows with them, so an
-/// unbounded count would hand one worker the whole queue.
-pub const MAX_WORKER_THREADS: u32 = 1024;
-
-/// Longest worker id a request may carry: the server's own are `w-` and 16 hex digits.
-pub const MAX_WORKER_ID_BYTES: usize = 64;
-
-/// Longest lease token a request may carry: the server's own are 32 hex digits.
-const MAX_LEASE_TOKEN_BYTES: usize = 64;
-
-/// A registered worker as it names itself on every call after Register: its id and the secret
-/// of its registration.
-#[derive(Clone, PartialEq, Eq)]
-pub struct WorkerKey {
-    pub id: String,
-    pub secret: String,
-}
-
-impl std::fmt::Debug for WorkerKey {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("WorkerKey")
-            .field("id", &self.id)
-            .finish_non_exhaustive()
-    }
-}
-
-impl WorkerKey {
-    /// The key a request names.
-    pub fn new(id: impl Into<String>, secret: impl Into<String>) -> WorkerKey {
-        WorkerKey {
-            id: id.into(),
-            secret: secret.into(),
-        }
-    }
-
-    /// The secret as stored: SHA-256, lowercase hex.
-    fn secret_hash(&self) -> String {
-        secret_sha256(&self.secret)
-    }
-}
-
-/// SHA-256 of a secret, lowercase hex, as the workers table keeps it.
-fn secret_sha256(secret: &str) -> String {
-    use sha2::Digest;
-    sha2::Sha256::digest(secret.as_bytes())
-        .iter()
-        .map(|byte| format!("{byte:02x}"))
-        .collect()
-}
-
-/// What an accepted batch did.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct SubmitOutcome {
-    pub accepted: u32,
-    pub changes: Changes,
-    /// Jobs leased with the submission.
-    pub jobs: Vec<LeasedJob>,
-}
-
-fn random_token() -> String {
-    format!("{:032x}", rand::random::<u128>())
-}
-
-fn check_worker_id(worker: &WorkerKey) -> Result<()> {
-    if worker.id.is_empty() {
-        return Err(Error::InvalidArgument(
-            "worker_id is empty; call Register first".into(),
-        ));
-    }
-    if worker.id.len() > MAX_WORKER_ID_BYTES {
-        return Err(Error::InvalidArgument(format!(
-            "worker_id is {} bytes long; this server's ids are at most {MAX_WORKER_ID_BYTES}",
-            worker.id.len()
-        )));
-    }
-    if worker.secret.is_empty() {
-        return Err(Error::InvalidArgument(
-            "worker_secret is empty; give the secret Register answered".into(),
-        ));
-    }
-    Ok(())
-}
-
-/// Checks a lease token's length (a longer one is none this server handed out).
-fn check_lease_token(job_id: JobId, token: &str) -> Option<String> {
-    if token.is_empty() {
-        return Some(format!("job {job_id}: lease_token is empty"));
-    }
-    if token.len() > MAX_LEASE_TOKEN_BYTES {
-        return Some(format!(
-            "job {job_id}: lease_token is {} bytes long; this server's are at most \
-             {MAX_LEASE_TOKEN_BYTES}",
-            token.len()
-        ));
-    }
-    None
-}
-
-/// Checks the fields of one result on their own (before any lookup).
-fn check_result_fields(result: &JobResult) -> Option<String> {
-    if result.job_id.0 <= 0 {
-        return Some(format!("job {}: job ids are positive", result.job_id));
-    }
-    if !result.fitness.is_finite() {
-        return Some(format!(
-            "job {}: fitness {} is not finite",
-            result.job_id, result.fitness
-        ));
-    }
-    if result.fitness.abs() > evo::run::MAX_FITNESS_MAGNITUDE {
-        return Some(format!(
-            "job {}: fitness {:e} exceeds the bound of ±{:e} on a trial's fitness",
-            result.job_id,
-            result.fitness,
-            evo::run::MAX_FITNESS_MAGNITUDE
-        ));
-    }
-    if let Some(problem) = check_lease_token(result.job_id, &result.lease_token) {
-        return Some(problem);
-    }
-    if result.termination.len() > 200 {
-        return Some(format!(
-            "job {}: termination is longer than 200 bytes",
-            result.job_id
-        ));
-    }
-    if let Some(summary) = &result.foraging {
-        if !(summary.last_deposit_seconds.is_finite() && summary.last_deposit_seconds >= 0.0) {
-            return Some(format!(
-                "job {}: foraging last_deposit_seconds {} is not a finite non-negative number",
-                result.job_id, summary.last_deposit_seconds
-            ));
-        }
-        if !(0.0..=1.0).contains(&summary.none_fraction) {
-            return Some(format!(
-                "job {}: foraging none_fraction {} is not in [0, 1]",
-                result.job_id, summary.none_fraction
-            ));
-        }
-    }
-    None
-}
-
-/// One problem found in a batch, with the status it maps to.
-enum Problem {
-    NotFound(String),
-    Invalid(String),
-    Expired(String),
-    Duplicate(String),
-}
-
-impl Problem {
-    fn rank(&self) -> u8 {
-        match self {
-            Problem::NotFound(_) => 0,
-            Problem::Invalid(_) => 1,
-            Problem::Expired(_) => 2,
-            Problem::Duplicate(_) => 3,
-        }
-    }
-
-    fn text(&self) -> &str {
-        match self {
-            Problem::NotFound(t)
-            | Problem::Invalid(t)
-            | Problem::Expired(t)
-            | Problem::Duplicate(t) => t,
-        }
-    }
-}
-
-/// Most problems a rejected batch's error names: the message travels as an HTTP/2 header, and a
-/// header list past the client's limit (16 KiB by default) ends the connection instead of
-/// delivering the status.
-const MAX_PROBLEMS_NAMED: usize = 10;
-
-/// The error of a rejected batch: the most severe problem's status, the first
-/// [`MAX_PROBLEMS_NAMED`] problems (most severe first) and the count of the others in the text.
-fn batch_error(mut problems: Vec<Problem>) -> Error {
-    problems.sort_by_key(Problem::rank);
-    let mut text = format!(
-        "batch rejected, nothing stored: {}",
-        problems
-            .iter()
-            .take(MAX_PROBLEMS_NAMED)
-            .map(Problem::text)
-            .collect::<Vec<_>>()
-            .join("; ")
-    );
-    if problems.len() > MAX_PROBLEMS_NAMED {
-        text.push_str(&format!(
-            "; and {} more problems",
-            problems.len() - MAX_PROBLEMS_NAMED
-        ));
-    }
-    match problems[0] {
-        Problem::NotFound(_) => Error::NotFound(text),
-        Problem::Invalid(_) => Error::InvalidArgument(text),
-        Problem::Expired(_) => Error::FailedPrecondition(text),
-        Problem::Duplicate(_) => Error::AlreadyExists(text),
-    }
-}
-
-impl Store {
+impl Engine {
     /// Records a new worker and returns its id with the registration's secret (of which only
     /// the hash is stored).
     pub async fn register_worker(
@@ -267,7 +57,7 @@ impl Store {
         );
         sqlx::query(
             "INSERT INTO workers (worker_id, hostname, threads, version, registered_unix_ms, \
-             last_seen_unix_ms, secret_sha256) VALUES (?, ?, ?, ?, ?, ?, ?)",
+             last_seen_unix_ms, secret_sha256) VALUES ($1, $2, $3, $4, $5, $6, $7)",
         )
         .bind(&worker.id)
         .bind(hostname)
@@ -282,14 +72,10 @@ impl Store {
     }
 
     /// Marks a worker as seen; NOT_FOUND for an unknown one or a wrong secret.
-    async fn touch_worker(
-        conn: &mut sqlx::SqliteConnection,
-        worker: &WorkerKey,
-        now: i64,
-    ) -> Result<()> {
+    async fn touch_worker(conn: &mut Conn, worker: &WorkerKey, now: i64) -> Result<()> {
         check_worker_id(worker)?;
         let updated = sqlx::query(
-            "UPDATE workers SET last_seen_unix_ms = ? WHERE worker_id = ? AND secret_sha256 = ?",
+            "UPDATE workers SET last_seen_unix_ms = $1 WHERE worker_id = $2 AND secret_sha256 = $3",
         )
         .bind(now)
         .bind(&worker.id)
@@ -330,7 +116,7 @@ impl Store {
             return Ok(Vec::new());
         }
         let token = random_token();
-        let mut query = QueryBuilder::<Sqlite>::new("");
+        let mut query = Statements::new("");
         push_lease(&mut query, worker_id, share, &token, now, self.lease_ms);
         query.push("UPDATE workers SET last_seen_unix_ms = ");
         query.push_bind(now);
@@ -341,8 +127,9 @@ impl Store {
              workers.worker_id AND lease_token = ",
         );
         query.push_bind(token.clone());
-        query.push(");");
-        let rows = query.build().fetch_all(&mut *conn).await?;
+        query.push(")");
+        query.end_statement();
+        let rows = query.fetch_all(&mut conn).await?;
         let leased = rows.iter().map(leased_row).collect::<Result<Vec<_>>>()?;
         self.jobs_of_lease(&mut conn, leased, &token).await
     }
@@ -351,14 +138,14 @@ impl Store {
     /// [`evo::lease`]), from the counts as they are now on `conn`; `None` for an unknown worker.
     async fn read_share(
         &self,
-        conn: &mut sqlx::SqliteConnection,
+        conn: &mut Conn,
         worker: &WorkerKey,
         max_jobs: u32,
         now: i64,
     ) -> Result<Option<u64>> {
-        let mut query = QueryBuilder::<Sqlite>::new("");
+        let mut query = Statements::new("");
         push_share_counts(&mut query, worker, now, self.lease_ms);
-        let row = query.build().fetch_one(&mut *conn).await?;
+        let row = query.fetch_one(&mut *conn).await?;
         Ok(share_of(&row, max_jobs)?.map(|demand| evo::lease::lease_share(&demand)))
     }
 
@@ -367,7 +154,7 @@ impl Store {
     /// their genomes' weights; the rest of each job comes from its run's cached task template.
     async fn lease_in(
         &self,
-        conn: &mut sqlx::SqliteConnection,
+        conn: &mut Conn,
         worker: &WorkerKey,
         max_jobs: u32,
         now: i64,
@@ -387,7 +174,7 @@ impl Store {
     /// worker under `token`; returns their rows.
     async fn lease_rows(
         &self,
-        conn: &mut sqlx::SqliteConnection,
+        conn: &mut Conn,
         worker_id: &str,
         share: u64,
         token: &str,
@@ -396,16 +183,16 @@ impl Store {
         if share == 0 {
             return Ok(Vec::new());
         }
-        let mut query = QueryBuilder::<Sqlite>::new("");
+        let mut query = Statements::new("");
         push_lease(&mut query, worker_id, share, token, now, self.lease_ms);
-        let rows = query.build().fetch_all(&mut *conn).await?;
+        let rows = query.fetch_all(&mut *conn).await?;
         rows.iter().map(leased_row).collect()
     }
 
     /// The jobs of a lease from its rows: each run's cached task with the job's genome.
     async fn jobs_of_lease(
         &self,
-        conn: &mut sqlx::SqliteConnection,
+        conn: &mut Conn,
         mut leased: Vec<LeasedRow>,
         token: &str,
     ) -> Result<Vec<LeasedJob>> {
@@ -431,7 +218,7 @@ impl Store {
     /// before its first job exists).
     pub(super) async fn task_template(
         &self,
-        conn: &mut sqlx::SqliteConnection,
+        conn: &mut Conn,
         run_id: RunId,
         selection_round: bool,
     ) -> Result<TaskTemplate> {
@@ -470,11 +257,11 @@ impl Store {
         let mut held: Vec<i64> = if job_ids.is_empty() {
             Vec::new()
         } else {
-            sqlx::query_scalar(
-                "UPDATE jobs SET deadline_unix_ms = ? WHERE job_id IN \
-                 (SELECT value FROM json_each(?)) AND worker_id = ? AND state = 'leased' \
-                 AND deadline_unix_ms >= ? RETURNING job_id",
-            )
+            sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
+                "UPDATE jobs SET deadline_unix_ms = $1 WHERE job_id IN {} AND worker_id = $3 \
+                 AND state = 'leased' AND deadline_unix_ms >= $4 RETURNING job_id",
+                json_ids("$2")
+            )))
             .bind(now + self.lease_ms)
             .bind(json_of_ids(job_ids))
             .bind(&worker.id)
@@ -509,13 +296,13 @@ impl Store {
         } else {
             let ids: Vec<JobId> = leases.iter().map(|(id, _)| *id).collect();
             let tokens: Vec<&str> = leases.iter().map(|(_, token)| token.as_str()).collect();
-            sqlx::query(
+            sqlx::query(sqlx::AssertSqlSafe(format!(
                 "UPDATE jobs SET state = 'pending', lease_token = NULL, worker_id = NULL, \
-                 deadline_unix_ms = NULL FROM (SELECT i.value AS job_id, t.value AS token \
-                 FROM json_each(?) i JOIN json_each(?) t ON t.key = i.key) AS handed \
+                 deadline_unix_ms = NULL FROM {} AS handed \
                  WHERE jobs.job_id = handed.job_id AND jobs.lease_token = handed.token \
-                 AND jobs.worker_id = ? AND jobs.state = 'leased'",
-            )
+                 AND jobs.worker_id = $3 AND jobs.state = 'leased'",
+                json_id_token_pairs("$1", "$2")
+            )))
             .bind(json_of_ids(&ids))
             .bind(json_of_tokens(&tokens))
             .bind(&worker.id)
@@ -531,7 +318,7 @@ impl Store {
     pub async fn requeue_expired(&self, now: i64) -> Result<u64> {
         Ok(sqlx::query(
             "UPDATE jobs SET state = 'pending', lease_token = NULL, worker_id = NULL, \
-             deadline_unix_ms = NULL WHERE state = 'leased' AND deadline_unix_ms < ?",
+             deadline_unix_ms = NULL WHERE state = 'leased' AND deadline_unix_ms < $1",
         )
         .bind(now)
         .execute(&self.writer)
@@ -544,7 +331,7 @@ impl Store {
         self.requeue_expired(i64::MAX).await
     }
 
-    /// Stores a batch of results atomically (see [`Store::submit_and_lease`]) without leasing.
+    /// Stores a batch of results atomically (see [`crate::Store::submit_and_lease`]) without leasing.
     pub async fn submit_results(
         &self,
         worker: &WorkerKey,
@@ -646,16 +433,14 @@ impl Store {
     }
 
     /// NOT_FOUND unless the worker is registered with this secret.
-    async fn check_worker_known(
-        conn: &mut sqlx::SqliteConnection,
-        worker: &WorkerKey,
-    ) -> Result<()> {
-        let known: Option<i64> =
-            sqlx::query_scalar("SELECT 1 FROM workers WHERE worker_id = ? AND secret_sha256 = ?")
-                .bind(&worker.id)
-                .bind(worker.secret_hash())
-                .fetch_optional(&mut *conn)
-                .await?;
+    async fn check_worker_known(conn: &mut Conn, worker: &WorkerKey) -> Result<()> {
+        let known: Option<i64> = sqlx::query_scalar(
+            "SELECT CAST(1 AS BIGINT) FROM workers WHERE worker_id = $1 AND secret_sha256 = $2",
+        )
+        .bind(&worker.id)
+        .bind(worker.secret_hash())
+        .fetch_optional(&mut *conn)
+        .await?;
         match known {
             Some(_) => Ok(()),
             None => Err(unknown_worker(worker)),
@@ -676,14 +461,14 @@ impl Store {
     /// on any error).
     async fn submission_round_trip(
         &self,
-        conn: &mut sqlx::SqliteConnection,
+        conn: &mut Conn,
         worker: &WorkerKey,
         results: &[JobResult],
         lease_max_jobs: u32,
         now: i64,
     ) -> Result<RoundTrip> {
         let worker_id = worker.id.as_str();
-        let mut query = QueryBuilder::<Sqlite>::new("UPDATE workers SET last_seen_unix_ms = ");
+        let mut query = Statements::new("UPDATE workers SET last_seen_unix_ms = ");
         query.push_bind(now);
         query.push(", jobs_done = jobs_done + ");
         query.push_bind(results.len() as i64);
@@ -691,7 +476,8 @@ impl Store {
         query.push_bind(worker_id);
         query.push(" AND secret_sha256 = ");
         query.push_bind(worker.secret_hash());
-        query.push(" RETURNING 'worker';");
+        query.push(" RETURNING 'worker'");
+        query.end_statement();
         for chunk in results.chunks(UPDATE_CHUNK) {
             query.push(
                 "WITH r(id, token, fitness, steps, termination, cylinders, last_deposit, \
@@ -728,35 +514,43 @@ impl Store {
                  JOIN generations n ON n.run_id = x.run_id WHERE x.run_id = jobs.run_id \
                  AND n.generation = jobs.generation AND (x.behaviour = 'salience' \
                  OR (x.selection_in_foraging = 1 AND n.kind = 'selection')))) \
-                 RETURNING 'stored';",
+                 RETURNING 'stored'",
             );
+            query.end_statement();
         }
         if !results.is_empty() {
             // The counters count the batch's jobs; were any of them not stored, the caller
             // rolls everything back.
-            let ids = json_ids(results);
+            let ids = json_of_results(results);
             query.push(
                 "UPDATE generations SET jobs_done = jobs_done + b.n FROM (SELECT run_id, \
-                 generation, COUNT(*) AS n FROM jobs WHERE job_id IN \
-                 (SELECT value FROM json_each(",
+                 generation, COUNT(*) AS n FROM jobs WHERE job_id IN ",
             );
+            query.push(JSON_IDS_OPEN);
             query.push_bind(ids.clone());
+            query.push(JSON_IDS_CLOSE);
             query.push(
-                ")) GROUP BY run_id, generation) AS b WHERE generations.run_id = b.run_id \
+                " GROUP BY run_id, generation) AS b WHERE generations.run_id = b.run_id \
                  AND generations.generation = b.generation RETURNING 'generation', \
                  generations.run_id, generations.generation, \
-                 generations.jobs_done = generations.jobs_total;\
-                 UPDATE runs SET jobs_done = jobs_done + b.n FROM (SELECT run_id, COUNT(*) AS n \
-                 FROM jobs WHERE job_id IN (SELECT value FROM json_each(",
+                 generations.jobs_done = generations.jobs_total",
             );
+            query.end_statement();
+            query.push(
+                "UPDATE runs SET jobs_done = jobs_done + b.n FROM (SELECT run_id, COUNT(*) AS n \
+                 FROM jobs WHERE job_id IN ",
+            );
+            query.push(JSON_IDS_OPEN);
             query.push_bind(ids);
-            query.push(")) GROUP BY run_id) AS b WHERE runs.run_id = b.run_id;");
+            query.push(JSON_IDS_CLOSE);
+            query.push(" GROUP BY run_id) AS b WHERE runs.run_id = b.run_id");
+            query.end_statement();
         }
         if lease_max_jobs > 0 {
             push_share_counts(&mut query, worker, now, self.lease_ms);
         }
         let mut round_trip = RoundTrip::default();
-        for row in query.build().fetch_all(&mut *conn).await? {
+        for row in query.fetch_all(&mut *conn).await? {
             let part: &str = row.try_get(0)?;
             match part {
                 "worker" => round_trip.worker_known = true,
@@ -785,8 +579,8 @@ impl Store {
         let rows = sqlx::query(
             "SELECT w.worker_id, w.hostname, w.threads, w.last_seen_unix_ms, w.jobs_done, \
              (SELECT COUNT(*) FROM jobs j WHERE j.worker_id = w.worker_id AND j.state = 'leased' \
-              AND j.deadline_unix_ms >= ?) AS held \
-             FROM workers w WHERE w.last_seen_unix_ms >= ? ORDER BY w.worker_id",
+              AND j.deadline_unix_ms >= $1) AS held \
+             FROM workers w WHERE w.last_seen_unix_ms >= $2 ORDER BY w.worker_id",
         )
         .bind(now)
         .bind(since)
@@ -825,7 +619,7 @@ impl Store {
     }
 }
 
-/// What [`Store::submission_round_trip`] found.
+/// What [`crate::Store::submission_round_trip`] found.
 #[derive(Default)]
 struct RoundTrip {
     worker_known: bool,
@@ -938,7 +732,7 @@ fn json_of_tokens(tokens: &[&str]) -> String {
 }
 
 /// The batch's job ids as a JSON array (for `json_each`).
-fn json_ids(results: &[JobResult]) -> String {
+fn json_of_results(results: &[JobResult]) -> String {
     let ids: Vec<String> = results.iter().map(|r| r.job_id.to_string()).collect();
     format!("[{}]", ids.join(","))
 }
@@ -947,33 +741,29 @@ fn json_ids(results: &[JobResult]) -> String {
 /// is computed from (see [`share_of`]): its threads (NULL for an unknown worker), the threads of
 /// the live workers (seen within `lease_ms` of `now`) and its own, the jobs not yet done in the
 /// open generations, and the jobs it holds.
-fn push_share_counts(
-    query: &mut QueryBuilder<Sqlite>,
-    worker: &WorkerKey,
-    now: i64,
-    lease_ms: i64,
-) {
+fn push_share_counts(query: &mut Statements, worker: &WorkerKey, now: i64, lease_ms: i64) {
     let worker_id = worker.id.as_str();
     query.push("SELECT 'share', (SELECT threads FROM workers WHERE worker_id = ");
     query.push_bind(worker_id.to_owned());
     query.push(" AND secret_sha256 = ");
     query.push_bind(worker.secret_hash());
-    query.push("), coalesce((SELECT sum(threads) FROM workers WHERE worker_id = ");
+    query.push("), coalesce((SELECT CAST(sum(threads) AS BIGINT) FROM workers WHERE worker_id = ");
     query.push_bind(worker_id.to_owned());
     query.push(" OR last_seen_unix_ms >= ");
     query.push_bind(now - lease_ms);
     query.push(
-        "), 0), (SELECT coalesce(sum(jobs_total - jobs_done), 0) FROM generations \
+        "), 0), (SELECT CAST(coalesce(sum(jobs_total - jobs_done), 0) AS BIGINT) FROM generations \
          WHERE completed_unix_ms IS NULL), (SELECT count(*) FROM jobs \
          WHERE state = 'leased' AND worker_id = ",
     );
     query.push_bind(worker_id.to_owned());
-    query.push(");");
+    query.push(")");
+    query.end_statement();
 }
 
 /// The demand of a lease of up to `max_jobs` (capped at [`MAX_JOBS_PER_LEASE`]) from its
 /// `'share'` row; `None` for an unknown worker.
-fn share_of(row: &sqlx::sqlite::SqliteRow, max_jobs: u32) -> Result<Option<LeaseDemand>> {
+fn share_of(row: &DbRow, max_jobs: u32) -> Result<Option<LeaseDemand>> {
     let Some(threads) = row.try_get::<Option<i64>, _>(1)? else {
         return Ok(None);
     };
@@ -995,7 +785,7 @@ fn share_of(row: &sqlx::sqlite::SqliteRow, max_jobs: u32) -> Result<Option<Lease
 /// pending) to a worker under `token` for `lease_ms` from `now`, returning them tagged `'job'`
 /// with their genomes' weights.
 fn push_lease(
-    query: &mut QueryBuilder<Sqlite>,
+    query: &mut Statements,
     worker_id: &str,
     share: u64,
     token: &str,
@@ -1017,12 +807,13 @@ fn push_lease(
         ") RETURNING 'job', job_id, seed, run_id, \
          (SELECT weights FROM genomes g WHERE g.genome_id = jobs.genome_id), \
          (SELECT kind FROM generations n WHERE n.run_id = jobs.run_id \
-         AND n.generation = jobs.generation);",
+         AND n.generation = jobs.generation)",
     );
+    query.end_statement();
 }
 
 /// A leased job from its `'job'` row.
-fn leased_row(row: &sqlx::sqlite::SqliteRow) -> Result<LeasedRow> {
+fn leased_row(row: &DbRow) -> Result<LeasedRow> {
     let job_id = JobId(row.try_get(1)?);
     let weights: Option<Vec<u8>> = row.try_get(4)?;
     let weights = weights.ok_or_else(|| Error::Corrupt(format!("job {job_id} has no genome")))?;
@@ -1039,7 +830,7 @@ fn leased_row(row: &sqlx::sqlite::SqliteRow) -> Result<LeasedRow> {
 /// (no such job, not this worker's current lease or expired, already stored, a foraging trial
 /// without a summary).
 async fn diagnose_batch(
-    conn: &mut sqlx::SqliteConnection,
+    conn: &mut Conn,
     worker_id: &str,
     results: &[JobResult],
     now: i64,
@@ -1053,14 +844,15 @@ async fn diagnose_batch(
             .collect::<Vec<_>>()
             .join(",")
     );
-    let mut found: BTreeMap<JobId, sqlx::sqlite::SqliteRow> = BTreeMap::new();
-    for row in sqlx::query(
+    let mut found: BTreeMap<JobId, DbRow> = BTreeMap::new();
+    for row in sqlx::query(sqlx::AssertSqlSafe(format!(
         "SELECT j.job_id, j.state, j.lease_token, j.worker_id, j.deadline_unix_ms, \
          (r.behaviour = 'salience' OR (r.selection_in_foraging = 1 AND n.kind = 'selection')) \
          AS foraging FROM jobs j JOIN runs r ON r.run_id = j.run_id \
          JOIN generations n ON n.run_id = j.run_id AND n.generation = j.generation \
-         WHERE j.job_id IN (SELECT value FROM json_each(?))",
-    )
+         WHERE j.job_id IN {}",
+        json_ids("$1")
+    )))
     .bind(ids)
     .fetch_all(&mut *conn)
     .await?
@@ -1110,7 +902,7 @@ async fn diagnose_batch(
 /// The task of a run's jobs (or of its selection round's) with everything but the job's own
 /// genome filled in, and the slot that genome fills.
 async fn task_template(
-    conn: &mut sqlx::SqliteConnection,
+    conn: &mut Conn,
     run_id: RunId,
     selection_round: bool,
 ) -> Result<TaskTemplate> {
@@ -1128,11 +920,10 @@ async fn task_template(
         });
     }
     let inputs = foraging_inputs_of(conn, run_id).await?;
-    let weights =
-        async |conn: &mut sqlx::SqliteConnection, id: Option<GenomeId>, what: &str| match id {
-            Some(id) => genome_weights(conn, id).await,
-            None => Err(Error::Corrupt(format!("run {run_id} has no {what} genome"))),
-        };
+    let weights = async |conn: &mut Conn, id: Option<GenomeId>, what: &str| match id {
+        Some(id) => genome_weights(conn, id).await,
+        None => Err(Error::Corrupt(format!("run {run_id} has no {what} genome"))),
+    };
     let (slot, wall_seek_weights, corner_seek_weights, salience_weights) = match params.behaviour {
         Behaviour::WallSeek => (
             GenomeSlot::WallSeek,

@@ -3,26 +3,16 @@
 //! unknown and registers again), and its row goes too unless a job names it as the worker that
 //! evaluated it (that provenance is kept).
 
-use super::{Result, Store};
+use super::Engine;
+use crate::error::Result;
+use crate::store::{RetiredWorkers, WORKER_RETENTION_MS};
 
-/// How long a registration may go unseen before it is retired: an hour, far past any lease.
-pub const WORKER_RETENTION_MS: i64 = 60 * 60 * 1000;
-
-/// What one clean-up did.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct RetiredWorkers {
-    /// Registrations deleted (no job names them).
-    pub deleted: u64,
-    /// Registrations kept as provenance of the jobs they evaluated, their secrets dropped.
-    pub revoked: u64,
-}
-
-impl Store {
+impl Engine {
     /// Retires the registrations unseen since `now - WORKER_RETENTION_MS` that hold no lease.
     pub async fn retire_idle_workers(&self, now: i64) -> Result<RetiredWorkers> {
         let since = now.saturating_sub(WORKER_RETENTION_MS);
         let mut tx = self.writer.begin().await?;
-        let idle = "last_seen_unix_ms < ? AND NOT EXISTS (SELECT 1 FROM jobs j \
+        let idle = "last_seen_unix_ms < $1 AND NOT EXISTS (SELECT 1 FROM jobs j \
                     WHERE j.worker_id = workers.worker_id AND j.state = 'leased')";
         // A job names its worker only while leased (then `idle` excludes it) or once done (then
         // the worker's `jobs_done` counts it).

@@ -5,13 +5,18 @@
 //! them trivially (the fitness is the sum of the genome's weights) and submit the results, with
 //! a heartbeat now and then. It prints the sustained accepted evaluations per second, the
 //! p50/p99 latency of `LeaseJobs` and `SubmitResults`, the RPC errors seen and the server's
-//! peak resident memory. Nothing is simulated, so the figure is the cost of gRPC and SQLite per
+//! peak resident memory. Nothing is simulated, so the figure is the cost of gRPC and the store per
 //! evaluation, the ceiling the coordinator puts on a fleet of real workers.
+//!
+//! `--engines sqlite,postgres` measures the coordinator on each store in turn, in the same run:
+//! a SQLite file in a temporary folder, and a database on a throwaway PostgreSQL cluster on
+//! loopback with PostgreSQL's default settings (`testpg`, which needs PostgreSQL's server
+//! binaries installed), and prints the figures side by side.
 //!
 //! ```text
 //! cargo build --release -p evolve-server
 //! cargo run --release -p evolve-tests --bin coordinator_load -- [--workers 200] [--seconds 20] \
-//!     [--batch 64] [--population 20000]
+//!     [--batch 64] [--population 20000] [--engines sqlite,postgres]
 //! ```
 //!
 //! The simulated workers live in this file as plain functions ([`run_load`],
@@ -435,6 +440,7 @@ Options:
     --seconds S      how long to drive the server              [default: 20]
     --batch B        jobs per LeaseJobs call                   [default: 64]
     --population P   genomes per generation of the run         [default: 20000]
+    --engines LIST   stores to measure in turn: sqlite, postgres [default: sqlite]
     --help           this text";
 
 struct Args {
@@ -442,6 +448,23 @@ struct Args {
     seconds: u64,
     batch: u32,
     population: u32,
+    engines: Vec<Engine>,
+}
+
+/// A store the coordinator runs on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Engine {
+    Sqlite,
+    Postgres,
+}
+
+impl Engine {
+    fn name(self) -> &'static str {
+        match self {
+            Engine::Sqlite => "sqlite",
+            Engine::Postgres => "postgres",
+        }
+    }
 }
 
 fn parse_args() -> Result<Args> {
@@ -450,6 +473,7 @@ fn parse_args() -> Result<Args> {
         seconds: 20,
         batch: 64,
         population: 20000,
+        engines: vec![Engine::Sqlite],
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -466,6 +490,16 @@ fn parse_args() -> Result<Args> {
             "--seconds" => args.seconds = value.parse().with_context(bad)?,
             "--batch" => args.batch = value.parse().with_context(bad)?,
             "--population" => args.population = value.parse().with_context(bad)?,
+            "--engines" => {
+                args.engines = value
+                    .split(',')
+                    .map(|name| match name.trim() {
+                        "sqlite" => Ok(Engine::Sqlite),
+                        "postgres" => Ok(Engine::Postgres),
+                        other => bail!("unknown engine {other:?}: sqlite or postgres"),
+                    })
+                    .collect::<Result<_>>()?
+            }
             _ => bail!("unknown flag {flag}\n\n{USAGE}"),
         }
     }
@@ -480,10 +514,28 @@ fn main() -> Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
-    runtime.block_on(benchmark(args))
+    runtime.block_on(async {
+        let mut figures = Vec::new();
+        for &engine in &args.engines {
+            println!("== {}", engine.name());
+            figures.push((engine, benchmark(&args, engine).await?));
+        }
+        if figures.len() > 1 {
+            println!(
+                "accepted evaluations per second, same run: {}",
+                figures
+                    .iter()
+                    .map(|(engine, rate)| format!("{} {rate:.0}", engine.name()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+        Ok(())
+    })
 }
 
-async fn benchmark(args: Args) -> Result<()> {
+/// One measurement on `engine`; returns the accepted evaluations per second.
+async fn benchmark(args: &Args, engine: Engine) -> Result<f64> {
     use evolve_tests::{ServerOptions, ServerProcess, create_run, small_run, thread_cpu_seconds};
     use proto::v1::Behaviour;
 
@@ -492,11 +544,13 @@ async fn benchmark(args: Args) -> Result<()> {
         dir.path(),
         ServerOptions {
             lease_seconds: 60,
+            postgres: (engine == Engine::Postgres)
+                .then(|| testpg::cluster(testpg::Durability::Defaults).fresh_database()),
             ..ServerOptions::default()
         },
     )
     .await?;
-    let pid = pid_with_argument(&server.db_path).context("find the server's pid")?;
+    let pid = pid_with_argument(Path::new(&server.db_url())).context("find the server's pid")?;
     let mut client = server.user_client().await?;
     // Enough generations that the run outlasts the load; one trial per genome.
     let parameters = small_run(Behaviour::WallSeek, args.population, 10_000, 1, 3000, 7);
@@ -589,5 +643,5 @@ async fn benchmark(args: Args) -> Result<()> {
             error.rpc, error.code, error.message
         );
     }
-    Ok(())
+    Ok(report.evaluations_per_second())
 }

@@ -1,0 +1,264 @@
+//! The PostgreSQL engine: the schema in `migrations/postgres/`, a database on a PostgreSQL server
+//! named by a `postgres://` URL, for a coordinator whose state should live apart from its
+//! machine (a managed database, backups, a coordinator that moves between hosts).
+//!
+//! **Durability** [choice], the same promise as the SQLite engine's: what a person is told
+//! succeeded (a run created, the default experiment) is committed with `synchronous_commit = on`
+//! ([`Engine::durable_write`]): flushed to the server's disk before the commit returns. The
+//! workers' writes (leases, heartbeats, results) are committed with `synchronous_commit = off`:
+//! a crash of the PostgreSQL server or its machine can roll back the last of them (PostgreSQL
+//! bounds it at three times `wal_writer_delay`, 600 ms by default), never corrupt the database
+//! and never half-write a generation. A `kill -9` of the coordinator loses nothing committed.
+//! What rolls back is results, whose jobs are then evaluated again with the same seed and so give
+//! the same fitness.
+//!
+//! **One coordinator per database**: the engine holds a session-level advisory lock
+//! ([`COORDINATOR_LOCK`]) on a connection of its own for its whole life. A second coordinator
+//! on the same database is refused at open; the lock goes with the session, so a coordinator
+//! that dies (even by `kill -9`) never blocks its restart.
+//!
+//! **One writer**, as on SQLite: the write pool holds exactly one connection.
+
+#[path = "activity.rs"]
+#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
+mod activity;
+#[path = "replays.rs"]
+#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
+mod replays;
+#[path = "runs.rs"]
+#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
+mod runs;
+#[path = "work.rs"]
+#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
+mod work;
+#[path = "worker_cleanup.rs"]
+#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
+mod worker_cleanup;
+
+use std::{
+    collections::BTreeMap,
+    str::FromStr,
+    sync::{Arc, Mutex},
+    time::Duration,
+};
+
+use evo::RunId;
+use sqlx::{
+    Connection, PgConnection, PgPool, QueryBuilder,
+    postgres::{PgConnectOptions, PgPoolOptions},
+};
+
+#[allow(unused_imports)]
+use super::*;
+
+/// The engine's database, connection and row types, as the shared modules name them.
+pub(super) type Db = sqlx::Postgres;
+pub(super) type Conn = sqlx::PgConnection;
+pub(super) type DbRow = sqlx::postgres::PgRow;
+
+/// The set of ids in a JSON array text bound between the two: `job_id IN ` OPEN `$1` CLOSE.
+pub(super) const JSON_IDS_OPEN: &str =
+    "(SELECT CAST(value AS BIGINT) FROM json_array_elements_text(CAST(";
+pub(super) const JSON_IDS_CLOSE: &str = " AS JSON)))";
+
+/// The set of ids in the JSON array text bound at `param` (e.g. `"$1"`).
+pub(super) fn json_ids(param: &str) -> String {
+    format!("{JSON_IDS_OPEN}{param}{JSON_IDS_CLOSE}")
+}
+
+/// Rows `(job_id, token)` zipping the JSON arrays bound at `ids` and `tokens`, element by element.
+pub(super) fn json_id_token_pairs(ids: &str, tokens: &str) -> String {
+    format!(
+        "(SELECT CAST(i.value AS BIGINT) AS job_id, t.value AS token \
+         FROM json_array_elements_text(CAST({ids} AS JSON)) WITH ORDINALITY AS i(value, n) \
+         JOIN json_array_elements_text(CAST({tokens} AS JSON)) WITH ORDINALITY AS t(value, n) \
+         ON t.n = i.n)"
+    )
+}
+
+/// Several statements, each sent on its own: PostgreSQL prepares one statement per query, so
+/// the statements of a batch go one after another on the same connection (in the caller's
+/// transaction). Rows come back in statement order.
+pub(super) struct Statements {
+    done: Vec<QueryBuilder<Db>>,
+    query: QueryBuilder<Db>,
+}
+
+impl Statements {
+    pub(super) fn new(init: &str) -> Statements {
+        Statements {
+            done: Vec::new(),
+            query: QueryBuilder::new(init),
+        }
+    }
+
+    /// Ends the statement being written; what is pushed next starts another.
+    pub(super) fn end_statement(&mut self) {
+        let finished = std::mem::replace(&mut self.query, QueryBuilder::new(""));
+        self.done.push(finished);
+    }
+
+    pub(super) async fn fetch_all(mut self, conn: &mut Conn) -> Result<Vec<DbRow>> {
+        if !self.query.sql().as_str().trim().is_empty() {
+            self.end_statement();
+        }
+        let mut rows = Vec::new();
+        for mut statement in self.done {
+            rows.extend(statement.build().fetch_all(&mut *conn).await?);
+        }
+        Ok(rows)
+    }
+
+    pub(super) async fn fetch_one(self, conn: &mut Conn) -> Result<DbRow> {
+        self.fetch_all(conn)
+            .await?
+            .into_iter()
+            .next()
+            .ok_or_else(|| Error::Corrupt("a statement returned no row".into()))
+    }
+}
+
+impl std::ops::Deref for Statements {
+    type Target = QueryBuilder<Db>;
+    fn deref(&self) -> &QueryBuilder<Db> {
+        &self.query
+    }
+}
+
+impl std::ops::DerefMut for Statements {
+    fn deref_mut(&mut self) -> &mut QueryBuilder<Db> {
+        &mut self.query
+    }
+}
+
+/// The key of the advisory lock a coordinator holds on its database: "evolve" in ASCII.
+pub const COORDINATOR_LOCK: i64 = 0x65_76_6f_6c_76_65;
+
+/// A store on a PostgreSQL database.
+#[derive(Clone, Debug)]
+pub struct Engine {
+    pub(super) writer: PgPool,
+    pub(super) reader: PgPool,
+    /// The session that holds [`COORDINATOR_LOCK`]; `None` once closed.
+    lock: Arc<tokio::sync::Mutex<Option<PgConnection>>>,
+    pub(super) lease_ms: i64,
+    /// Each running run's job task without the genome (see `Engine::task_template`).
+    templates: Arc<Mutex<BTreeMap<(RunId, bool), work::TaskTemplate>>>,
+}
+
+impl Engine {
+    /// Connects to the database at `url`, takes the one-coordinator lock and applies the
+    /// migrations.
+    pub async fn open(url: &str, lease_seconds: u32) -> Result<Engine> {
+        let options = PgConnectOptions::from_str(url)
+            .map_err(|error| Error::InvalidArgument(format!("the database URL: {error}")))?
+            .application_name("evolve-server");
+        let mut lock = PgConnection::connect_with(&options).await?;
+        let held: bool = sqlx::query_scalar("SELECT pg_try_advisory_lock($1)")
+            .bind(COORDINATOR_LOCK)
+            .fetch_one(&mut lock)
+            .await?;
+        if !held {
+            let holder: Option<String> = sqlx::query_scalar(
+                "SELECT a.client_addr::text || ' (pid ' || a.pid || ')' FROM pg_locks l \
+                 JOIN pg_stat_activity a ON a.pid = l.pid WHERE l.locktype = 'advisory' \
+                 AND l.granted AND l.objid = $1 AND l.database = \
+                 (SELECT oid FROM pg_database WHERE datname = current_database()) LIMIT 1",
+            )
+            .bind(COORDINATOR_LOCK as i32)
+            .fetch_optional(&mut lock)
+            .await
+            .ok()
+            .flatten();
+            return Err(Error::FailedPrecondition(format!(
+                "another evolve-server holds this database{}: one coordinator per database; \
+                 stop it first",
+                holder
+                    .map(|h| format!(" (session {h})"))
+                    .unwrap_or_default()
+            )));
+        }
+        let writer = PgPoolOptions::new()
+            .max_connections(1)
+            .min_connections(1)
+            .acquire_timeout(Duration::from_secs(60))
+            .test_before_acquire(false)
+            .after_connect(|conn, _| {
+                Box::pin(async move {
+                    sqlx::query("SET synchronous_commit = off")
+                        .execute(&mut *conn)
+                        .await?;
+                    Ok(())
+                })
+            })
+            .connect_with(options.clone())
+            .await?;
+        migrations::migrator(migrations::POSTGRES_MIGRATIONS)
+            .run(&writer)
+            .await?;
+        let reader = PgPoolOptions::new()
+            .max_connections(4)
+            .acquire_timeout(Duration::from_secs(60))
+            .test_before_acquire(false)
+            .connect_with(options)
+            .await?;
+        Ok(Engine {
+            writer,
+            reader,
+            lock: Arc::new(tokio::sync::Mutex::new(Some(lock))),
+            lease_ms: i64::from(lease_seconds) * 1000,
+            templates: Arc::default(),
+        })
+    }
+
+    /// Runs `write` in one transaction on the writer committed with `synchronous_commit = on`
+    /// (flushed to the server's disk before the commit returns), for what a person is told
+    /// succeeded.
+    pub(super) async fn durable_write<T>(
+        &self,
+        write: impl AsyncFnOnce(&mut Conn) -> Result<T>,
+    ) -> Result<T> {
+        let mut conn = self.writer.acquire().await?;
+        let mut tx = conn.begin().await?;
+        sqlx::query("SET LOCAL synchronous_commit = on")
+            .execute(&mut *tx)
+            .await?;
+        let value = write(&mut tx).await?;
+        tx.commit().await?;
+        Ok(value)
+    }
+
+    /// Closes the pools, waiting for running transactions, then releases the lock.
+    pub(super) async fn close(&self) {
+        self.writer.close().await;
+        self.reader.close().await;
+        if let Some(lock) = self.lock.lock().await.take() {
+            // Ending the session releases its advisory locks.
+            let _ = lock.close().await;
+        }
+    }
+
+    /// PostgreSQL moves committed work to its files itself: nothing to do.
+    pub(super) async fn checkpoint(&self) -> Result<i64> {
+        Ok(0)
+    }
+
+    /// True when the database holds no run at all.
+    pub(super) async fn is_empty(&self) -> Result<bool> {
+        let count: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM runs")
+            .fetch_one(&self.writer)
+            .await?;
+        Ok(count == 0)
+    }
+
+    /// `"ok"` when every table of the schema reads through (PostgreSQL checks its own pages, with
+    /// checksums when the cluster has them); otherwise the error.
+    pub(super) async fn integrity_check(&self) -> Result<String> {
+        for table in ["runs", "generations", "genomes", "jobs", "workers"] {
+            sqlx::query(sqlx::AssertSqlSafe(format!("SELECT COUNT(*) FROM {table}")))
+                .fetch_one(&self.reader)
+                .await?;
+        }
+        Ok("ok".into())
+    }
+}

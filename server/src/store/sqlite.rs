@@ -1,0 +1,344 @@
+//! The SQLite engine: the schema in `migrations/`, a file on the coordinator's disk.
+//!
+//! **Durability** [choice]: WAL journal, `synchronous = NORMAL`, foreign keys on, a 5 s busy
+//! timeout. A crash of the process (`kill -9`) loses nothing that was committed. What a person
+//! is told succeeded (a run created, the default experiment) is committed with `synchronous =
+//! FULL` ([`Engine::durable_write`]), so a power loss or an OS crash cannot take it back either.
+//! The workers' writes (leases, heartbeats, results) are not: a power loss can roll back the
+//! last of them (those not yet synced with the WAL at a checkpoint, about
+//! [`CHECKPOINT_INTERVAL`]'s worth), never corrupt the file and never half-write a generation: a
+//! generation's last result, its statistics and its successor commit together. What rolls back
+//! is results, whose jobs are then evaluated again with the same seed and so give the same
+//! fitness. Run ids are AUTOINCREMENT: never handed out twice.
+//!
+//! **A corrupt file is refused at open**: `PRAGMA quick_check` runs before the migrations, and a
+//! file that fails it stops the server with SQLite's findings, not an INTERNAL error on
+//! whichever request later reads the bad page.
+//!
+//! **One writer**: the write pool holds exactly one connection, so transactions never contend
+//! for SQLite's write lock and a lease is never handed out twice. WAL checkpoints run on a
+//! connection of their own in the background ([`Engine::checkpoint`]), not inside the writer's
+//! commits.
+
+#[path = "activity.rs"]
+#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
+mod activity;
+#[path = "replays.rs"]
+#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
+mod replays;
+#[path = "runs.rs"]
+#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
+mod runs;
+#[path = "work.rs"]
+#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
+mod work;
+#[path = "worker_cleanup.rs"]
+#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
+mod worker_cleanup;
+
+use std::{
+    collections::BTreeMap,
+    path::Path,
+    sync::{Arc, Mutex},
+    time::Duration,
+};
+
+use evo::RunId;
+use sqlx::{
+    QueryBuilder, Row, SqlitePool,
+    sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous},
+};
+
+#[allow(unused_imports)]
+use super::*;
+
+/// The engine's database, connection and row types, as the shared modules name them.
+pub(super) type Db = sqlx::Sqlite;
+pub(super) type Conn = sqlx::SqliteConnection;
+pub(super) type DbRow = sqlx::sqlite::SqliteRow;
+
+/// Opens the set of ids in a JSON array text bound between the two: `job_id IN ` OPEN `$1` CLOSE.
+pub(super) const JSON_IDS_OPEN: &str = "(SELECT value FROM json_each(";
+pub(super) const JSON_IDS_CLOSE: &str = "))";
+
+/// The set of ids in the JSON array text bound at `param` (e.g. `"$1"`).
+pub(super) fn json_ids(param: &str) -> String {
+    format!("{JSON_IDS_OPEN}{param}{JSON_IDS_CLOSE}")
+}
+
+/// Rows `(job_id, token)` zipping the JSON arrays bound at `ids` and `tokens`, element by element.
+pub(super) fn json_id_token_pairs(ids: &str, tokens: &str) -> String {
+    format!(
+        "(SELECT i.value AS job_id, t.value AS token FROM json_each({ids}) i \
+         JOIN json_each({tokens}) t ON t.key = i.key)"
+    )
+}
+
+/// Several statements sent as one query: sqlx's SQLite driver runs the statements of one query
+/// string in order on SQLite's thread, binding the parameters across them, so the batch costs
+/// one call to that thread (two wake-ups), whatever its length. Rows come back in statement order.
+pub(super) struct Statements {
+    query: QueryBuilder<Db>,
+}
+
+impl Statements {
+    pub(super) fn new(init: &str) -> Statements {
+        Statements {
+            query: QueryBuilder::new(init),
+        }
+    }
+
+    /// Ends the statement being written; what is pushed next starts another.
+    pub(super) fn end_statement(&mut self) {
+        self.query.push(";");
+    }
+
+    pub(super) async fn fetch_all(mut self, conn: &mut Conn) -> Result<Vec<DbRow>> {
+        Ok(self.query.build().fetch_all(&mut *conn).await?)
+    }
+
+    pub(super) async fn fetch_one(mut self, conn: &mut Conn) -> Result<DbRow> {
+        Ok(self.query.build().fetch_one(&mut *conn).await?)
+    }
+}
+
+impl std::ops::Deref for Statements {
+    type Target = QueryBuilder<Db>;
+    fn deref(&self) -> &QueryBuilder<Db> {
+        &self.query
+    }
+}
+
+impl std::ops::DerefMut for Statements {
+    fn deref_mut(&mut self) -> &mut QueryBuilder<Db> {
+        &mut self.query
+    }
+}
+
+/// The writer's own automatic checkpoint starts at this many WAL pages (about 40 MB), a backstop:
+/// the background checkpoint normally keeps the WAL far shorter.
+pub const WRITER_AUTOCHECKPOINT_PAGES: u32 = 10_000;
+
+/// How often the server checkpoints the WAL in the background [choice]: every second. A page a
+/// second's transactions changed many times (a generation's counters, a worker's row, the
+/// pages of the jobs being leased) is copied back once per checkpoint, so a longer interval
+/// copies less, and at a second the WAL stays a few megabytes. What a power loss can roll back
+/// is at most about this much of committed work.
+pub const CHECKPOINT_INTERVAL: Duration = Duration::from_secs(1);
+
+/// A store on a SQLite file.
+#[derive(Clone, Debug)]
+pub struct Engine {
+    pub(super) writer: SqlitePool,
+    pub(super) reader: SqlitePool,
+    /// One connection that copies the WAL back into the database file (see [`Engine::checkpoint`]).
+    pub(super) checkpointer: SqlitePool,
+    pub(super) lease_ms: i64,
+    /// Each running run's job task without the genome (see `Engine::task_template`).
+    templates: Arc<Mutex<BTreeMap<(RunId, bool), work::TaskTemplate>>>,
+}
+
+impl Engine {
+    /// Opens (creating it if needed) the database at `path` and applies the migrations.
+    pub async fn open(path: &Path, lease_seconds: u32) -> Result<Engine> {
+        no_bulk_page_cache();
+        let options = SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Normal)
+            .busy_timeout(Duration::from_secs(5))
+            .foreign_keys(true);
+        quick_check(&options).await?;
+        let writer = SqlitePoolOptions::new()
+            .max_connections(1)
+            .min_connections(1)
+            .acquire_timeout(Duration::from_secs(60))
+            .test_before_acquire(false)
+            .after_connect(|conn, _| Box::pin(stable_query_plans(conn)))
+            .connect_with(options.clone().pragma(
+                "wal_autocheckpoint",
+                WRITER_AUTOCHECKPOINT_PAGES.to_string(),
+            ))
+            .await?;
+        migrations::migrator(migrations::MIGRATIONS)
+            .run(&writer)
+            .await?;
+        let checkpointer = SqlitePoolOptions::new()
+            .max_connections(1)
+            .after_connect(|conn, _| Box::pin(stable_query_plans(conn)))
+            .acquire_timeout(Duration::from_secs(60))
+            .test_before_acquire(false)
+            .connect_with(options.clone())
+            .await?;
+        let reader = SqlitePoolOptions::new()
+            .max_connections(4)
+            .acquire_timeout(Duration::from_secs(60))
+            .test_before_acquire(false)
+            .after_connect(|conn, _| Box::pin(stable_query_plans(conn)))
+            .connect_with(options.read_only(true))
+            .await?;
+        Ok(Engine {
+            writer,
+            reader,
+            checkpointer,
+            lease_ms: i64::from(lease_seconds) * 1000,
+            templates: Arc::default(),
+        })
+    }
+
+    /// Runs `write` in one transaction on the writer committed with `synchronous = FULL` (the
+    /// WAL synced to disk before the commit returns), for what a person is told succeeded; the
+    /// writer is back at `NORMAL` afterwards, whatever the outcome.
+    pub(super) async fn durable_write<T>(
+        &self,
+        write: impl AsyncFnOnce(&mut Conn) -> Result<T>,
+    ) -> Result<T> {
+        use sqlx::Connection;
+        let mut conn = self.writer.acquire().await?;
+        // SQLite refuses to change the setting inside a transaction: it is set around it.
+        sqlx::query("PRAGMA synchronous = FULL")
+            .execute(&mut *conn)
+            .await?;
+        let outcome = async {
+            let mut tx = conn.begin().await?;
+            let value = write(&mut tx).await?;
+            tx.commit().await?;
+            Ok::<T, Error>(value)
+        }
+        .await;
+        let reset = sqlx::query("PRAGMA synchronous = NORMAL")
+            .execute(&mut *conn)
+            .await;
+        let value = outcome?;
+        reset?;
+        Ok(value)
+    }
+
+    /// Closes the pools, waiting for running transactions.
+    pub(super) async fn close(&self) {
+        self.writer.close().await;
+        self.reader.close().await;
+        self.checkpointer.close().await;
+    }
+
+    /// Copies what it can of the WAL back into the database file without blocking the writer
+    /// (`PRAGMA wal_checkpoint(PASSIVE)`, on a connection of its own); returns the frames
+    /// checkpointed. The server calls it every [`CHECKPOINT_INTERVAL`], so that the writer,
+    /// whose own automatic checkpoint waits for [`WRITER_AUTOCHECKPOINT_PAGES`], does not spend
+    /// its transactions' time (and fsyncs) on it.
+    pub(super) async fn checkpoint(&self) -> Result<i64> {
+        let row = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
+            .fetch_one(&self.checkpointer)
+            .await?;
+        Ok(row.try_get(2)?)
+    }
+
+    /// True when the database holds no run at all.
+    pub(super) async fn is_empty(&self) -> Result<bool> {
+        let count: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM runs")
+            .fetch_one(&self.writer)
+            .await?;
+        Ok(count == 0)
+    }
+
+    /// `PRAGMA integrity_check`'s answer ("ok" when the file is sound).
+    pub(super) async fn integrity_check(&self) -> Result<String> {
+        Ok(sqlx::query_scalar("PRAGMA integrity_check")
+            .fetch_one(&self.reader)
+            .await?)
+    }
+}
+
+/// `PRAGMA quick_check` on the file `options` names, on a connection of its own, before anything
+/// else touches it: `Error::Corrupt` with SQLite's findings unless it answers "ok". A file that
+/// is not a database at all fails here too.
+async fn quick_check(options: &SqliteConnectOptions) -> Result<()> {
+    use sqlx::ConnectOptions;
+    let mut conn = options.connect().await?;
+    let findings: Vec<String> = sqlx::query_scalar("PRAGMA quick_check(20)")
+        .fetch_all(&mut conn)
+        .await
+        .map_err(|error| {
+            Error::Corrupt(format!(
+                "the file fails SQLite's quick check ({error}); restore it from a backup"
+            ))
+        })?;
+    use sqlx::Connection;
+    conn.close().await?;
+    if findings != ["ok"] {
+        return Err(Error::Corrupt(format!(
+            "the file fails SQLite's quick check ({}); restore it from a backup",
+            findings.join("; ")
+        )));
+    }
+    Ok(())
+}
+
+/// Turns on SQLite's query planner stability guarantee (`SQLITE_DBCONFIG_ENABLE_QPSG`) for a
+/// connection. Without it SQLite plans some statements with the values bound to their
+/// parameters (a `LIMIT ?`, a comparison that a partial index's condition might match) and so
+/// compiles them again each time new values are bound: every lease, every submission and every
+/// generation's read would be compiled anew at each execution. With it, a statement's plan is
+/// fixed when it is first prepared, and sqlx's statement cache does its job.
+async fn stable_query_plans(conn: &mut Conn) -> std::result::Result<(), sqlx::Error> {
+    match query_planner_stability(conn, 1).await? {
+        (libsqlite3_sys::SQLITE_OK, 1) => Ok(()),
+        (code, _) => Err(sqlx::Error::Configuration(
+            format!("cannot enable SQLite's query planner stability guarantee (code {code})")
+                .into(),
+        )),
+    }
+}
+
+/// Turns off SQLite's initial bulk allocation of page-cache memory, once per process and before
+/// its first connection (`sqlite3_config(SQLITE_CONFIG_PAGECACHE, NULL, 0, 0)`; afterwards
+/// SQLite refuses it and nothing changes). Every page cache, and so every temporary b-tree a
+/// statement builds (an `IN (SELECT …)`, a materialised `VALUES`, the rows of a `RETURNING`),
+/// otherwise starts with a ~90 kB allocation that is given back when the statement ends: on
+/// glibc that memory goes back to the kernel and is faulted in again for the next statement,
+/// page faults that would take a large share of the SQLite thread's time. Without the bulk
+/// allocation, pages are allocated one by one as used.
+pub fn no_bulk_page_cache() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // SAFETY: SQLITE_CONFIG_PAGECACHE takes a pointer and two ints; a null pointer with a
+        // count of 0 asks for no bulk allocation. sqlite3_config is not thread-safe with other
+        // SQLite calls, but runs before this process opens any connection (or returns
+        // SQLITE_MISUSE, changing nothing, if SQLite is already initialised).
+        let code = unsafe {
+            libsqlite3_sys::sqlite3_config(
+                libsqlite3_sys::SQLITE_CONFIG_PAGECACHE,
+                std::ptr::null_mut::<std::ffi::c_void>(),
+                0 as std::ffi::c_int,
+                0 as std::ffi::c_int,
+            )
+        };
+        if code != libsqlite3_sys::SQLITE_OK {
+            tracing::debug!("SQLite's page-cache configuration left as it is (code {code})");
+        }
+    });
+}
+
+/// `sqlite3_db_config(SQLITE_DBCONFIG_ENABLE_QPSG, setting)` on a connection (1 on, 0 off, −1
+/// leave as it is): the result code and the setting now.
+pub(super) async fn query_planner_stability(
+    conn: &mut Conn,
+    setting: std::ffi::c_int,
+) -> std::result::Result<(std::ffi::c_int, std::ffi::c_int), sqlx::Error> {
+    let mut handle = conn.lock_handle().await?;
+    let db = handle.as_raw_handle().as_ptr();
+    let mut now: std::ffi::c_int = -1;
+    // SAFETY: `db` is an open connection, locked for this call so that sqlx's worker thread makes
+    // no other call on it; SQLITE_DBCONFIG_ENABLE_QPSG takes an int and an int* that SQLite
+    // writes the resulting setting to, here a live local.
+    let code = unsafe {
+        libsqlite3_sys::sqlite3_db_config(
+            db,
+            libsqlite3_sys::SQLITE_DBCONFIG_ENABLE_QPSG,
+            setting,
+            &mut now as *mut std::ffi::c_int,
+        )
+    };
+    Ok((code, now))
+}
