@@ -6,7 +6,8 @@
 //!
 //! No server found is an error that says how to install one, never a skipped test: PostgreSQL's
 //! binaries are looked up in `EVOLVE_PG_BIN`, then beside `pg_ctl` on the `PATH`, then in
-//! Debian's `/usr/lib/postgresql/<version>/bin`.
+//! Debian's `/usr/lib/postgresql/<version>/bin`. `EVOLVE_PG_SETTINGS` adds server settings
+//! (`-c name=value …`), for a diagnosis.
 
 use std::{
     net::TcpListener,
@@ -135,6 +136,11 @@ impl Cluster {
         );
         if durability == Durability::Tests {
             settings.push_str(" -c fsync=off -c full_page_writes=off");
+        }
+        // More server settings for a diagnosis, e.g. "-c log_min_duration_statement=10".
+        if let Ok(extra) = std::env::var("EVOLVE_PG_SETTINGS") {
+            settings.push(' ');
+            settings.push_str(&extra);
         }
         // A port is free when bound and let go; another process could take it before the
         // server does, so a few are tried.

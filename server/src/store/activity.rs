@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use evo::{JobId, RunId};
 use sqlx::Row;
 
-use super::{Engine, json_ids};
+use super::{Engine, in_json_ids};
 use crate::error::Result;
 
 /// At most this many job ids per statement (SQLite's JSON functions take any length, but one
@@ -21,8 +21,8 @@ impl Engine {
         for chunk in job_ids.chunks(IDS_PER_QUERY) {
             let ids: Vec<String> = chunk.iter().map(|id| id.0.to_string()).collect();
             let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
-                "SELECT job_id, run_id FROM jobs WHERE job_id IN {}",
-                json_ids("$1")
+                "SELECT job_id, run_id FROM jobs WHERE job_id {}",
+                in_json_ids("$1")
             )))
             .bind(format!("[{}]", ids.join(",")))
             .fetch_all(&self.reader)

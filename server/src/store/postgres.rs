@@ -56,14 +56,16 @@ pub(super) type Db = sqlx::Postgres;
 pub(super) type Conn = sqlx::PgConnection;
 pub(super) type DbRow = sqlx::postgres::PgRow;
 
-/// The set of ids in a JSON array text bound between the two: `job_id IN ` OPEN `$1` CLOSE.
-pub(super) const JSON_IDS_OPEN: &str =
-    "(SELECT CAST(value AS BIGINT) FROM json_array_elements_text(CAST(";
-pub(super) const JSON_IDS_CLOSE: &str = " AS JSON)))";
+/// "Is one of the ids in the JSON array text bound between the two": `job_id ` OPEN `$1` CLOSE.
+/// An array comparison (the JSON `[1,2]` read as the array `{1,2}`), not `IN (SELECT …)`: the
+/// planner then probes the primary key whatever its statistics say, where a semi-join over a set
+/// of unknown size can choose to scan the whole table (it did, 5–11 ms per submission).
+pub(super) const IN_JSON_IDS_OPEN: &str = "= ANY(CAST(translate(";
+pub(super) const IN_JSON_IDS_CLOSE: &str = ", '[]', '{}') AS BIGINT[]))";
 
-/// The set of ids in the JSON array text bound at `param` (e.g. `"$1"`).
-pub(super) fn json_ids(param: &str) -> String {
-    format!("{JSON_IDS_OPEN}{param}{JSON_IDS_CLOSE}")
+/// "Is one of the ids in the JSON array text bound at `param`" (e.g. `"$1"`), after a column.
+pub(super) fn in_json_ids(param: &str) -> String {
+    format!("{IN_JSON_IDS_OPEN}{param}{IN_JSON_IDS_CLOSE}")
 }
 
 /// Rows `(job_id, token)` zipping the JSON arrays bound at `ids` and `tokens`, element by element.

@@ -57,13 +57,13 @@ pub(super) type Db = sqlx::Sqlite;
 pub(super) type Conn = sqlx::SqliteConnection;
 pub(super) type DbRow = sqlx::sqlite::SqliteRow;
 
-/// Opens the set of ids in a JSON array text bound between the two: `job_id IN ` OPEN `$1` CLOSE.
-pub(super) const JSON_IDS_OPEN: &str = "(SELECT value FROM json_each(";
-pub(super) const JSON_IDS_CLOSE: &str = "))";
+/// "Is one of the ids in the JSON array text bound between the two": `job_id ` OPEN `$1` CLOSE.
+pub(super) const IN_JSON_IDS_OPEN: &str = "IN (SELECT value FROM json_each(";
+pub(super) const IN_JSON_IDS_CLOSE: &str = "))";
 
-/// The set of ids in the JSON array text bound at `param` (e.g. `"$1"`).
-pub(super) fn json_ids(param: &str) -> String {
-    format!("{JSON_IDS_OPEN}{param}{JSON_IDS_CLOSE}")
+/// "Is one of the ids in the JSON array text bound at `param`" (e.g. `"$1"`), after a column.
+pub(super) fn in_json_ids(param: &str) -> String {
+    format!("{IN_JSON_IDS_OPEN}{param}{IN_JSON_IDS_CLOSE}")
 }
 
 /// Rows `(job_id, token)` zipping the JSON arrays bound at `ids` and `tokens`, element by element.

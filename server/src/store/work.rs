@@ -16,9 +16,9 @@ use sqlx::Row;
 const UPDATE_CHUNK: usize = 500;
 
 use super::{
-    Changes, Conn, DbRow, Engine, FitnessTask, ForagingTask, JSON_IDS_CLOSE, JSON_IDS_OPEN,
-    JobCounts, JobResult, LeasedJob, Statements, TaskSpec, WorkerSeen, json_id_token_pairs,
-    json_ids,
+    Changes, Conn, DbRow, Engine, FitnessTask, ForagingTask, IN_JSON_IDS_CLOSE, IN_JSON_IDS_OPEN,
+    JobCounts, JobResult, LeasedJob, Statements, TaskSpec, WorkerSeen, in_json_ids,
+    json_id_token_pairs,
     runs::{complete_generation, foraging_inputs_of, genome_weights, load_params},
     weights_from_blob,
 };
@@ -258,9 +258,9 @@ impl Engine {
             Vec::new()
         } else {
             sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
-                "UPDATE jobs SET deadline_unix_ms = $1 WHERE job_id IN {} AND worker_id = $3 \
+                "UPDATE jobs SET deadline_unix_ms = $1 WHERE job_id {} AND worker_id = $3 \
                  AND state = 'leased' AND deadline_unix_ms >= $4 RETURNING job_id",
-                json_ids("$2")
+                in_json_ids("$2")
             )))
             .bind(now + self.lease_ms)
             .bind(json_of_ids(job_ids))
@@ -524,11 +524,11 @@ impl Engine {
             let ids = json_of_results(results);
             query.push(
                 "UPDATE generations SET jobs_done = jobs_done + b.n FROM (SELECT run_id, \
-                 generation, COUNT(*) AS n FROM jobs WHERE job_id IN ",
+                 generation, COUNT(*) AS n FROM jobs WHERE job_id ",
             );
-            query.push(JSON_IDS_OPEN);
+            query.push(IN_JSON_IDS_OPEN);
             query.push_bind(ids.clone());
-            query.push(JSON_IDS_CLOSE);
+            query.push(IN_JSON_IDS_CLOSE);
             query.push(
                 " GROUP BY run_id, generation) AS b WHERE generations.run_id = b.run_id \
                  AND generations.generation = b.generation RETURNING 'generation', \
@@ -538,11 +538,11 @@ impl Engine {
             query.end_statement();
             query.push(
                 "UPDATE runs SET jobs_done = jobs_done + b.n FROM (SELECT run_id, COUNT(*) AS n \
-                 FROM jobs WHERE job_id IN ",
+                 FROM jobs WHERE job_id ",
             );
-            query.push(JSON_IDS_OPEN);
+            query.push(IN_JSON_IDS_OPEN);
             query.push_bind(ids);
-            query.push(JSON_IDS_CLOSE);
+            query.push(IN_JSON_IDS_CLOSE);
             query.push(" GROUP BY run_id) AS b WHERE runs.run_id = b.run_id");
             query.end_statement();
         }
@@ -850,8 +850,8 @@ async fn diagnose_batch(
          (r.behaviour = 'salience' OR (r.selection_in_foraging = 1 AND n.kind = 'selection')) \
          AS foraging FROM jobs j JOIN runs r ON r.run_id = j.run_id \
          JOIN generations n ON n.run_id = j.run_id AND n.generation = j.generation \
-         WHERE j.job_id IN {}",
-        json_ids("$1")
+         WHERE j.job_id {}",
+        in_json_ids("$1")
     )))
     .bind(ids)
     .fetch_all(&mut *conn)
