@@ -182,6 +182,21 @@ impl Store {
     }
 }
 
+/// A genome of a new generation, as the bulk insert writes it (its index is its place in the
+/// list).
+pub(crate) struct GenomeInsert {
+    pub weights: Vec<u8>,
+    pub parent_a: Option<i64>,
+    pub parent_b: Option<i64>,
+}
+
+/// A pending job of a new generation, as the bulk insert writes it.
+pub(crate) struct JobInsert {
+    pub genome_id: i64,
+    pub trial: i64,
+    pub seed: i64,
+}
+
 /// Weights as stored: little-endian f64s.
 pub(crate) fn weights_to_blob(weights: &[f64]) -> Vec<u8> {
     weights.iter().flat_map(|w| w.to_le_bytes()).collect()

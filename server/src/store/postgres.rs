@@ -44,7 +44,7 @@ use std::{
 
 use evo::RunId;
 use sqlx::{
-    Connection, PgConnection, PgPool, QueryBuilder,
+    Connection, PgConnection, PgPool, QueryBuilder, Row,
     postgres::{PgConnectOptions, PgPoolOptions},
 };
 
@@ -131,6 +131,85 @@ impl std::ops::DerefMut for Statements {
     fn deref_mut(&mut self) -> &mut QueryBuilder<Db> {
         &mut self.query
     }
+}
+
+/// Inserts a generation's genomes (index = place in `rows`) in one statement, each column bound
+/// as one array (`unnest`): a statement of thousands of placeholders costs PostgreSQL far more
+/// to parse and plan than the rows cost to write. Returns each one's (index, genome id).
+pub(super) async fn insert_genomes(
+    conn: &mut Conn,
+    run_id: i64,
+    generation: i64,
+    rows: Vec<GenomeInsert>,
+) -> Result<Vec<(i64, i64)>> {
+    let indexes: Vec<i64> = (0..rows.len() as i64).collect();
+    let mut weights = Vec::with_capacity(rows.len());
+    let mut parents_a = Vec::with_capacity(rows.len());
+    let mut parents_b = Vec::with_capacity(rows.len());
+    for row in rows {
+        weights.push(row.weights);
+        parents_a.push(row.parent_a);
+        parents_b.push(row.parent_b);
+    }
+    let rows = sqlx::query(
+        "INSERT INTO genomes (run_id, generation, idx, weights, parent_a, parent_b) \
+         SELECT $1, $2, g.idx, g.weights, g.parent_a, g.parent_b \
+         FROM unnest($3::BIGINT[], $4::BYTEA[], $5::BIGINT[], $6::BIGINT[]) \
+         AS g(idx, weights, parent_a, parent_b) ORDER BY g.idx RETURNING idx, genome_id",
+    )
+    .bind(run_id)
+    .bind(generation)
+    .bind(indexes)
+    .bind(weights)
+    .bind(parents_a)
+    .bind(parents_b)
+    .fetch_all(&mut *conn)
+    .await?;
+    rows.iter()
+        .map(|row| Ok((row.try_get("idx")?, row.try_get("genome_id")?)))
+        .collect()
+}
+
+/// Inserts a generation's jobs, pending, in one statement of column arrays.
+pub(super) async fn insert_pending_jobs(
+    conn: &mut Conn,
+    run_id: i64,
+    generation: i64,
+    rows: &[JobInsert],
+) -> Result<()> {
+    let genome_ids: Vec<i64> = rows.iter().map(|job| job.genome_id).collect();
+    let trials: Vec<i64> = rows.iter().map(|job| job.trial).collect();
+    let seeds: Vec<i64> = rows.iter().map(|job| job.seed).collect();
+    sqlx::query(
+        "INSERT INTO jobs (genome_id, run_id, generation, trial, seed, state) \
+         SELECT j.genome_id, $1, $2, j.trial, j.seed, 'pending' \
+         FROM unnest($3::BIGINT[], $4::BIGINT[], $5::BIGINT[]) WITH ORDINALITY \
+         AS j(genome_id, trial, seed, n) ORDER BY j.n",
+    )
+    .bind(run_id)
+    .bind(generation)
+    .bind(genome_ids)
+    .bind(trials)
+    .bind(seeds)
+    .execute(&mut *conn)
+    .await?;
+    Ok(())
+}
+
+/// Sets genomes' fitness, (genome id, fitness) each, in one statement of column arrays.
+pub(super) async fn set_genome_fitness(conn: &mut Conn, fitness: &[(i64, f64)]) -> Result<()> {
+    let ids: Vec<i64> = fitness.iter().map(|&(id, _)| id).collect();
+    let values: Vec<f64> = fitness.iter().map(|&(_, value)| value).collect();
+    sqlx::query(
+        "UPDATE genomes SET fitness = f.fitness \
+         FROM unnest($1::BIGINT[], $2::DOUBLE PRECISION[]) AS f(id, fitness) \
+         WHERE genomes.genome_id = f.id",
+    )
+    .bind(ids)
+    .bind(values)
+    .execute(&mut *conn)
+    .await?;
+    Ok(())
 }
 
 /// The key of the advisory lock a coordinator holds on its database: "evolve" in ASCII.

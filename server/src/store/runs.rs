@@ -2,16 +2,14 @@
 //! jobs, completing a generation (statistics, the GA's next generation, or the end of the run),
 //! and the read side (runs, best genomes, histories).
 
-use evo::run::{AfterGeneration, AfterSelection, JobState, RunState, Scored};
+use evo::run::{AfterGeneration, AfterSelection, RunState, Scored};
 use evo::{Behaviour, GenomeId, Parentage, RunId};
-use sqlx::{QueryBuilder, Row};
-
-/// Rows per multi-row INSERT (6 parameters each, far below SQLite's 32766).
-const INSERT_CHUNK: usize = 500;
+use sqlx::Row;
 
 use super::{
-    Changes, Conn, Db, DbRow, Engine, GenerationRecord, GenomePage, GenomeRecord, RunHistory,
-    RunSummary, behaviour_from_text, weights_from_blob, weights_to_blob,
+    Changes, Conn, DbRow, Engine, GenerationRecord, GenomeInsert, GenomePage, GenomeRecord,
+    JobInsert, RunHistory, RunSummary, behaviour_from_text, insert_genomes, insert_pending_jobs,
+    set_genome_fitness, weights_from_blob, weights_to_blob,
 };
 use crate::{
     error::{Error, Result},
@@ -690,49 +688,36 @@ async fn insert_round(
     .bind(kind.text())
     .execute(&mut *conn)
     .await?;
-    // Multi-row inserts: a generation of thousands of genomes is a few statements, not thousands.
+    // Bulk inserts: a generation of thousands of genomes is a few statements, not thousands.
+    let rows: Vec<GenomeInsert> = genomes
+        .iter()
+        .map(|genome| GenomeInsert {
+            weights: weights_to_blob(&genome.genes),
+            parent_a: genome.parent_a.map(|id| id.0),
+            parent_b: genome.parent_b.map(|id| id.0),
+        })
+        .collect();
     let mut genome_ids: Vec<Option<GenomeId>> = vec![None; genomes.len()];
-    for (chunk_index, chunk) in genomes.chunks(INSERT_CHUNK).enumerate() {
-        let mut insert = QueryBuilder::<Db>::new(
-            "INSERT INTO genomes (run_id, generation, idx, weights, parent_a, parent_b) ",
-        );
-        insert.push_values(chunk.iter().enumerate(), |mut row, (i, genome)| {
-            row.push_bind(run_id.0)
-                .push_bind(i64::from(generation))
-                .push_bind((chunk_index * INSERT_CHUNK + i) as i64)
-                .push_bind(weights_to_blob(&genome.genes))
-                .push_bind(genome.parent_a.map(|id| id.0))
-                .push_bind(genome.parent_b.map(|id| id.0));
-        });
-        insert.push(" RETURNING idx, genome_id");
-        for row in insert.build().fetch_all(&mut *conn).await? {
-            let index: i64 = row.try_get("idx")?;
-            let slot = usize::try_from(index)
-                .ok()
-                .and_then(|index| genome_ids.get_mut(index))
-                .ok_or_else(|| Error::Corrupt(format!("a new genome at index {index}")))?;
-            *slot = Some(GenomeId(row.try_get("genome_id")?));
-        }
+    for (index, genome_id) in insert_genomes(conn, run_id.0, i64::from(generation), rows).await? {
+        let slot = usize::try_from(index)
+            .ok()
+            .and_then(|index| genome_ids.get_mut(index))
+            .ok_or_else(|| Error::Corrupt(format!("a new genome at index {index}")))?;
+        *slot = Some(GenomeId(genome_id));
     }
     let genome_ids = genome_ids
         .into_iter()
         .collect::<Option<Vec<GenomeId>>>()
         .ok_or_else(|| Error::Corrupt("a new genome was not inserted".into()))?;
-    for chunk in trial_jobs.chunks(INSERT_CHUNK) {
-        let mut insert = QueryBuilder::<Db>::new(
-            "INSERT INTO jobs (genome_id, run_id, generation, trial, seed, state) ",
-        );
-        insert.push_values(chunk, |mut row, job| {
-            let genome_id = genome_ids[job.genome_index as usize];
-            row.push_bind(genome_id.0)
-                .push_bind(run_id.0)
-                .push_bind(i64::from(generation))
-                .push_bind(i64::from(job.trial))
-                .push_bind(job.seed as i64)
-                .push_bind(JobState::Pending.as_str());
-        });
-        insert.build().execute(&mut *conn).await?;
-    }
+    let jobs_rows: Vec<JobInsert> = trial_jobs
+        .iter()
+        .map(|job| JobInsert {
+            genome_id: genome_ids[job.genome_index as usize].0,
+            trial: i64::from(job.trial),
+            seed: job.seed as i64,
+        })
+        .collect();
+    insert_pending_jobs(conn, run_id.0, i64::from(generation), &jobs_rows).await?;
     sqlx::query("UPDATE runs SET generation = $1, jobs_total = jobs_total + $2 WHERE run_id = $3")
         .bind(i64::from(generation))
         .bind(jobs)
@@ -834,17 +819,12 @@ pub(crate) async fn complete_generation(
         }
     };
     let ids: Vec<GenomeId> = genomes.iter().map(|g| g.genome_id).collect();
-    let fitnesses: Vec<(GenomeId, f64)> =
-        ids.iter().copied().zip(fitness.iter().copied()).collect();
-    for chunk in fitnesses.chunks(INSERT_CHUNK) {
-        let mut update = QueryBuilder::<Db>::new("WITH f(id, fitness) AS (");
-        update.push_values(chunk, |mut row, &(genome_id, fitness)| {
-            row.push_bind(genome_id.0).push_bind(fitness);
-        });
-        update
-            .push(") UPDATE genomes SET fitness = f.fitness FROM f WHERE genomes.genome_id = f.id");
-        update.build().execute(&mut *conn).await?;
-    }
+    let fitnesses: Vec<(i64, f64)> = ids
+        .iter()
+        .map(|id| id.0)
+        .zip(fitness.iter().copied())
+        .collect();
+    set_genome_fitness(conn, &fitnesses).await?;
     let stats = evo::run::statistics(&fitness);
     sqlx::query(
         "UPDATE generations SET best_fitness = $1, mean_fitness = $2, worst_fitness = $3, \

@@ -115,6 +115,76 @@ impl std::ops::DerefMut for Statements {
     }
 }
 
+/// Rows per multi-row INSERT or UPDATE (at most 6 parameters each, far below SQLite's 32766).
+const INSERT_CHUNK: usize = 500;
+
+/// Inserts a generation's genomes (index = place in `rows`) in multi-row INSERTs; returns each
+/// one's (index, genome id).
+pub(super) async fn insert_genomes(
+    conn: &mut Conn,
+    run_id: i64,
+    generation: i64,
+    rows: Vec<GenomeInsert>,
+) -> Result<Vec<(i64, i64)>> {
+    let mut ids = Vec::with_capacity(rows.len());
+    for (chunk_index, chunk) in rows.chunks(INSERT_CHUNK).enumerate() {
+        let mut insert = QueryBuilder::<Db>::new(
+            "INSERT INTO genomes (run_id, generation, idx, weights, parent_a, parent_b) ",
+        );
+        insert.push_values(chunk.iter().enumerate(), |mut row, (i, genome)| {
+            row.push_bind(run_id)
+                .push_bind(generation)
+                .push_bind((chunk_index * INSERT_CHUNK + i) as i64)
+                .push_bind(genome.weights.clone())
+                .push_bind(genome.parent_a)
+                .push_bind(genome.parent_b);
+        });
+        insert.push(" RETURNING idx, genome_id");
+        for row in insert.build().fetch_all(&mut *conn).await? {
+            ids.push((row.try_get("idx")?, row.try_get("genome_id")?));
+        }
+    }
+    Ok(ids)
+}
+
+/// Inserts a generation's jobs, pending, in multi-row INSERTs.
+pub(super) async fn insert_pending_jobs(
+    conn: &mut Conn,
+    run_id: i64,
+    generation: i64,
+    rows: &[JobInsert],
+) -> Result<()> {
+    for chunk in rows.chunks(INSERT_CHUNK) {
+        let mut insert = QueryBuilder::<Db>::new(
+            "INSERT INTO jobs (genome_id, run_id, generation, trial, seed, state) ",
+        );
+        insert.push_values(chunk, |mut row, job| {
+            row.push_bind(job.genome_id)
+                .push_bind(run_id)
+                .push_bind(generation)
+                .push_bind(job.trial)
+                .push_bind(job.seed)
+                .push_bind(evo::run::JobState::Pending.as_str());
+        });
+        insert.build().execute(&mut *conn).await?;
+    }
+    Ok(())
+}
+
+/// Sets genomes' fitness, (genome id, fitness) each, in multi-row UPDATEs.
+pub(super) async fn set_genome_fitness(conn: &mut Conn, fitness: &[(i64, f64)]) -> Result<()> {
+    for chunk in fitness.chunks(INSERT_CHUNK) {
+        let mut update = QueryBuilder::<Db>::new("WITH f(id, fitness) AS (");
+        update.push_values(chunk, |mut row, &(genome_id, fitness)| {
+            row.push_bind(genome_id).push_bind(fitness);
+        });
+        update
+            .push(") UPDATE genomes SET fitness = f.fitness FROM f WHERE genomes.genome_id = f.id");
+        update.build().execute(&mut *conn).await?;
+    }
+    Ok(())
+}
+
 /// The writer's own automatic checkpoint starts at this many WAL pages (about 40 MB), a backstop:
 /// the background checkpoint normally keeps the WAL far shorter.
 pub const WRITER_AUTOCHECKPOINT_PAGES: u32 = 10_000;
