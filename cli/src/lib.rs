@@ -49,6 +49,9 @@ pub enum Command {
     /// Create or list runs on the server.
     #[command(subcommand)]
     Runs(commands::runs::RunsAction),
+    /// Write every individual of every generation of a run (fitness, its trials' fitnesses and,
+    /// with --genomes, its weights) as CSV or JSON lines, streamed from the server.
+    Export(commands::export::ExportArgs),
     /// Draw figures from the server's data.
     #[command(subcommand)]
     Plot(commands::plot::PlotAction),
@@ -71,6 +74,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Status(args) => commands::status::run(args),
         Command::Watch(args) => commands::watch::run(args),
         Command::Runs(action) => commands::runs::run(action),
+        Command::Export(args) => commands::export::run(args),
         Command::Plot(action) => commands::plot::run(action),
         Command::Pipeline(args) => commands::pipeline::run(args),
         Command::LocalWorker(args) => commands::local_worker::run(args),

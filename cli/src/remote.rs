@@ -229,6 +229,42 @@ pub async fn run_history(
     Ok(history)
 }
 
+/// Run `run_id` and the stream of its individuals (ExportRun; the run comes in the first page,
+/// read here); an unknown run is a message naming the server.
+pub async fn export_run(
+    config: &ClientConfig,
+    run_id: RunId,
+    include_weights: bool,
+) -> anyhow::Result<(pb::Run, tonic::Streaming<pb::ExportPage>)> {
+    let mut client = connect(config).await?;
+    let request = pb::ExportRunRequest {
+        run_id: run_id.0,
+        include_weights,
+    };
+    let mut stream = match client.export_run(request).await {
+        Ok(response) => response.into_inner(),
+        Err(status) if status.code() == Code::NotFound => {
+            return Err(anyhow!("no run {run_id} on {}", config.server));
+        }
+        Err(status) => return Err(call_error(config, "ExportRun", status).await),
+    };
+    let first = match stream.message().await {
+        Ok(Some(first)) => first,
+        Ok(None) => bail!(
+            "{} ended the export of run {run_id} before sending it",
+            config.server
+        ),
+        Err(status) => return Err(call_error(config, "ExportRun", status).await),
+    };
+    let run = first.run.ok_or_else(|| {
+        anyhow!(
+            "{} began the export of run {run_id} without the run",
+            config.server
+        )
+    })?;
+    Ok((run, stream))
+}
+
 /// Best and mean fitness per generation of run `run_id`, with the run itself.
 pub async fn fitness_history(
     config: &ClientConfig,

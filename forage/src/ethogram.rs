@@ -230,23 +230,19 @@ impl Table1 {
     /// Renders the table as CSV (header line, then rows 1–6 and Total); full precision,
     /// undefined values empty.
     pub fn to_csv(&self) -> String {
-        let mut out = String::from("behaviour");
-        for column in COLUMNS {
-            out.push(',');
-            out.push_str(column);
-        }
-        out.push('\n');
+        let mut header = vec!["behaviour".to_owned()];
+        header.extend(COLUMNS.iter().map(|column| (*column).to_owned()));
+        let mut rows = vec![header];
         for (label, row) in self.labelled_rows() {
-            out.push_str(&label);
-            for value in row.values() {
-                out.push(',');
-                if let Some(v) = value {
-                    out.push_str(&format!("{v}"));
-                }
-            }
-            out.push('\n');
+            let mut fields = vec![label];
+            fields.extend(
+                row.values()
+                    .into_iter()
+                    .map(|value| value.map_or_else(String::new, |v| v.to_string())),
+            );
+            rows.push(fields);
         }
-        out
+        crate::trace::csv_text(rows)
     }
 }
 

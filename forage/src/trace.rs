@@ -94,38 +94,45 @@ pub struct ForagingTraceStep {
 /// gripper_status`, `x_m,y_m,heading_rad,left,right`, and `events` (`;`-separated
 /// `pickup:<cylinder>`, `deposit:<cylinder>@corner<k>`, `release:<cylinder>`, empty if none).
 pub fn trace_to_csv(trace: &[ForagingTraceStep]) -> String {
-    let mut out = String::from("step,time_s,selected");
-    for k in 1..=CHANNEL_COUNT {
-        out.push_str(&format!(",salience_{k}"));
-    }
-    for k in 1..=CHANNEL_COUNT {
-        out.push_str(&format!(",gpi_{k}"));
-    }
-    out.push_str(
-        ",fear,hunger,wall_detect,cylinder_detect,corner_detect,gripper_status,\
-         x_m,y_m,heading_rad,left,right,events\n",
+    let mut header = vec![
+        "step".to_owned(),
+        "time_s".to_owned(),
+        "selected".to_owned(),
+    ];
+    header.extend((1..=CHANNEL_COUNT).map(|k| format!("salience_{k}")));
+    header.extend((1..=CHANNEL_COUNT).map(|k| format!("gpi_{k}")));
+    header.extend(
+        [
+            "fear",
+            "hunger",
+            "wall_detect",
+            "cylinder_detect",
+            "corner_detect",
+            "gripper_status",
+            "x_m",
+            "y_m",
+            "heading_rad",
+            "left",
+            "right",
+            "events",
+        ]
+        .map(str::to_owned),
     );
+    let mut rows = vec![header];
     for s in trace {
         let selected = s.selected.map_or(CHANNEL_COUNT + 1, |k| k + 1);
-        out.push_str(&format!("{},{},{}", s.step, s.time, selected));
-        for v in s.saliences.iter().chain(s.gpi.iter()) {
-            out.push_str(&format!(",{v}"));
-        }
+        let mut row = vec![s.step.to_string(), s.time.to_string(), selected.to_string()];
+        row.extend(s.saliences.iter().chain(s.gpi.iter()).map(f64::to_string));
         let p = &s.percepts;
-        out.push_str(&format!(
-            ",{},{},{},{},{},{},{},{},{},{},{},",
-            s.fear,
-            s.hunger,
-            p.wall,
-            p.cylinder,
-            p.corner,
-            p.gripper,
-            s.x,
-            s.y,
-            s.heading,
-            s.left,
-            s.right,
-        ));
+        row.extend([
+            s.fear.to_string(),
+            s.hunger.to_string(),
+            p.wall.to_string(),
+            p.cylinder.to_string(),
+            p.corner.to_string(),
+            p.gripper.to_string(),
+        ]);
+        row.extend([s.x, s.y, s.heading, s.left, s.right].map(|v| v.to_string()));
         let events: Vec<String> = s
             .events
             .iter()
@@ -137,10 +144,28 @@ pub fn trace_to_csv(trace: &[ForagingTraceStep]) -> String {
                 ForagingEvent::ReleaseElsewhere { cylinder, .. } => format!("release:{cylinder}"),
             })
             .collect();
-        out.push_str(&events.join(";"));
-        out.push('\n');
+        row.push(events.join(";"));
+        rows.push(row);
     }
-    out
+    csv_text(rows)
+}
+
+/// `rows` (the header first) as CSV text, `\n` after each line, a field quoted only when it
+/// holds a comma, a quote or a line break. Every row has as many fields as the header.
+pub(crate) fn csv_text(rows: Vec<Vec<String>>) -> String {
+    let mut writer = csv::WriterBuilder::new()
+        .terminator(csv::Terminator::Any(b'\n'))
+        .from_writer(Vec::new());
+    for row in rows {
+        // Writing into memory cannot fail, and every caller builds rows of the header's width.
+        writer
+            .write_record(&row)
+            .expect("a CSV row of the header's width, written to memory");
+    }
+    let bytes = writer
+        .into_inner()
+        .expect("a CSV writer flushes into memory");
+    String::from_utf8(bytes).expect("CSV of UTF-8 fields is UTF-8")
 }
 
 #[cfg(test)]

@@ -332,6 +332,7 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
 }
 
 type ProgressStream = ReceiverStream<Result<pb::ProgressEvent, Status>>;
+type ExportStream = ReceiverStream<Result<pb::ExportPage, Status>>;
 
 #[tonic::async_trait]
 impl pb::user_service_server::UserService for UserApi {
@@ -501,6 +502,121 @@ impl pb::user_service_server::UserService for UserApi {
         };
         let history = self.0.store.history(run_id, page).await?;
         Ok(Response::new(wire::history(history)))
+    }
+
+    type ExportRunStream = ExportStream;
+
+    async fn export_run(
+        &self,
+        request: Request<pb::ExportRunRequest>,
+    ) -> Result<Response<ExportStream>, Status> {
+        let request = request.into_inner();
+        if request.run_id <= 0 {
+            return Err(Error::InvalidArgument(format!(
+                "run_id {} is not a run id; run ids are positive",
+                request.run_id
+            ))
+            .into());
+        }
+        let run_id = RunId(request.run_id);
+        let run = self.0.store.run(run_id).await?;
+        let limit = individuals_per_message(
+            if request.include_weights {
+                run.params.behaviour.genome_length()
+            } else {
+                0
+            },
+            run.params.trials_per_genome,
+        );
+        // Two pages in flight at most: the server holds a few pages, never the run.
+        let (sender, receiver) = mpsc::channel(2);
+        let shared = self.0.clone();
+        tokio::spawn(async move {
+            let first = pb::ExportPage {
+                run: Some(wire::run(&run)),
+                individuals: Vec::new(),
+            };
+            if sender.send(Ok(first)).await.is_err() {
+                return;
+            }
+            if let Err(error) =
+                feed_export(&shared, run_id, limit, request.include_weights, &sender).await
+            {
+                tracing::debug!("export of run {run_id} ended: {error}");
+            }
+        });
+        Ok(Response::new(ReceiverStream::new(receiver)))
+    }
+}
+
+/// Most exported individuals of `weights` weights and `trials` trials that fit one
+/// `ExportPage`, with room to spare for the run itself (at least one).
+fn individuals_per_message(weights: usize, trials: u32) -> u64 {
+    // Upper bounds of the encoded sizes: an individual's fixed fields (generation, index, id,
+    // fitness, tags and lengths), 8 bytes a weight, 8 + 5 bytes a trial (fitness and number).
+    const INDIVIDUAL_FIXED_BYTES: u64 = 64;
+    const RUN_BYTES: u64 = 64 * 1024;
+    let room = (MAX_MESSAGE_BYTES as u64).saturating_sub(RUN_BYTES);
+    (room / (INDIVIDUAL_FIXED_BYTES + 8 * weights as u64 + 13 * u64::from(trials))).max(1)
+}
+
+/// The individuals of run `run_id`, `limit` a page, each page read from the store once the
+/// previous one is on its way (so the stream never holds the run), until the last page, the
+/// client leaving or the server stopping.
+async fn feed_export(
+    shared: &Shared,
+    run_id: RunId,
+    limit: u64,
+    include_weights: bool,
+    sender: &mpsc::Sender<Result<pb::ExportPage, Status>>,
+) -> std::result::Result<(), FeedEnd> {
+    let stopping = shared.stopping.clone();
+    let mut offset = 0;
+    loop {
+        if *stopping.borrow() {
+            let _ = sender
+                .send(Err(Status::unavailable(
+                    "the server is stopping; export again once it is back",
+                )))
+                .await;
+            return Err(FeedEnd::Stopping);
+        }
+        let read = async {
+            let history = shared
+                .store
+                .history(run_id, Some(GenomePage { offset, limit }))
+                .await?;
+            let ids: Vec<_> = history.genomes.iter().map(|g| g.genome_id).collect();
+            let trials = shared.store.trial_fitnesses(run_id, &ids).await?;
+            Ok::<_, Error>((history, trials))
+        };
+        let (history, mut trials) = match read.await {
+            Ok(read) => read,
+            Err(error) => {
+                tracing::warn!("export of run {run_id} failed: {error}");
+                let _ = sender.send(Err(Status::from(error))).await;
+                return Ok(());
+            }
+        };
+        let individuals = history
+            .genomes
+            .into_iter()
+            .map(|genome| {
+                let done = trials.remove(&genome.genome_id).unwrap_or_default();
+                wire::exported_individual(genome, done, include_weights)
+            })
+            .collect();
+        let page = pb::ExportPage {
+            run: None,
+            individuals,
+        };
+        if sender.send(Ok(page)).await.is_err() {
+            return Err(FeedEnd::ClientGone);
+        }
+        match history.next_genome_offset {
+            Some(next) if next > offset => offset = next,
+            _ => return Ok(()),
+        }
     }
 }
 

@@ -189,6 +189,29 @@ pub fn history(history: RunHistory) -> pb::RunHistory {
     }
 }
 
+/// The wire form of one individual of an export: `genome` with its done trials, its weights
+/// only when `include_weights`.
+pub fn exported_individual(
+    genome: GenomeRecord,
+    trials: Vec<(u32, f64)>,
+    include_weights: bool,
+) -> pb::ExportedIndividual {
+    let (trials_done, trial_fitnesses) = trials.into_iter().unzip();
+    pb::ExportedIndividual {
+        generation: genome.generation,
+        index: genome.index,
+        genome_id: genome.genome_id.0,
+        fitness: genome.fitness,
+        trial_fitnesses,
+        trials_done,
+        weights: if include_weights {
+            genome.weights
+        } else {
+            Vec::new()
+        },
+    }
+}
+
 /// The wire form of a worker seen recently.
 pub fn worker(worker: WorkerSeen) -> pb::WorkerInfo {
     pb::WorkerInfo {

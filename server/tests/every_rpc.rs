@@ -71,6 +71,7 @@ enum Call {
     WatchProgress,
     GetBestGenome(pb::GetBestGenomeRequest),
     GetRunHistory(pb::GetRunHistoryRequest),
+    ExportRun(pb::ExportRunRequest),
     LeaseReplay(pb::LeaseReplayRequest),
     SubmitReplay(pb::SubmitReplayRequest),
 }
@@ -90,6 +91,7 @@ impl Call {
             Call::WatchProgress => "WatchProgress",
             Call::GetBestGenome(_) => "GetBestGenome",
             Call::GetRunHistory(_) => "GetRunHistory",
+            Call::ExportRun(_) => "ExportRun",
             Call::LeaseReplay(_) => "LeaseReplay",
             Call::SubmitReplay(_) => "SubmitReplay",
         }
@@ -131,6 +133,7 @@ impl Call {
                 .map(drop),
             Call::GetBestGenome(m) => users.get_best_genome(request(m, token)).await.map(drop),
             Call::GetRunHistory(m) => users.get_run_history(request(m, token)).await.map(drop),
+            Call::ExportRun(m) => users.export_run(request(m, token)).await.map(drop),
             Call::LeaseReplay(m) => replays.lease_replay(request(m, token)).await.map(drop),
             Call::SubmitReplay(m) => replays.submit_replay(request(m, token)).await.map(drop),
         }
@@ -200,6 +203,13 @@ fn history_of(run_id: i64, include_genomes: bool) -> Call {
         run_id,
         include_genomes,
         ..Default::default()
+    })
+}
+
+fn export_of(run_id: i64) -> Call {
+    Call::ExportRun(pb::ExportRunRequest {
+        run_id,
+        include_weights: true,
     })
 }
 
@@ -723,6 +733,25 @@ async fn every_rpc_answers_bad_input_with_its_exact_status_and_stores_nothing() 
             Code::NotFound,
             format!("no run {}", i64::MIN),
         ),
+        // ExportRun
+        (
+            "export: an unknown run",
+            export_of(4242),
+            Code::NotFound,
+            "no run 4242".into(),
+        ),
+        (
+            "export: run 0",
+            export_of(0),
+            invalid,
+            "run_id 0 is not a run id; run ids are positive".into(),
+        ),
+        (
+            "export: a negative run",
+            export_of(-3),
+            invalid,
+            "run_id -3 is not a run id; run ids are positive".into(),
+        ),
         // SubmitReplay (LeaseReplay has only its wait, capped below)
         (
             "replay: an unknown replay",
@@ -862,7 +891,7 @@ async fn every_rpc_answers_bad_input_with_its_exact_status_and_stores_nothing() 
     assert_eq!(database_fingerprint(&db).await, before);
     assert_eq!(
         rpcs_covered.len(),
-        13,
+        14,
         "every RPC of the three services: {rpcs_covered:?}"
     );
 
@@ -892,6 +921,7 @@ fn one_call_of_each_rpc() -> Vec<Call> {
         Call::WatchProgress,
         best_of(pb::Behaviour::WallSeek, 0),
         history_of(1, false),
+        export_of(1),
         Call::LeaseReplay(pb::LeaseReplayRequest::default()),
         replay_answer(1, TRACE, ""),
     ]
@@ -906,7 +936,8 @@ fn role_of(call: &Call) -> &'static str {
         | Call::GetStatus
         | Call::WatchProgress
         | Call::GetBestGenome(_)
-        | Call::GetRunHistory(_) => "admin",
+        | Call::GetRunHistory(_)
+        | Call::ExportRun(_) => "admin",
         _ => "worker",
     }
 }

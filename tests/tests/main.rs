@@ -11,4 +11,5 @@ mod foraging_jobs;
 mod load;
 mod log_colours;
 mod security;
+mod slurm;
 mod webdriver;

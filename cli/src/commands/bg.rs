@@ -241,25 +241,27 @@ fn run_once(args: BgRunArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
-    print_text(&report);
-    Ok(())
+    print_text(&report)
 }
 
-fn print_text(report: &BgReport) {
+fn print_text(report: &BgReport) -> anyhow::Result<()> {
     if let Some(trace) = &report.trace {
         let names = nuclei(&report.outputs);
         let mut header = vec!["step".to_owned(), "time_s".to_owned()];
         for (name, values) in &names {
             header.extend((1..=values.len()).map(|c| format!("{name}_{c}")));
         }
-        println!("{}", header.join(","));
+        let mut table = csv::Writer::from_writer(std::io::stdout().lock());
+        table.write_record(&header)?;
         for row in trace {
             let mut fields = vec![row.step.to_string(), format!("{:.6}", row.time)];
             for (_, values) in nuclei(&row.outputs) {
                 fields.extend(values.iter().map(|v| format!("{v:.6}")));
             }
-            println!("{}", fields.join(","));
+            table.write_record(&fields)?;
         }
+        table.flush()?;
+        drop(table);
         println!();
     }
     println!(
@@ -302,6 +304,7 @@ fn print_text(report: &BgReport) {
             names.join(", ")
         );
     }
+    Ok(())
 }
 
 /// Computes the selection map: the outcome for channel 1 salience `values[i]` and channel 2

@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod bg;
+pub mod export;
 pub mod fetch_best;
 pub mod forage;
 pub mod local_worker;

@@ -388,11 +388,16 @@ async fn evolve_everything(args: &PipelineArgs, out: &Path) -> anyhow::Result<St
 }
 
 fn write_fitness_table(path: &Path, points: &[GenerationPoint]) -> anyhow::Result<()> {
-    let mut text = String::from("generation,best,mean\n");
+    let mut table = csv::Writer::from_writer(Vec::new());
+    table.write_record(["generation", "best", "mean"])?;
     for point in points {
-        let _ = writeln!(text, "{},{},{}", point.generation, point.best, point.mean);
+        table.write_record([
+            point.generation.to_string(),
+            point.best.to_string(),
+            point.mean.to_string(),
+        ])?;
     }
-    crate::output::write_file(path, text)
+    crate::output::write_file(path, table.into_inner()?)
 }
 
 /// `evolve-cli pipeline`.

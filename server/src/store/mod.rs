@@ -22,6 +22,7 @@
 //! commits.
 
 mod activity;
+mod export;
 mod migrations;
 mod records;
 mod replays;
