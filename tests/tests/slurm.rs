@@ -16,7 +16,7 @@ use evolve_tests::{
     ServerOptions, ServerProcess, Store, TEST_TOKEN, WorkerProcess, binary, create_run, free_port,
     small_run, wait_exit, wait_finished, wait_for,
 };
-use proto::v1::{Behaviour, RunParameters};
+use proto::v1::{Behaviour, GetStatusRequest, RunParameters};
 
 /// The programs of the two packages this test runs.
 const SLURM_PROGRAMS: [&str; 8] = [
@@ -282,10 +282,6 @@ async fn a_slurm_job_array_of_workers_finishes_a_run_with_the_local_workers_hist
     let server = ServerProcess::start(&coordinator_dir, ServerOptions::default())
         .await
         .expect("server");
-    let mut client = server.user_client().await.expect("client");
-    let run = create_run(&mut client, "slurm", parameters())
-        .await
-        .expect("run");
     let token_file = dir.path().join("token");
     std::fs::write(&token_file, TEST_TOKEN).expect("token file");
 
@@ -339,6 +335,29 @@ async fn a_slurm_job_array_of_workers_finishes_a_run_with_the_local_workers_hist
             })
             .unwrap_or_default()
     };
+    // The run starts once both array tasks' workers have registered, so that both take part.
+    let registered = wait_for(
+        "both array tasks' workers to register",
+        Duration::from_secs(120),
+        || async {
+            let mut client = server.user_client().await.ok()?;
+            let status = client.get_status(GetStatusRequest {}).await.ok()?;
+            (status.into_inner().workers.len() == 2).then_some(())
+        },
+    )
+    .await;
+    registered.unwrap_or_else(|e| {
+        panic!(
+            "{e}\nqueue: {}\narray logs:\n{}\n{}",
+            cluster.jobs_in_queue(),
+            array_logs(),
+            cluster.logs()
+        )
+    });
+    let mut client = server.user_client().await.expect("client");
+    let run = create_run(&mut client, "slurm", parameters())
+        .await
+        .expect("run");
     let finished = wait_finished(
         &server.client_config(),
         run.run_id,
