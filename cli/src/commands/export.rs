@@ -126,7 +126,7 @@ struct JsonIndividual<'a> {
 
 impl Export {
     fn of(run: &pb::Run, format: ExportFormat, genomes: bool) -> anyhow::Result<Export> {
-        let parameters = run.parameters.clone().unwrap_or_default();
+        let parameters = run.parameters.unwrap_or_default();
         let behaviour: Behaviour = behaviour_from_proto(parameters.behaviour)
             .ok_or_else(|| anyhow!("run {} has no known behaviour", run.run_id))?;
         Ok(Export {
@@ -158,7 +158,7 @@ impl Export {
             ExportFormat::Csv => {
                 let mut table = csv::Writer::from_writer(out);
                 table.write_record(self.header())?;
-                Sink::Csv(table)
+                Sink::Csv(Box::new(table))
             }
             ExportFormat::Jsonl => Sink::Jsonl(out),
         };
@@ -258,6 +258,6 @@ impl Export {
 
 /// Where the rows go.
 enum Sink<W: Write> {
-    Csv(csv::Writer<W>),
+    Csv(Box<csv::Writer<W>>),
     Jsonl(W),
 }
