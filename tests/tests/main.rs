@@ -12,4 +12,5 @@ mod load;
 mod log_colours;
 mod postgres;
 mod security;
+mod slurm;
 mod webdriver;

@@ -3,7 +3,7 @@
 //! engines, an embedded SQLite file ([`sqlite`]) and a PostgreSQL server ([`postgres`]).
 //!
 //! Both engines run the same statements, compiled once for each (`runs.rs`, `work.rs`,
-//! `activity.rs`, `replays.rs`, `worker_cleanup.rs` are modules of both `sqlite` and `postgres`,
+//! `activity.rs`, `export.rs`, `replays.rs`, `worker_cleanup.rs` are modules of both `sqlite` and `postgres`,
 //! each with its own `Db`, `Conn`, `DbRow` and `Engine`). Where the SQL dialects differ, the
 //! engine module says it once: the set of ids in a JSON array, how several statements go to the
 //! database ([`sqlite::Statements`], [`postgres::Statements`]), durable commits, the schema's
@@ -124,6 +124,8 @@ delegate! {
     pub async fn runs_of_jobs(&self, job_ids: &[JobId]) -> Result<std::collections::BTreeMap<JobId, RunId>>;
     /// The workers holding an unexpired lease on a job of each run.
     pub async fn lease_holders(&self, now: i64) -> Result<Vec<(RunId, String)>>;
+    /// The done trials' fitnesses of each of a page of a run's genomes, for an export.
+    pub async fn trial_fitnesses(&self, run_id: RunId, genomes: &[GenomeId]) -> Result<std::collections::BTreeMap<GenomeId, Vec<(u32, f64)>>>;
     /// The job of one stored trial, for a replay.
     pub async fn trial_job(&self, genome_id: GenomeId, trial: u32) -> Result<Option<LeasedJob>>;
     /// Retires the registrations unseen for [`WORKER_RETENTION_MS`] that hold no lease.

@@ -22,6 +22,9 @@
 #[path = "activity.rs"]
 #[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
 mod activity;
+#[path = "export.rs"]
+#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
+mod export;
 #[path = "replays.rs"]
 #[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
 mod replays;
