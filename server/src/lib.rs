@@ -4,12 +4,15 @@
 //!
 //! [`run`] serves `evolve.v1.WorkerService`, `evolve.v1.UserService`, `evolve.v1.ReplayService`,
 //! `grpc.health.v1` and server reflection (v1 and v1alpha) on a listener until a shutdown future
-//! resolves; [`run_with_dashboard`] also serves the web [`dashboard`] on a second one. Module map:
+//! resolves; [`run_with_dashboard`] also serves the web [`dashboard`] on a second one, and
+//! [`run_with_listeners`] the Prometheus endpoint ([`monitoring`]) and the plaintext health port
+//! ([`health_port`]) on their own. Module map:
 //! [`store`] (SQLite, every state change, in the coordinator's own types), [`wire`] (those types
 //! to and from the protocol's messages), [`service`] (the gRPC services), [`params`] (run
 //! parameters and their defaults), [`experiment`] (the default experiment), [`auth`],
 //! [`config`], [`clock`], [`connections`] (the accept loop and the connection limits),
-//! [`health_watches`] (the bound on health Watch streams); [`certificates`] makes the TLS files `evolve-server tls init` writes.
+//! [`health_watches`] (the bound on health Watch streams), [`monitoring`] (metrics),
+//! [`health_port`] (health alone, for probes); [`certificates`] makes the TLS files `evolve-server tls init` writes.
 
 pub mod activity;
 pub mod auth;
@@ -20,8 +23,10 @@ pub mod connections;
 pub mod dashboard;
 pub mod error;
 pub mod experiment;
+pub mod health_port;
 pub mod health_watches;
 pub mod lock;
+pub mod monitoring;
 pub mod oversized;
 pub mod params;
 pub mod service;
@@ -49,6 +54,7 @@ use crate::{
     auth::TokenCheck,
     config::MAX_MESSAGE_BYTES,
     health_watches::BoundedWatches,
+    monitoring::Timed,
     oversized::SizeLimitStatus,
     service::{Shared, UserApi, WorkerApi},
 };
@@ -70,6 +76,23 @@ pub enum ServerError {
     Reflection(#[from] tonic_reflection::server::Error),
     #[error("dashboard: {0}")]
     Dashboard(std::io::Error),
+    #[error("metrics endpoint: {0}")]
+    Metrics(std::io::Error),
+    #[error("health port: {0}")]
+    HealthPort(tonic::transport::Error),
+}
+
+/// The listeners a coordinator serves on: the gRPC services always, the others when given.
+#[derive(Debug)]
+pub struct Listeners {
+    /// The worker, user and replay services, health and reflection (token and TLS apply).
+    pub grpc: TcpListener,
+    /// The web dashboard ([`dashboard::serve`]).
+    pub dashboard: Option<TcpListener>,
+    /// The Prometheus endpoint ([`monitoring::serve`]).
+    pub metrics: Option<TcpListener>,
+    /// `grpc.health.v1` alone, plaintext, no token ([`health_port::HealthPort`]).
+    pub health: Option<TcpListener>,
 }
 
 /// Runs the coordinator on `listener` until `shutdown` resolves: opens (and migrates) the
@@ -91,18 +114,43 @@ pub async fn run_with_dashboard(
     dashboard: Option<TcpListener>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
-    serve(config, listener, dashboard, Box::pin(shutdown)).await
+    let listeners = Listeners {
+        grpc: listener,
+        dashboard,
+        metrics: None,
+        health: None,
+    };
+    serve(config, listeners, Box::pin(shutdown)).await
 }
 
-/// [`run_with_dashboard`] for one type of shutdown signal: the coordinator's whole service stack
+/// [`run`] on every listener of `listeners`, until the same shutdown.
+pub async fn run_with_listeners(
+    config: ServerConfig,
+    listeners: Listeners,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServerError> {
+    serve(config, listeners, Box::pin(shutdown)).await
+}
+
+/// [`run_with_listeners`] for one type of shutdown signal: the coordinator's whole service stack
 /// is compiled once, here, not again in every crate that starts a coordinator.
 async fn serve(
     config: ServerConfig,
-    listener: TcpListener,
-    dashboard: Option<TcpListener>,
+    listeners: Listeners,
     shutdown: std::pin::Pin<Box<dyn Future<Output = ()> + Send>>,
 ) -> Result<(), ServerError> {
+    let Listeners {
+        grpc: listener,
+        dashboard,
+        metrics,
+        health,
+    } = listeners;
     config.validate()?;
+    // Installed before the store opens, so the leases re-queued at start are counted.
+    let exporter = match metrics {
+        Some(_) => Some(monitoring::install()),
+        None => None,
+    };
     let db = config.db_path.display().to_string();
     let store_error = |source| ServerError::Store {
         path: db.clone(),
@@ -115,6 +163,7 @@ async fn serve(
         .map_err(store_error)?;
     let requeued = store.requeue_all_leases().await.map_err(store_error)?;
     if requeued > 0 {
+        monitoring::count_requeued(monitoring::Requeue::Restart, requeued);
         tracing::info!("re-queued {requeued} jobs leased before the restart");
     }
     let (stop_sender, stopping) = tokio::sync::watch::channel(false);
@@ -146,6 +195,22 @@ async fn serve(
             stop_watch.clone(),
         ))
     });
+    let metrics = match (metrics, exporter) {
+        (Some(listener), Some(exporter)) => Some(tokio::spawn(monitoring::serve(
+            listener,
+            exporter,
+            shared.clone(),
+            stop_watch.clone(),
+        ))),
+        _ => None,
+    };
+    // Started before the main port serves, so a probe never sees it answer before health does.
+    let health_port = match health {
+        Some(listener) => Some(
+            health_port::HealthPort::start(listener, &config.connections, stop_watch.clone()).await,
+        ),
+        None => None,
+    };
     let reaper = tokio::spawn(reap(shared.clone(), config.reaper_interval));
     let checkpointer = tokio::spawn(checkpoint(store.clone()));
 
@@ -168,24 +233,35 @@ async fn serve(
 
     // Each service takes its role's token: a worker token cannot call the user service, nor an
     // admin token the worker service (one `token` serves both).
-    let workers = SizeLimitStatus(InterceptedService::new(
-        WorkerServiceServer::new(WorkerApi(shared.clone()))
-            .max_decoding_message_size(MAX_MESSAGE_BYTES)
-            .max_encoding_message_size(MAX_MESSAGE_BYTES),
-        TokenCheck::new(config.worker_role_token().map(str::to_owned)),
-    ));
-    let users = SizeLimitStatus(InterceptedService::new(
-        UserServiceServer::new(UserApi(shared.clone()))
-            .max_decoding_message_size(MAX_MESSAGE_BYTES)
-            .max_encoding_message_size(MAX_MESSAGE_BYTES),
-        TokenCheck::new(config.admin_role_token().map(str::to_owned)),
-    ));
-    let replay_service = SizeLimitStatus(InterceptedService::new(
-        ReplayServiceServer::new(dashboard::replays::ReplayApi(replays))
-            .max_decoding_message_size(MAX_MESSAGE_BYTES)
-            .max_encoding_message_size(MAX_MESSAGE_BYTES),
-        TokenCheck::new(config.worker_role_token().map(str::to_owned)),
-    ));
+    // Timed only with the metrics endpoint on: otherwise no clock is read per call.
+    let timed = metrics.is_some();
+    let workers = Timed::new(
+        SizeLimitStatus(InterceptedService::new(
+            WorkerServiceServer::new(WorkerApi(shared.clone()))
+                .max_decoding_message_size(MAX_MESSAGE_BYTES)
+                .max_encoding_message_size(MAX_MESSAGE_BYTES),
+            TokenCheck::new(config.worker_role_token().map(str::to_owned)),
+        )),
+        timed,
+    );
+    let users = Timed::new(
+        SizeLimitStatus(InterceptedService::new(
+            UserServiceServer::new(UserApi(shared.clone()))
+                .max_decoding_message_size(MAX_MESSAGE_BYTES)
+                .max_encoding_message_size(MAX_MESSAGE_BYTES),
+            TokenCheck::new(config.admin_role_token().map(str::to_owned)),
+        )),
+        timed,
+    );
+    let replay_service = Timed::new(
+        SizeLimitStatus(InterceptedService::new(
+            ReplayServiceServer::new(dashboard::replays::ReplayApi(replays))
+                .max_decoding_message_size(MAX_MESSAGE_BYTES)
+                .max_encoding_message_size(MAX_MESSAGE_BYTES),
+            TokenCheck::new(config.worker_role_token().map(str::to_owned)),
+        )),
+        timed,
+    );
 
     let limits = &config.connections;
     // A live peer answers the pings, so it is never idle for long (connections.rs); one that
@@ -225,6 +301,18 @@ async fn serve(
         .await;
     reaper.abort();
     checkpointer.abort();
+    if let Some(metrics) = metrics {
+        match tokio::time::timeout(std::time::Duration::from_secs(2), metrics).await {
+            Ok(Ok(Err(error))) => tracing::warn!("{}", ServerError::Metrics(error)),
+            Ok(_) => {}
+            Err(_) => tracing::debug!("metrics connections still open at shutdown"),
+        }
+    }
+    if let Some(health_port) = health_port
+        && let Err(error) = health_port.stop().await
+    {
+        tracing::warn!("{error}");
+    }
     if let Some(dashboard) = dashboard {
         // Its open event streams end with the progress feed; give them a moment, then stop.
         match tokio::time::timeout(std::time::Duration::from_secs(2), dashboard).await {
@@ -278,6 +366,7 @@ async fn reap(shared: Arc<Shared>, interval: std::time::Duration) {
         match shared.store.requeue_expired(shared.clock.now_ms()).await {
             Ok(0) => {}
             Ok(n) => {
+                monitoring::count_requeued(monitoring::Requeue::Expired, n);
                 tracing::info!("re-queued {n} jobs whose lease expired");
                 shared.jobs_available.notify_waiters();
             }

@@ -6,7 +6,7 @@ use std::{io::IsTerminal, net::SocketAddr, path::PathBuf, time::SystemTime};
 use anyhow::{Context, bail};
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use evolve_server::{
-    FileConfig, ServerConfig,
+    FileConfig, Listeners, ServerConfig,
     certificates::{self, TlsInit},
     config::{self, DEFAULT_DB, DEFAULT_LEASE_SECONDS, DEFAULT_LISTEN, TlsPem},
     connections::{self, ConnectionLimits},
@@ -61,13 +61,13 @@ struct TlsInitArgs {
 #[derive(clap::Args)]
 struct StartArgs {
     /// Address to listen on [default: 127.0.0.1:50051].
-    #[arg(long)]
+    #[arg(long, env = "EVOLVE_LISTEN")]
     listen: Option<SocketAddr>,
     /// SQLite database file (created if missing) [default: ./evolve.db].
-    #[arg(long)]
+    #[arg(long, env = "EVOLVE_DB")]
     db: Option<PathBuf>,
     /// TOML config file (same settings, plus the default experiment's parameters).
-    #[arg(long)]
+    #[arg(long, env = "EVOLVE_CONFIG")]
     config: Option<PathBuf>,
     /// Bearer token every client must present.
     #[arg(
@@ -78,7 +78,7 @@ struct StartArgs {
     )]
     token: Option<String>,
     /// File holding the token.
-    #[arg(long)]
+    #[arg(long, env = "EVOLVE_TOKEN_FILE")]
     token_file: Option<PathBuf>,
     /// Token for the worker service only, in place of --token there: it can make worker calls
     /// and nothing else. Goes with --admin-token (or --token).
@@ -90,7 +90,7 @@ struct StartArgs {
     )]
     worker_token: Option<String>,
     /// File holding the worker token.
-    #[arg(long)]
+    #[arg(long, env = "EVOLVE_WORKER_TOKEN_FILE")]
     worker_token_file: Option<PathBuf>,
     /// Token for the user service only (runs, status, history), in place of --token there: it
     /// cannot make worker calls. Goes with --worker-token (or --token).
@@ -102,44 +102,69 @@ struct StartArgs {
     )]
     admin_token: Option<String>,
     /// File holding the admin token.
-    #[arg(long)]
+    #[arg(long, env = "EVOLVE_ADMIN_TOKEN_FILE")]
     admin_token_file: Option<PathBuf>,
     /// PEM certificate chain for TLS.
-    #[arg(long, requires = "tls_key")]
+    #[arg(long, env = "EVOLVE_TLS_CERT", requires = "tls_key")]
     tls_cert: Option<PathBuf>,
     /// PEM private key for TLS.
-    #[arg(long, requires = "tls_cert")]
+    #[arg(long, env = "EVOLVE_TLS_KEY", requires = "tls_cert")]
     tls_key: Option<PathBuf>,
     /// Allow a non-loopback address without a token.
-    #[arg(long)]
+    #[arg(long, env = "EVOLVE_INSECURE")]
     insecure: bool,
     /// Seconds a leased job stays with a worker without a heartbeat [default: 30].
-    #[arg(long)]
+    #[arg(long, env = "EVOLVE_LEASE_SECONDS")]
     lease_seconds: Option<u32>,
     /// Serve the read-only web dashboard on this address (e.g. 127.0.0.1:8080; plain HTTP). A
     /// non-loopback address needs a token or --insecure, as --listen does [default: off].
-    #[arg(long, value_name = "ADDR")]
+    #[arg(long, env = "EVOLVE_HTTP_LISTEN", value_name = "ADDR")]
     http_listen: Option<SocketAddr>,
     /// Connections open at once; past it, new ones wait until one closes [default: 1024].
-    #[arg(long, value_name = "N")]
+    #[arg(long, env = "EVOLVE_MAX_CONNECTIONS", value_name = "N")]
     max_connections: Option<usize>,
     /// Seconds after which a connection that sent nothing is closed; live clients answer the
     /// keepalive pings, so only silent or dead ones are [default: 60].
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, env = "EVOLVE_IDLE_TIMEOUT_SECONDS", value_name = "SECONDS")]
     idle_timeout_seconds: Option<f64>,
     /// Seconds of silence after which the server pings a connection (HTTP/2 PING); less than
     /// the idle timeout [default: 20].
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(
+        long,
+        env = "EVOLVE_KEEPALIVE_INTERVAL_SECONDS",
+        value_name = "SECONDS"
+    )]
     keepalive_interval_seconds: Option<f64>,
     /// Seconds a ping may go unanswered before the connection is closed [default: 20].
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, env = "EVOLVE_KEEPALIVE_TIMEOUT_SECONDS", value_name = "SECONDS")]
     keepalive_timeout_seconds: Option<f64>,
     /// Concurrent calls (HTTP/2 streams) one connection may have open [default: 100].
-    #[arg(long, value_name = "N")]
+    #[arg(long, env = "EVOLVE_MAX_STREAMS_PER_CONNECTION", value_name = "N")]
     max_streams_per_connection: Option<u32>,
     /// grpc.health.v1 Watch streams open at once over all connections [default: 64].
-    #[arg(long, value_name = "N")]
+    #[arg(long, env = "EVOLVE_MAX_HEALTH_WATCHES", value_name = "N")]
     max_health_watches: Option<usize>,
+    /// Serve Prometheus metrics at http://ADDR/metrics (plain HTTP, no token: a loopback or
+    /// cluster-internal address, e.g. 127.0.0.1:9090) [default: off].
+    #[arg(long, env = "EVOLVE_METRICS_LISTEN", value_name = "ADDR")]
+    metrics_listen: Option<SocketAddr>,
+    /// Serve grpc.health.v1 alone on this address, plaintext HTTP/2 with no token and no TLS,
+    /// for Kubernetes gRPC probes (e.g. 0.0.0.0:50052); it answers NOT_SERVING from the moment
+    /// shutdown begins [default: off].
+    #[arg(long, env = "EVOLVE_HEALTH_LISTEN", value_name = "ADDR")]
+    health_listen: Option<SocketAddr>,
+    /// Log lines as text, or as one JSON object a line for log collectors.
+    #[arg(long, env = "EVOLVE_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
+    log_format: LogFormat,
+}
+
+/// How log lines are written to standard error.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum LogFormat {
+    /// Human-readable lines.
+    Text,
+    /// One JSON object a line: timestamp, level, target, fields (message and the others).
+    Json,
 }
 
 /// Parses the command line; every flag that takes a value takes a negative number too
@@ -224,15 +249,21 @@ fn one_line(error: &anyhow::Error) -> String {
     line
 }
 
-async fn start(args: StartArgs) -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
+/// Logs to standard error at `RUST_LOG`'s levels (default info), as text or JSON lines.
+fn init_logging(format: LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let logs = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
-        .with_ansi(colour_logs())
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .init();
+        .with_env_filter(filter);
+    match format {
+        LogFormat::Text => logs.with_ansi(colour_logs()).init(),
+        LogFormat::Json => logs.json().with_ansi(false).init(),
+    }
+}
+
+async fn start(args: StartArgs) -> anyhow::Result<()> {
+    init_logging(args.log_format);
     let file = match &args.config {
         Some(path) => FileConfig::load(path)?,
         None => FileConfig::default(),
@@ -285,19 +316,26 @@ async fn start(args: StartArgs) -> anyhow::Result<()> {
         // The dashboard shows what the user service shows: it needs the admin role's token.
         config::check_exposure(http_listen, config.admin_role_token(), insecure)?;
     }
+    let bind = |address: Option<SocketAddr>, flag: &'static str| async move {
+        match address {
+            Some(address) => tokio::net::TcpListener::bind(address)
+                .await
+                .map(Some)
+                .with_context(|| format!("cannot listen on {address} ({flag})")),
+            None => Ok(None),
+        }
+    };
 
     let listener = tokio::net::TcpListener::bind(listen)
         .await
         .with_context(|| format!("cannot listen on {listen}"))?;
-    let dashboard = match args.http_listen {
-        Some(address) => Some(
-            tokio::net::TcpListener::bind(address)
-                .await
-                .with_context(|| format!("cannot listen on {address} (--http-listen)"))?,
-        ),
-        None => None,
+    let listeners = Listeners {
+        grpc: listener,
+        dashboard: bind(args.http_listen, "--http-listen").await?,
+        metrics: bind(args.metrics_listen, "--metrics-listen").await?,
+        health: bind(args.health_listen, "--health-listen").await?,
     };
-    evolve_server::run_with_dashboard(config, listener, dashboard, shutdown_signal()).await?;
+    evolve_server::run_with_listeners(config, listeners, shutdown_signal()).await?;
     Ok(())
 }
 

@@ -21,6 +21,7 @@ use crate::{
     config::MAX_MESSAGE_BYTES,
     error::{Error, Result},
     experiment::{ExperimentConfig, train_cylinder_seek},
+    monitoring,
     store::{Changes, GenomePage, Store, WorkerKey},
     wire,
 };
@@ -123,7 +124,7 @@ impl Shared {
 
     /// Each run's activity now: the submissions queued since the last call attributed to their
     /// runs, and the workers holding leases (module [`crate::activity`]).
-    async fn run_activity(
+    pub(crate) async fn run_activity(
         &self,
         now: i64,
     ) -> Result<std::collections::BTreeMap<RunId, crate::activity::RunActivity>> {
@@ -139,6 +140,11 @@ impl Shared {
         let holders = self.store.lease_holders(now).await?;
         let lease_ms = i64::from(self.lease_seconds) * 1000;
         Ok(self.activity.report(now, lease_ms, &holders))
+    }
+
+    /// Accepted evaluations per second over the last minute, all runs.
+    pub(crate) fn evaluations_per_second(&self, now_ms: i64) -> f64 {
+        self.rate.per_second(now_ms)
     }
 
     /// Sends a progress event for every run a write changed.
@@ -294,12 +300,22 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
             .into_iter()
             .map(wire::result_from_wire)
             .collect();
-        let outcome = self
+        let submitted = results.len() as u64;
+        let outcome = match self
             .0
             .store
             .submit_and_lease(&worker, &results, request.lease_max_jobs, now)
-            .await?;
-        self.0.rate.record(now, u64::from(outcome.accepted));
+            .await
+        {
+            Ok(outcome) => outcome,
+            Err(error) => {
+                monitoring::count_results(0, submitted);
+                return Err(error.into());
+            }
+        };
+        let accepted = u64::from(outcome.accepted);
+        monitoring::count_results(accepted, submitted.saturating_sub(accepted));
+        self.0.rate.record(now, accepted);
         self.0.activity.record(Submission {
             at_ms: now,
             worker_id: worker.id.clone(),
@@ -325,6 +341,7 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
             .release_jobs(&worker, &leases, self.0.now())
             .await?;
         if released > 0 {
+            monitoring::count_requeued(monitoring::Requeue::Released, u64::from(released));
             self.0.jobs_available.notify_waiters();
         }
         Ok(Response::new(pb::ReleaseJobsResponse { released }))

@@ -11,7 +11,7 @@
 
 #[path = "../src/bin/coordinator_load.rs"]
 #[allow(dead_code)]
-mod coordinator_load;
+pub(crate) mod coordinator_load;
 
 use std::{
     collections::{BTreeMap, BTreeSet},

@@ -10,5 +10,6 @@ mod faults;
 mod foraging_jobs;
 mod load;
 mod log_colours;
+mod operations;
 mod security;
 mod webdriver;

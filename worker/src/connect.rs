@@ -127,13 +127,13 @@ pub struct AccessArgs {
     )]
     pub token: Option<String>,
     /// File holding the bearer token (surrounding whitespace is ignored).
-    #[arg(long, value_name = "PATH")]
+    #[arg(long, env = "EVOLVE_TOKEN_FILE", value_name = "PATH")]
     pub token_file: Option<PathBuf>,
     /// PEM file of the CA that signed the server's TLS certificate.
-    #[arg(long, value_name = "PEM")]
+    #[arg(long, env = "EVOLVE_TLS_CA", value_name = "PEM")]
     pub tls_ca: Option<PathBuf>,
     /// Name to verify the server's certificate against (default: the URL's host).
-    #[arg(long, value_name = "NAME")]
+    #[arg(long, env = "EVOLVE_TLS_DOMAIN", value_name = "NAME")]
     pub tls_domain: Option<String>,
 }
 

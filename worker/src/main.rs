@@ -19,18 +19,35 @@ struct Cli {
     #[command(flatten)]
     client: ClientArgs,
     /// Trial threads (default: the number of cores).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    #[arg(long, env = "EVOLVE_THREADS", value_parser = clap::value_parser!(u32).range(1..=1024))]
     threads: Option<u32>,
     /// Jobs to keep in hand (default: adapted to the trial and network times, 2 to 32 per thread).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    #[arg(long, env = "EVOLVE_BATCH", value_parser = clap::value_parser!(u32).range(1..=100_000))]
     batch: Option<u32>,
     /// Give up if the server has not answered within this many seconds at start (default:
     /// keep trying).
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, env = "EVOLVE_CONNECT_TIMEOUT", value_name = "SECONDS")]
     connect_timeout: Option<u64>,
     /// How long a shutdown waits for the trials in progress, seconds.
-    #[arg(long, value_name = "SECONDS", default_value_t = 60)]
+    #[arg(
+        long,
+        env = "EVOLVE_DRAIN_TIMEOUT",
+        value_name = "SECONDS",
+        default_value_t = 60
+    )]
     drain_timeout: u64,
+    /// Log lines as text, or as one JSON object a line for log collectors.
+    #[arg(long, env = "EVOLVE_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
+    log_format: LogFormat,
+}
+
+/// How log lines are written to standard error.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum LogFormat {
+    /// Human-readable lines.
+    Text,
+    /// One JSON object a line: timestamp, level, target, fields (message and the others).
+    Json,
 }
 
 async fn shutdown_signal() {
@@ -54,13 +71,15 @@ async fn shutdown_signal() {
 
 fn main() -> ExitCode {
     let cli: Cli = parse_command_line();
-    tracing_subscriber::fmt()
-        .with_ansi(colour_logs())
+    let logs = tracing_subscriber::fmt()
         .with_env_filter(
             EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
         )
-        .with_writer(std::io::stderr)
-        .init();
+        .with_writer(std::io::stderr);
+    match cli.log_format {
+        LogFormat::Text => logs.with_ansi(colour_logs()).init(),
+        LogFormat::Json => logs.json().with_ansi(false).init(),
+    }
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {

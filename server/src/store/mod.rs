@@ -22,6 +22,7 @@
 //! commits.
 
 mod activity;
+mod metrics;
 mod migrations;
 mod records;
 mod replays;

@@ -435,6 +435,8 @@ Options:
     --seconds S      how long to drive the server              [default: 20]
     --batch B        jobs per LeaseJobs call                   [default: 64]
     --population P   genomes per generation of the run         [default: 20000]
+    --metrics-listen ADDR  start the server with --metrics-listen ADDR (every RPC timed);
+                     the endpoint is scraped once at the end  [default: off]
     --help           this text";
 
 struct Args {
@@ -442,6 +444,7 @@ struct Args {
     seconds: u64,
     batch: u32,
     population: u32,
+    metrics_listen: Option<std::net::SocketAddr>,
 }
 
 fn parse_args() -> Result<Args> {
@@ -450,6 +453,7 @@ fn parse_args() -> Result<Args> {
         seconds: 20,
         batch: 64,
         population: 20000,
+        metrics_listen: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -466,6 +470,7 @@ fn parse_args() -> Result<Args> {
             "--seconds" => args.seconds = value.parse().with_context(bad)?,
             "--batch" => args.batch = value.parse().with_context(bad)?,
             "--population" => args.population = value.parse().with_context(bad)?,
+            "--metrics-listen" => args.metrics_listen = Some(value.parse().with_context(bad)?),
             _ => bail!("unknown flag {flag}\n\n{USAGE}"),
         }
     }
@@ -492,6 +497,10 @@ async fn benchmark(args: Args) -> Result<()> {
         dir.path(),
         ServerOptions {
             lease_seconds: 60,
+            extra_args: match args.metrics_listen {
+                Some(address) => vec!["--metrics-listen".to_owned(), address.to_string()],
+                None => Vec::new(),
+            },
             ..ServerOptions::default()
         },
     )
@@ -508,12 +517,14 @@ async fn benchmark(args: Args) -> Result<()> {
         max_retry_wait: Duration::from_millis(50),
     };
     println!(
-        "server {} (pid {pid}), {} workers, batch {}, population {}, {} s",
+        "server {} (pid {pid}), {} workers, batch {}, population {}, {} s, metrics {}",
         evolve_tests::binary("evolve-server").display(),
         args.workers,
         args.batch,
         args.population,
-        args.seconds
+        args.seconds,
+        args.metrics_listen
+            .map_or_else(|| "off".to_owned(), |address| format!("on {address}"))
     );
     let cpu_before = thread_cpu_seconds(pid);
     let own_before = thread_cpu_seconds(std::process::id());
@@ -589,5 +600,27 @@ async fn benchmark(args: Args) -> Result<()> {
             error.rpc, error.code, error.message
         );
     }
+    if let Some(address) = args.metrics_listen {
+        let exposition = scrape_metrics(address)?;
+        let timed: Vec<&str> = exposition
+            .lines()
+            .filter(|line| line.starts_with("evolve_rpc_duration_seconds_count"))
+            .collect();
+        println!("metrics: RPC calls timed: {}", timed.join("; "));
+    }
     Ok(())
+}
+
+/// The body of `GET /metrics` at `address`.
+fn scrape_metrics(address: std::net::SocketAddr) -> Result<String> {
+    use std::io::{Read, Write};
+    let mut stream = std::net::TcpStream::connect(address)?;
+    stream.set_read_timeout(Some(Duration::from_secs(10)))?;
+    stream.write_all(b"GET /metrics HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n")?;
+    let mut response = String::new();
+    stream.read_to_string(&mut response)?;
+    let (_, body) = response
+        .split_once("\r\n\r\n")
+        .context("not an HTTP response")?;
+    Ok(body.to_owned())
 }
