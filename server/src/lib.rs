@@ -147,10 +147,7 @@ async fn serve(
     } = listeners;
     config.validate()?;
     // Installed before the store opens, so the leases re-queued at start are counted.
-    let exporter = match metrics {
-        Some(_) => Some(monitoring::install()),
-        None => None,
-    };
+    let exporter = metrics.as_ref().map(|_| monitoring::install());
     let db = config.db_path.display().to_string();
     let store_error = |source| ServerError::Store {
         path: db.clone(),
