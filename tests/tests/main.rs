@@ -10,6 +10,7 @@ mod faults;
 mod foraging_jobs;
 mod load;
 mod log_colours;
+mod operations;
 mod postgres;
 mod security;
 mod slurm;

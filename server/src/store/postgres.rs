@@ -25,6 +25,9 @@ mod activity;
 #[path = "export.rs"]
 #[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
 mod export;
+#[path = "metrics.rs"]
+#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
+mod metrics;
 #[path = "replays.rs"]
 #[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
 mod replays;

@@ -441,6 +441,8 @@ Options:
     --batch B        jobs per LeaseJobs call                   [default: 64]
     --population P   genomes per generation of the run         [default: 20000]
     --engines LIST   stores to measure in turn: sqlite, postgres [default: sqlite]
+    --metrics-listen ADDR  start the server with --metrics-listen ADDR (every RPC timed);
+                     the endpoint is scraped once at the end  [default: off]
     --help           this text";
 
 struct Args {
@@ -449,6 +451,7 @@ struct Args {
     batch: u32,
     population: u32,
     engines: Vec<Engine>,
+    metrics_listen: Option<std::net::SocketAddr>,
 }
 
 /// A store the coordinator runs on.
@@ -474,6 +477,7 @@ fn parse_args() -> Result<Args> {
         batch: 64,
         population: 20000,
         engines: vec![Engine::Sqlite],
+        metrics_listen: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -500,6 +504,7 @@ fn parse_args() -> Result<Args> {
                     })
                     .collect::<Result<_>>()?
             }
+            "--metrics-listen" => args.metrics_listen = Some(value.parse().with_context(bad)?),
             _ => bail!("unknown flag {flag}\n\n{USAGE}"),
         }
     }
@@ -546,6 +551,10 @@ async fn benchmark(args: &Args, engine: Engine) -> Result<f64> {
             lease_seconds: 60,
             postgres: (engine == Engine::Postgres)
                 .then(|| testpg::cluster(testpg::Durability::Defaults).fresh_database()),
+            extra_args: match args.metrics_listen {
+                Some(address) => vec!["--metrics-listen".to_owned(), address.to_string()],
+                None => Vec::new(),
+            },
             ..ServerOptions::default()
         },
     )
@@ -562,12 +571,14 @@ async fn benchmark(args: &Args, engine: Engine) -> Result<f64> {
         max_retry_wait: Duration::from_millis(50),
     };
     println!(
-        "server {} (pid {pid}), {} workers, batch {}, population {}, {} s",
+        "server {} (pid {pid}), {} workers, batch {}, population {}, {} s, metrics {}",
         evolve_tests::binary("evolve-server").display(),
         args.workers,
         args.batch,
         args.population,
-        args.seconds
+        args.seconds,
+        args.metrics_listen
+            .map_or_else(|| "off".to_owned(), |address| format!("on {address}"))
     );
     let cpu_before = thread_cpu_seconds(pid);
     let own_before = thread_cpu_seconds(std::process::id());
@@ -643,5 +654,27 @@ async fn benchmark(args: &Args, engine: Engine) -> Result<f64> {
             error.rpc, error.code, error.message
         );
     }
+    if let Some(address) = args.metrics_listen {
+        let exposition = scrape_metrics(address)?;
+        let timed: Vec<&str> = exposition
+            .lines()
+            .filter(|line| line.starts_with("evolve_rpc_duration_seconds_count"))
+            .collect();
+        println!("metrics: RPC calls timed: {}", timed.join("; "));
+    }
     Ok(report.evaluations_per_second())
+}
+
+/// The body of `GET /metrics` at `address`.
+fn scrape_metrics(address: std::net::SocketAddr) -> Result<String> {
+    use std::io::{Read, Write};
+    let mut stream = std::net::TcpStream::connect(address)?;
+    stream.set_read_timeout(Some(Duration::from_secs(10)))?;
+    stream.write_all(b"GET /metrics HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n")?;
+    let mut response = String::new();
+    stream.read_to_string(&mut response)?;
+    let (_, body) = response
+        .split_once("\r\n\r\n")
+        .context("not an HTTP response")?;
+    Ok(body.to_owned())
 }
