@@ -12,6 +12,24 @@
 //! **One writer**: the write pool holds exactly one connection, so transactions never contend
 //! for a write lock and a lease is never handed out twice, on either engine.
 
+/// An engine's `Statements` is pushed to as the query of the statement being written.
+macro_rules! statements_write_to_the_current_query {
+    () => {
+        impl std::ops::Deref for Statements {
+            type Target = QueryBuilder<Db>;
+            fn deref(&self) -> &QueryBuilder<Db> {
+                &self.query
+            }
+        }
+
+        impl std::ops::DerefMut for Statements {
+            fn deref_mut(&mut self) -> &mut QueryBuilder<Db> {
+                &mut self.query
+            }
+        }
+    };
+}
+
 mod migrations;
 pub mod postgres;
 mod records;

@@ -126,18 +126,7 @@ impl Statements {
     }
 }
 
-impl std::ops::Deref for Statements {
-    type Target = QueryBuilder<Db>;
-    fn deref(&self) -> &QueryBuilder<Db> {
-        &self.query
-    }
-}
-
-impl std::ops::DerefMut for Statements {
-    fn deref_mut(&mut self) -> &mut QueryBuilder<Db> {
-        &mut self.query
-    }
-}
+statements_write_to_the_current_query!();
 
 /// Inserts a generation's genomes (index = place in `rows`) in one statement, each column bound
 /// as one array (`unnest`): a statement of thousands of placeholders costs PostgreSQL far more

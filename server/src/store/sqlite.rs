@@ -108,18 +108,7 @@ impl Statements {
     }
 }
 
-impl std::ops::Deref for Statements {
-    type Target = QueryBuilder<Db>;
-    fn deref(&self) -> &QueryBuilder<Db> {
-        &self.query
-    }
-}
-
-impl std::ops::DerefMut for Statements {
-    fn deref_mut(&mut self) -> &mut QueryBuilder<Db> {
-        &mut self.query
-    }
-}
+statements_write_to_the_current_query!();
 
 /// Rows per multi-row INSERT or UPDATE (at most 6 parameters each, far below SQLite's 32766).
 const INSERT_CHUNK: usize = 500;
