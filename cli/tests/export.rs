@@ -8,85 +8,19 @@
 use std::process::{Command, Output};
 
 use prost::Message;
-use proto::v1::{
-    self as pb, user_service_client::UserServiceClient, worker_service_client::WorkerServiceClient,
-};
-use tonic::transport::Channel;
+use proto::v1::{self as pb, user_service_client::UserServiceClient};
 
-use crate::server_commands::start_server_with;
+use crate::server_commands::{channel, evolve_with, start_server_with};
 
 const POPULATION: u32 = 1000;
 const GENERATIONS: u32 = 12;
 const TRIALS: u32 = 2;
 const WEIGHTS: usize = 40;
 
-async fn channel(url: &str) -> Channel {
-    Channel::from_shared(url.to_owned())
-        .expect("url")
-        .connect()
-        .await
-        .expect("connect")
-}
-
 /// A trial's fitness as this test's worker reports it: the weights' sum plus the trial's seed
 /// as a fraction in [0, 1), so that the trials of one genome (their seeds differ) differ.
 fn trial_fitness(weights: &[f64], seed: u64) -> f64 {
     weights.iter().sum::<f64>() + (seed >> 11) as f64 / (1u64 << 53) as f64
-}
-
-/// Evolves the run to its end, as a worker would.
-async fn evolve(url: &str) {
-    let mut workers = WorkerServiceClient::new(channel(url).await);
-    let registered = workers
-        .register(pb::RegisterRequest {
-            hostname: "test".into(),
-            threads: 1,
-            version: "test".into(),
-        })
-        .await
-        .expect("register")
-        .into_inner();
-    loop {
-        let jobs = workers
-            .lease_jobs(pb::LeaseJobsRequest {
-                worker_id: registered.worker_id.clone(),
-                worker_secret: registered.worker_secret.clone(),
-                max_jobs: 1000,
-                wait_ms: 0,
-            })
-            .await
-            .expect("lease")
-            .into_inner()
-            .jobs;
-        if jobs.is_empty() {
-            break;
-        }
-        let results = jobs
-            .iter()
-            .map(|job| {
-                let Some(pb::job::Task::FitnessTrial(trial)) = &job.task else {
-                    panic!("a fitness trial");
-                };
-                pb::JobResult {
-                    job_id: job.job_id,
-                    lease_token: job.lease_token.clone(),
-                    fitness: trial_fitness(&trial.weights, job.seed),
-                    steps: 1,
-                    termination: "completed".into(),
-                    foraging: None,
-                }
-            })
-            .collect();
-        workers
-            .submit_results(pb::SubmitResultsRequest {
-                worker_id: registered.worker_id.clone(),
-                worker_secret: registered.worker_secret.clone(),
-                results,
-                lease_max_jobs: 0,
-            })
-            .await
-            .expect("submit");
-    }
 }
 
 /// Every genome of the run as the store has it (GetRunHistory, page by page).
@@ -237,7 +171,7 @@ fn an_export_streams_every_individual_of_a_run_bigger_than_a_message() {
             .await
             .expect("create")
             .into_inner();
-        evolve(&url).await;
+        evolve_with(&url, 1000, trial_fitness).await;
         run.run_id
     });
     let stored = coordinator.runtime.block_on(stored_genomes(&url, run_id));

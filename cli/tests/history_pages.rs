@@ -6,12 +6,9 @@
 use std::process::Command;
 
 use prost::Message;
-use proto::v1::{
-    self as pb, user_service_client::UserServiceClient, worker_service_client::WorkerServiceClient,
-};
-use tonic::transport::Channel;
+use proto::v1::{self as pb, user_service_client::UserServiceClient};
 
-use crate::server_commands::{Server, start_server_with};
+use crate::server_commands::{Server, channel, evolve_with, start_server_with};
 
 const POPULATION: u32 = 1000;
 const GENERATIONS: u32 = 15;
@@ -20,67 +17,9 @@ fn start() -> Server {
     start_server_with(|config| config.create_default_experiment = false)
 }
 
-async fn channel(url: &str) -> Channel {
-    Channel::from_shared(url.to_owned())
-        .expect("url")
-        .connect()
-        .await
-        .expect("connect")
-}
-
 /// Evolves the run to its end with a trivial fitness (the weights' sum), as a worker would.
 async fn evolve(url: &str, run_id: i64) {
-    let mut workers = WorkerServiceClient::new(channel(url).await);
-    let registered = workers
-        .register(pb::RegisterRequest {
-            hostname: "test".into(),
-            threads: 1,
-            version: "test".into(),
-        })
-        .await
-        .expect("register")
-        .into_inner();
-    loop {
-        let jobs = workers
-            .lease_jobs(pb::LeaseJobsRequest {
-                worker_id: registered.worker_id.clone(),
-                worker_secret: registered.worker_secret.clone(),
-                max_jobs: 500,
-                wait_ms: 0,
-            })
-            .await
-            .expect("lease")
-            .into_inner()
-            .jobs;
-        if jobs.is_empty() {
-            break;
-        }
-        let results = jobs
-            .iter()
-            .map(|job| {
-                let Some(pb::job::Task::FitnessTrial(trial)) = &job.task else {
-                    panic!("a fitness trial");
-                };
-                pb::JobResult {
-                    job_id: job.job_id,
-                    lease_token: job.lease_token.clone(),
-                    fitness: trial.weights.iter().sum::<f64>(),
-                    steps: 1,
-                    termination: "completed".into(),
-                    foraging: None,
-                }
-            })
-            .collect();
-        workers
-            .submit_results(pb::SubmitResultsRequest {
-                worker_id: registered.worker_id.clone(),
-                worker_secret: registered.worker_secret.clone(),
-                results,
-                lease_max_jobs: 0,
-            })
-            .await
-            .expect("submit");
-    }
+    evolve_with(url, 500, |weights, _| weights.iter().sum::<f64>()).await;
     let mut users = UserServiceClient::new(channel(url).await);
     let run = users
         .list_runs(pb::ListRunsRequest {})

@@ -3,6 +3,72 @@
 
 use std::process::{Command, Output};
 
+/// A gRPC channel to the coordinator at `url`.
+pub(crate) async fn channel(url: &str) -> tonic::transport::Channel {
+    tonic::transport::Channel::from_shared(url.to_owned())
+        .expect("url")
+        .connect()
+        .await
+        .expect("connect")
+}
+
+/// Evolves every pending job to the end, as a worker would but without the physics: each
+/// fitness trial's result is `fitness(weights, seed)`; leases up to `max_jobs` at a time.
+pub(crate) async fn evolve_with(url: &str, max_jobs: u32, fitness: impl Fn(&[f64], u64) -> f64) {
+    use proto::v1 as pb;
+    let mut workers = pb::worker_service_client::WorkerServiceClient::new(channel(url).await);
+    let registered = workers
+        .register(pb::RegisterRequest {
+            hostname: "test".into(),
+            threads: 1,
+            version: "test".into(),
+        })
+        .await
+        .expect("register")
+        .into_inner();
+    loop {
+        let jobs = workers
+            .lease_jobs(pb::LeaseJobsRequest {
+                worker_id: registered.worker_id.clone(),
+                worker_secret: registered.worker_secret.clone(),
+                max_jobs,
+                wait_ms: 0,
+            })
+            .await
+            .expect("lease")
+            .into_inner()
+            .jobs;
+        if jobs.is_empty() {
+            break;
+        }
+        let results = jobs
+            .iter()
+            .map(|job| {
+                let Some(pb::job::Task::FitnessTrial(trial)) = &job.task else {
+                    panic!("a fitness trial");
+                };
+                pb::JobResult {
+                    job_id: job.job_id,
+                    lease_token: job.lease_token.clone(),
+                    fitness: fitness(&trial.weights, job.seed),
+                    steps: 1,
+                    termination: "completed".into(),
+                    foraging: None,
+                }
+            })
+            .collect();
+        workers
+            .submit_results(pb::SubmitResultsRequest {
+                worker_id: registered.worker_id.clone(),
+                worker_secret: registered.worker_secret.clone(),
+                results,
+                lease_max_jobs: 0,
+            })
+            .await
+            .expect("submit");
+    }
+}
+
 /// A coordinator run in-process on 127.0.0.1 with a temporary database, stopped when dropped.
 pub(crate) struct Server {
     pub(crate) url: String,

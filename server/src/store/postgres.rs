@@ -319,14 +319,6 @@ impl Engine {
         Ok(0)
     }
 
-    /// True when the database holds no run at all.
-    pub(super) async fn is_empty(&self) -> Result<bool> {
-        let count: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM runs")
-            .fetch_one(&self.writer)
-            .await?;
-        Ok(count == 0)
-    }
-
     /// `"ok"` when every table of the schema reads through (PostgreSQL checks its own pages, with
     /// checksums when the cluster has them); otherwise the error.
     pub(super) async fn integrity_check(&self) -> Result<String> {

@@ -75,6 +75,14 @@ pub(crate) struct ForagingInputs {
 }
 
 impl Engine {
+    /// True when the database holds no run at all.
+    pub async fn is_empty(&self) -> Result<bool> {
+        let count: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM runs")
+            .fetch_one(&self.writer)
+            .await?;
+        Ok(count == 0)
+    }
+
     /// Creates a run. With `depends_on` runs that have not all finished it waits; otherwise it
     /// starts at once (a salience run needs finished wall-seek, corner-seek and cylinder-seek runs
     /// among its dependencies). Returns the run id and the changes.

@@ -299,14 +299,6 @@ impl Engine {
         Ok(row.try_get(2)?)
     }
 
-    /// True when the database holds no run at all.
-    pub(super) async fn is_empty(&self) -> Result<bool> {
-        let count: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM runs")
-            .fetch_one(&self.writer)
-            .await?;
-        Ok(count == 0)
-    }
-
     /// `PRAGMA integrity_check`'s answer ("ok" when the file is sound).
     pub(super) async fn integrity_check(&self) -> Result<String> {
         Ok(sqlx::query_scalar("PRAGMA integrity_check")
