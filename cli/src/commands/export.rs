@@ -163,11 +163,17 @@ impl Export {
             ExportFormat::Jsonl => Sink::Jsonl(out),
         };
         let mut count = 0u64;
+        // On a terminal, a count of what has arrived (a large run takes a while); nothing
+        // otherwise (indicatif draws only to a terminal).
+        let progress = indicatif::ProgressBar::new_spinner();
+        progress.set_message(format!("exporting run {run_id}"));
+        progress.enable_steady_tick(std::time::Duration::from_millis(200));
         loop {
             let page = match stream.message().await {
                 Ok(Some(page)) => page,
                 Ok(None) => break,
                 Err(status) => {
+                    progress.finish_and_clear();
                     let error = call_error(config, "ExportRun", status).await;
                     bail!(
                         "the export of run {run_id} broke off after {count} individuals: {error}"
@@ -179,7 +185,9 @@ impl Export {
                     .with_context(|| format!("cannot write the export of run {run_id}"))?;
                 count += 1;
             }
+            progress.set_message(format!("exporting run {run_id}: {count} individuals"));
         }
+        progress.finish_and_clear();
         let out = match sink {
             Sink::Csv(table) => table
                 .into_inner()
