@@ -805,7 +805,7 @@ impl Store {
     }
 
     /// `PRAGMA integrity_check`'s answer (`"ok"` when sound); on PostgreSQL, `"ok"` when every
-    /// table reads through.
+    /// table reads through and every reference the schema leaves to the writer holds.
     pub async fn integrity_check(&self) -> Result<String> {
         match &self.pool {
             Pool::Sqlite(pool) => {
@@ -821,7 +821,12 @@ impl Store {
                         .fetch_one(pool)
                         .await?;
                 }
-                Ok("ok".into())
+                let rows = sqlx::query(evolve_server::store::postgres::REFERENCE_CHECK)
+                    .fetch_all(pool)
+                    .await?;
+                Ok(evolve_server::store::postgres::broken_references(
+                    rows.iter().map(|row| (row.get(0), row.get(1))).collect(),
+                ))
             }
         }
     }

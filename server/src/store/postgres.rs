@@ -207,6 +207,148 @@ pub(super) async fn set_genome_fitness(conn: &mut Conn, fitness: &[(i64, f64)]) 
     Ok(())
 }
 
+/// Stores a batch of results, the common case of a submission but its lease, in one statement
+/// (one round trip to the server, which costs more than the rows): data-modifying `WITH` parts
+/// update the worker's counters, the jobs (the results bound as column arrays, so the
+/// statement's text is the same for every batch and every float is stored exactly), and the
+/// counters of the generations and runs of the jobs stored. The statement returns one row: the
+/// worker known, the results stored, the generations whose last job this was, and the counts the
+/// worker's share of a lease is computed from (workers seen within `share_lease_ms` are live).
+/// The caller rolls it all back unless every result was stored.
+///
+/// Every part of a statement reads the database as it was before the statement, so the share's
+/// counts are corrected by the results stored: every stored job was leased to this worker in an
+/// open generation, and is neither held nor open any more.
+async fn store_results(
+    conn: &mut Conn,
+    worker: &WorkerKey,
+    results: &[JobResult],
+    now: i64,
+    share_lease_ms: Option<i64>,
+) -> Result<work::StoredBatch> {
+    let mut ids = Vec::with_capacity(results.len());
+    let mut tokens = Vec::with_capacity(results.len());
+    let mut fitnesses = Vec::with_capacity(results.len());
+    let mut steps = Vec::with_capacity(results.len());
+    let mut terminations = Vec::with_capacity(results.len());
+    let mut cylinders = Vec::with_capacity(results.len());
+    let mut last_deposits = Vec::with_capacity(results.len());
+    let mut switches = Vec::with_capacity(results.len());
+    let mut none_fractions = Vec::with_capacity(results.len());
+    for result in results {
+        let summary = result.foraging.as_ref();
+        ids.push(result.job_id.0);
+        tokens.push(result.lease_token.as_str());
+        fitnesses.push(result.fitness);
+        steps.push(i64::from(result.steps));
+        terminations.push(result.termination.as_str());
+        cylinders.push(summary.map(|s| i64::from(s.cylinders_deposited)));
+        last_deposits.push(summary.map(|s| s.last_deposit_seconds));
+        switches.push(summary.map(|s| i64::from(s.behaviour_switches)));
+        none_fractions.push(summary.map(|s| s.none_fraction));
+    }
+    let sql = format!(
+        "WITH w AS (UPDATE workers SET last_seen_unix_ms = $1, jobs_done = jobs_done + $2 \
+         WHERE worker_id = $3 AND secret_sha256 = $4 RETURNING threads), \
+         r AS (SELECT * FROM unnest($5::BIGINT[], $6::TEXT[], $7::DOUBLE PRECISION[], \
+         $8::BIGINT[], $9::TEXT[], $10::BIGINT[], $11::DOUBLE PRECISION[], $12::BIGINT[], \
+         $13::DOUBLE PRECISION[]) AS r(id, token, fitness, steps, termination, cylinders, \
+         last_deposit, switches, none_fraction)), \
+         stored AS (UPDATE jobs SET state = 'done', fitness = r.fitness, steps = r.steps, \
+         termination = r.termination, cylinders_deposited = r.cylinders, \
+         last_deposit_seconds = r.last_deposit, behaviour_switches = r.switches, \
+         none_fraction = r.none_fraction, deadline_unix_ms = NULL, done_unix_ms = $1 \
+         FROM r WHERE jobs.job_id = r.id AND jobs.state = 'leased' AND jobs.lease_token = r.token \
+         AND jobs.worker_id = $3 AND jobs.deadline_unix_ms >= $1 AND {foraging} \
+         RETURNING jobs.run_id, jobs.generation), \
+         counts AS (SELECT run_id, generation, COUNT(*) AS n FROM stored \
+         GROUP BY run_id, generation), \
+         g AS (UPDATE generations SET jobs_done = generations.jobs_done + counts.n FROM counts \
+         WHERE generations.run_id = counts.run_id AND generations.generation = counts.generation \
+         RETURNING generations.run_id, generations.generation, \
+         generations.jobs_done = generations.jobs_total AS complete), \
+         u AS (UPDATE runs SET jobs_done = runs.jobs_done + b.n FROM (SELECT run_id, \
+         SUM(n) AS n FROM counts GROUP BY run_id) AS b WHERE runs.run_id = b.run_id \
+         RETURNING runs.run_id), \
+         n AS (SELECT COUNT(*) AS n FROM stored) \
+         SELECT EXISTS (SELECT 1 FROM w), n.n, \
+         ARRAY(SELECT run_id FROM g WHERE complete ORDER BY run_id, generation), \
+         ARRAY(SELECT generation FROM g WHERE complete ORDER BY run_id, generation), \
+         (SELECT threads FROM w), \
+         coalesce((SELECT CAST(sum(threads) AS BIGINT) FROM workers WHERE worker_id = $3 \
+         OR last_seen_unix_ms >= $14), 0), \
+         (SELECT CAST(coalesce(sum(jobs_total - jobs_done), 0) AS BIGINT) FROM generations \
+         WHERE completed_unix_ms IS NULL) - n.n, \
+         (SELECT COUNT(*) FROM jobs WHERE state = 'leased' AND worker_id = $3) - n.n \
+         FROM n",
+        foraging = work::FORAGING_SUMMARY_WHERE_NEEDED,
+    );
+    let row = sqlx::query(sqlx::AssertSqlSafe(sql))
+        .bind(now)
+        .bind(results.len() as i64)
+        .bind(worker.id.as_str())
+        .bind(worker.secret_hash())
+        .bind(ids)
+        .bind(tokens)
+        .bind(fitnesses)
+        .bind(steps)
+        .bind(terminations)
+        .bind(cylinders)
+        .bind(last_deposits)
+        .bind(switches)
+        .bind(none_fractions)
+        .bind(now - share_lease_ms.unwrap_or(0))
+        .fetch_one(&mut *conn)
+        .await?;
+    let stored: i64 = row.try_get(1)?;
+    let runs: Vec<i64> = row.try_get(2)?;
+    let generations: Vec<i64> = row.try_get(3)?;
+    Ok(work::StoredBatch {
+        worker_known: row.try_get(0)?,
+        stored: stored as usize,
+        completed: runs
+            .into_iter()
+            .zip(generations)
+            .map(|(run, generation)| (RunId(run), generation as u32))
+            .collect(),
+        share_counts: share_lease_ms
+            .map(|_| work::ShareCounts::from_row(&row, 4))
+            .transpose()?,
+    })
+}
+
+/// Counts, per reference the schema does not declare (`migrations/postgres/0002_…`), the rows
+/// whose reference leads nowhere: rows of (reference, count), every count 0 in a sound store.
+/// Reads every genome and job: for checks, not for the hot path.
+pub const REFERENCE_CHECK: &str = "\
+    SELECT 'genomes.run_id', COUNT(*) FROM genomes g \
+    WHERE NOT EXISTS (SELECT 1 FROM runs r WHERE r.run_id = g.run_id) \
+    UNION ALL SELECT 'genomes.parent_a', COUNT(*) FROM genomes g WHERE g.parent_a IS NOT NULL \
+    AND NOT EXISTS (SELECT 1 FROM genomes p WHERE p.genome_id = g.parent_a) \
+    UNION ALL SELECT 'genomes.parent_b', COUNT(*) FROM genomes g WHERE g.parent_b IS NOT NULL \
+    AND NOT EXISTS (SELECT 1 FROM genomes p WHERE p.genome_id = g.parent_b) \
+    UNION ALL SELECT 'jobs.genome_id', COUNT(*) FROM jobs j \
+    WHERE NOT EXISTS (SELECT 1 FROM genomes g WHERE g.genome_id = j.genome_id) \
+    UNION ALL SELECT 'jobs.run_id', COUNT(*) FROM jobs j \
+    WHERE NOT EXISTS (SELECT 1 FROM runs r WHERE r.run_id = j.run_id) \
+    UNION ALL SELECT 'jobs.worker_id', COUNT(*) FROM jobs j WHERE j.worker_id IS NOT NULL \
+    AND NOT EXISTS (SELECT 1 FROM workers w WHERE w.worker_id = j.worker_id)";
+
+/// `"ok"` when every count of [`REFERENCE_CHECK`]'s rows is 0; otherwise each broken reference
+/// with its count of rows.
+pub fn broken_references(counts: Vec<(String, i64)>) -> String {
+    let broken: Vec<String> = counts
+        .into_iter()
+        .filter(|&(_, count)| count != 0)
+        .map(|(reference, count)| format!("{count} rows whose {reference} leads nowhere"))
+        .collect();
+    if broken.is_empty() {
+        "ok".into()
+    } else {
+        broken.join("; ")
+    }
+}
+
 /// The key of the advisory lock a coordinator holds on its database: "evolve" in ASCII.
 pub const COORDINATOR_LOCK: i64 = 0x65_76_6f_6c_76_65;
 
@@ -320,13 +462,19 @@ impl Engine {
     }
 
     /// `"ok"` when every table of the schema reads through (PostgreSQL checks its own pages, with
-    /// checksums when the cluster has them); otherwise the error.
+    /// checksums when the cluster has them) and every reference the schema leaves to the writer
+    /// holds ([`REFERENCE_CHECK`]); otherwise what is wrong.
     pub(super) async fn integrity_check(&self) -> Result<String> {
         for table in ["runs", "generations", "genomes", "jobs", "workers"] {
             sqlx::query(sqlx::AssertSqlSafe(format!("SELECT COUNT(*) FROM {table}")))
                 .fetch_one(&self.reader)
                 .await?;
         }
-        Ok("ok".into())
+        let rows = sqlx::query(REFERENCE_CHECK).fetch_all(&self.reader).await?;
+        Ok(broken_references(
+            rows.iter()
+                .map(|row| Ok((row.try_get(0)?, row.try_get(1)?)))
+                .collect::<Result<Vec<(String, i64)>>>()?,
+        ))
     }
 }

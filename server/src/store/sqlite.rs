@@ -180,6 +180,128 @@ pub(super) async fn set_genome_fitness(conn: &mut Conn, fitness: &[(i64, f64)]) 
     Ok(())
 }
 
+/// Stores a batch of results, the common case of a submission but its lease, in one call to
+/// SQLite's thread (each call is two thread wake-ups, which cost more than the statements): the
+/// worker's counters, the results (one multi-row UPDATE per chunk, every value bound so floats
+/// are stored exactly), the counters of their generations and runs, and, with `share_lease_ms`,
+/// the counts the worker's share of a lease is computed from (workers seen within that many ms
+/// are live). The caller rolls it all back unless every result was stored.
+///
+/// The statements go as one query string whose rows are told apart by a tag in their first
+/// column; sqlx's SQLite driver runs the statements of one query in order, binding the
+/// parameters across them (the store's tests exercise it on every submission, so a driver that
+/// stopped doing so would fail them, not corrupt data: the transaction is rolled back on any
+/// error).
+async fn store_results(
+    conn: &mut Conn,
+    worker: &WorkerKey,
+    results: &[JobResult],
+    now: i64,
+    share_lease_ms: Option<i64>,
+) -> Result<work::StoredBatch> {
+    let worker_id = worker.id.as_str();
+    let mut query = Statements::new("UPDATE workers SET last_seen_unix_ms = ");
+    query.push_bind(now);
+    query.push(", jobs_done = jobs_done + ");
+    query.push_bind(results.len() as i64);
+    query.push(" WHERE worker_id = ");
+    query.push_bind(worker_id);
+    query.push(" AND secret_sha256 = ");
+    query.push_bind(worker.secret_hash());
+    query.push(" RETURNING 'worker'");
+    query.end_statement();
+    for chunk in results.chunks(INSERT_CHUNK) {
+        query.push(
+            "WITH r(id, token, fitness, steps, termination, cylinders, last_deposit, \
+             switches, none_fraction) AS (",
+        );
+        query.push_values(chunk, |mut row, result| {
+            let summary = result.foraging.as_ref();
+            row.push_bind(result.job_id.0)
+                .push_bind(result.lease_token.clone())
+                .push_bind(result.fitness)
+                .push_bind(i64::from(result.steps))
+                .push_bind(result.termination.clone())
+                .push_bind(summary.map(|s| i64::from(s.cylinders_deposited)))
+                .push_bind(summary.map(|s| s.last_deposit_seconds))
+                .push_bind(summary.map(|s| i64::from(s.behaviour_switches)))
+                .push_bind(summary.map(|s| s.none_fraction));
+        });
+        query.push(
+            ") UPDATE jobs SET state = 'done', fitness = r.fitness, steps = r.steps, \
+             termination = r.termination, cylinders_deposited = r.cylinders, \
+             last_deposit_seconds = r.last_deposit, behaviour_switches = r.switches, \
+             none_fraction = r.none_fraction, deadline_unix_ms = NULL, done_unix_ms = ",
+        );
+        query.push_bind(now);
+        query.push(
+            " FROM r WHERE jobs.job_id = r.id AND jobs.state = 'leased' \
+             AND jobs.lease_token = r.token AND jobs.worker_id = ",
+        );
+        query.push_bind(worker_id);
+        query.push(" AND jobs.deadline_unix_ms >= ");
+        query.push_bind(now);
+        query.push(" AND ");
+        query.push(work::FORAGING_SUMMARY_WHERE_NEEDED);
+        query.push(" RETURNING 'stored'");
+        query.end_statement();
+    }
+    if !results.is_empty() {
+        // The counters count the batch's jobs; were any of them not stored, the caller rolls
+        // everything back.
+        let ids = json_of_results(results);
+        query.push(
+            "UPDATE generations SET jobs_done = jobs_done + b.n FROM (SELECT run_id, \
+             generation, COUNT(*) AS n FROM jobs WHERE job_id ",
+        );
+        query.push(IN_JSON_IDS_OPEN);
+        query.push_bind(ids.clone());
+        query.push(IN_JSON_IDS_CLOSE);
+        query.push(
+            " GROUP BY run_id, generation) AS b WHERE generations.run_id = b.run_id \
+             AND generations.generation = b.generation RETURNING 'generation', \
+             generations.run_id, generations.generation, \
+             generations.jobs_done = generations.jobs_total",
+        );
+        query.end_statement();
+        query.push(
+            "UPDATE runs SET jobs_done = jobs_done + b.n FROM (SELECT run_id, COUNT(*) AS n \
+             FROM jobs WHERE job_id ",
+        );
+        query.push(IN_JSON_IDS_OPEN);
+        query.push_bind(ids);
+        query.push(IN_JSON_IDS_CLOSE);
+        query.push(" GROUP BY run_id) AS b WHERE runs.run_id = b.run_id");
+        query.end_statement();
+    }
+    if let Some(lease_ms) = share_lease_ms {
+        work::push_share_counts(&mut query, worker, now, lease_ms);
+    }
+    let mut batch = work::StoredBatch::default();
+    for row in query.fetch_all(&mut *conn).await? {
+        let part: &str = row.try_get(0)?;
+        match part {
+            "worker" => batch.worker_known = true,
+            "stored" => batch.stored += 1,
+            "generation" => {
+                if row.try_get::<bool, _>(3)? {
+                    let generation = row.try_get::<i64, _>(2)? as u32;
+                    batch.completed.push((RunId(row.try_get(1)?), generation));
+                }
+            }
+            "share" => batch.share_counts = Some(work::ShareCounts::from_row(&row, 1)?),
+            other => return Err(Error::Corrupt(format!("unexpected row {other:?}"))),
+        }
+    }
+    Ok(batch)
+}
+
+/// The batch's job ids as a JSON array (for `json_each`).
+fn json_of_results(results: &[JobResult]) -> String {
+    let ids: Vec<String> = results.iter().map(|r| r.job_id.to_string()).collect();
+    format!("[{}]", ids.join(","))
+}
+
 /// The writer's own automatic checkpoint starts at this many WAL pages (about 40 MB), a backstop:
 /// the background checkpoint normally keeps the WAL far shorter.
 pub const WRITER_AUTOCHECKPOINT_PAGES: u32 = 10_000;

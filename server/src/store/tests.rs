@@ -96,6 +96,27 @@ on_both_engines!(
     idle_registrations_are_retired_and_provenance_is_kept,
 );
 
+/// On PostgreSQL the references written on the hot path are not declared
+/// (`migrations/postgres/0002_…`): the integrity check finds one that leads nowhere.
+#[tokio::test]
+async fn on_postgres_the_integrity_check_finds_a_reference_leading_nowhere() {
+    let (_dir, store, run_id) = store_with_run(Kind::Postgres, 4, 2, 10).await;
+    assert_eq!(store.integrity_check().await.unwrap(), "ok");
+    store
+        .raw()
+        .await
+        .execute_with_i64(
+            "UPDATE jobs SET genome_id = genome_id + 1000000 \
+             WHERE job_id = (SELECT MIN(job_id) FROM jobs WHERE run_id = $1)",
+            run_id.0,
+        )
+        .await;
+    assert_eq!(
+        store.integrity_check().await.unwrap(),
+        "1 rows whose jobs.genome_id leads nowhere"
+    );
+}
+
 fn counts(pending: u64, leased: u64, done: u64) -> JobCounts {
     JobCounts {
         pending,

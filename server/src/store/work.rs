@@ -12,13 +12,9 @@ use evo::run::JobState;
 use evo::{Behaviour, GenomeId, JobId, RunId};
 use sqlx::Row;
 
-/// Results per multi-row UPDATE (9 parameters each, far below SQLite's 32766).
-const UPDATE_CHUNK: usize = 500;
-
 use super::{
-    Changes, Conn, DbRow, Engine, FitnessTask, ForagingTask, IN_JSON_IDS_CLOSE, IN_JSON_IDS_OPEN,
-    JobCounts, JobResult, LeasedJob, Statements, TaskSpec, WorkerSeen, in_json_ids,
-    json_id_token_pairs,
+    Changes, Conn, DbRow, Engine, FitnessTask, ForagingTask, JobCounts, JobResult, LeasedJob,
+    Statements, TaskSpec, WorkerSeen, in_json_ids, json_id_token_pairs,
     runs::{complete_generation, foraging_inputs_of, genome_weights, load_params},
     weights_from_blob,
 };
@@ -146,7 +142,9 @@ impl Engine {
         let mut query = Statements::new("");
         push_share_counts(&mut query, worker, now, self.lease_ms);
         let row = query.fetch_one(&mut *conn).await?;
-        Ok(share_of(&row, max_jobs)?.map(|demand| evo::lease::lease_share(&demand)))
+        Ok(ShareCounts::from_row(&row, 1)?
+            .demand(max_jobs)?
+            .map(|demand| evo::lease::lease_share(&demand)))
     }
 
     /// Leases up to `max_jobs` pending jobs inside a transaction (the caller has checked the
@@ -447,18 +445,11 @@ impl Engine {
         }
     }
 
-    /// The whole common case of a submission but its lease in one call to SQLite's thread (each
-    /// call is two thread wake-ups, which cost more than the statements): the worker's counters,
-    /// the results (one multi-row UPDATE per chunk, every value bound so floats are stored
-    /// exactly), the counters of their generations and runs, and, when `lease_max_jobs` is not
-    /// zero, the counts the worker's share of a lease is computed from. The caller rolls it all
-    /// back unless every result was stored, and otherwise leases the share.
-    ///
-    /// The statements go as one query string whose rows are told apart by a tag in their first
-    /// column; sqlx's SQLite driver runs the statements of one query in order, binding the
-    /// parameters across them (the store's tests exercise it on every submission, so a driver
-    /// that stopped doing so would fail them, not corrupt data: the transaction is rolled back
-    /// on any error).
+    /// The whole common case of a submission but its lease, in one round trip where the engine
+    /// allows (see the engines' `store_results`): the worker's counters, the results, the
+    /// counters of their generations and runs, and, when `lease_max_jobs` is not zero, the
+    /// worker's share of a lease once the results are stored. The caller rolls it all back
+    /// unless every result was stored, and otherwise leases the share.
     async fn submission_round_trip(
         &self,
         conn: &mut Conn,
@@ -467,111 +458,22 @@ impl Engine {
         lease_max_jobs: u32,
         now: i64,
     ) -> Result<RoundTrip> {
-        let worker_id = worker.id.as_str();
-        let mut query = Statements::new("UPDATE workers SET last_seen_unix_ms = ");
-        query.push_bind(now);
-        query.push(", jobs_done = jobs_done + ");
-        query.push_bind(results.len() as i64);
-        query.push(" WHERE worker_id = ");
-        query.push_bind(worker_id);
-        query.push(" AND secret_sha256 = ");
-        query.push_bind(worker.secret_hash());
-        query.push(" RETURNING 'worker'");
-        query.end_statement();
-        for chunk in results.chunks(UPDATE_CHUNK) {
-            query.push(
-                "WITH r(id, token, fitness, steps, termination, cylinders, last_deposit, \
-                 switches, none_fraction) AS (",
-            );
-            query.push_values(chunk, |mut row, result| {
-                let summary = result.foraging.as_ref();
-                row.push_bind(result.job_id.0)
-                    .push_bind(result.lease_token.clone())
-                    .push_bind(result.fitness)
-                    .push_bind(i64::from(result.steps))
-                    .push_bind(result.termination.clone())
-                    .push_bind(summary.map(|s| i64::from(s.cylinders_deposited)))
-                    .push_bind(summary.map(|s| s.last_deposit_seconds))
-                    .push_bind(summary.map(|s| i64::from(s.behaviour_switches)))
-                    .push_bind(summary.map(|s| s.none_fraction));
-            });
-            query.push(
-                ") UPDATE jobs SET state = 'done', fitness = r.fitness, steps = r.steps, \
-                 termination = r.termination, cylinders_deposited = r.cylinders, \
-                 last_deposit_seconds = r.last_deposit, behaviour_switches = r.switches, \
-                 none_fraction = r.none_fraction, deadline_unix_ms = NULL, done_unix_ms = ",
-            );
-            query.push_bind(now);
-            query.push(
-                " FROM r WHERE jobs.job_id = r.id AND jobs.state = 'leased' \
-                 AND jobs.lease_token = r.token AND jobs.worker_id = ",
-            );
-            query.push_bind(worker_id);
-            query.push(" AND jobs.deadline_unix_ms >= ");
-            query.push_bind(now);
-            query.push(
-                " AND (r.cylinders IS NOT NULL OR NOT EXISTS (SELECT 1 FROM runs x \
-                 JOIN generations n ON n.run_id = x.run_id WHERE x.run_id = jobs.run_id \
-                 AND n.generation = jobs.generation AND (x.behaviour = 'salience' \
-                 OR (x.selection_in_foraging = 1 AND n.kind = 'selection')))) \
-                 RETURNING 'stored'",
-            );
-            query.end_statement();
-        }
-        if !results.is_empty() {
-            // The counters count the batch's jobs; were any of them not stored, the caller
-            // rolls everything back.
-            let ids = json_of_results(results);
-            query.push(
-                "UPDATE generations SET jobs_done = jobs_done + b.n FROM (SELECT run_id, \
-                 generation, COUNT(*) AS n FROM jobs WHERE job_id ",
-            );
-            query.push(IN_JSON_IDS_OPEN);
-            query.push_bind(ids.clone());
-            query.push(IN_JSON_IDS_CLOSE);
-            query.push(
-                " GROUP BY run_id, generation) AS b WHERE generations.run_id = b.run_id \
-                 AND generations.generation = b.generation RETURNING 'generation', \
-                 generations.run_id, generations.generation, \
-                 generations.jobs_done = generations.jobs_total",
-            );
-            query.end_statement();
-            query.push(
-                "UPDATE runs SET jobs_done = jobs_done + b.n FROM (SELECT run_id, COUNT(*) AS n \
-                 FROM jobs WHERE job_id ",
-            );
-            query.push(IN_JSON_IDS_OPEN);
-            query.push_bind(ids);
-            query.push(IN_JSON_IDS_CLOSE);
-            query.push(" GROUP BY run_id) AS b WHERE runs.run_id = b.run_id");
-            query.end_statement();
-        }
-        if lease_max_jobs > 0 {
-            push_share_counts(&mut query, worker, now, self.lease_ms);
-        }
-        let mut round_trip = RoundTrip::default();
-        for row in query.fetch_all(&mut *conn).await? {
-            let part: &str = row.try_get(0)?;
-            match part {
-                "worker" => round_trip.worker_known = true,
-                "stored" => round_trip.stored += 1,
-                "generation" => {
-                    if row.try_get::<bool, _>(3)? {
-                        let generation = row.try_get::<i64, _>(2)? as u32;
-                        round_trip
-                            .completed
-                            .push((RunId(row.try_get(1)?), generation));
-                    }
-                }
-                "share" => {
-                    round_trip.share = share_of(&row, lease_max_jobs)?
-                        .map_or(0, |demand| evo::lease::lease_share(&demand));
-                }
-                other => return Err(Error::Corrupt(format!("unexpected row {other:?}"))),
-            }
-        }
-        round_trip.completed.sort_unstable();
-        Ok(round_trip)
+        let share_lease_ms = (lease_max_jobs > 0).then_some(self.lease_ms);
+        let batch = super::store_results(conn, worker, results, now, share_lease_ms).await?;
+        let share = match batch.share_counts {
+            Some(counts) => counts
+                .demand(lease_max_jobs)?
+                .map_or(0, |demand| evo::lease::lease_share(&demand)),
+            None => 0,
+        };
+        let mut completed = batch.completed;
+        completed.sort_unstable();
+        Ok(RoundTrip {
+            worker_known: batch.worker_known,
+            stored: batch.stored,
+            completed,
+            share,
+        })
     }
 
     /// Workers seen since `since` (Unix ms), with the jobs they hold now.
@@ -629,6 +531,72 @@ struct RoundTrip {
     completed: Vec<(RunId, u32)>,
     /// The worker's share of the pending jobs once the results are stored (0 without a lease).
     share: u64,
+}
+
+/// The condition, on a `jobs` row being stored from a result row `r` (column `cylinders`), that
+/// a foraging trial's result carries its foraging summary: it may lack one only when the job is
+/// not a foraging trial (a salience run's, or a selection round's run in the foraging arena).
+pub(super) const FORAGING_SUMMARY_WHERE_NEEDED: &str = "(r.cylinders IS NOT NULL OR NOT EXISTS (SELECT 1 FROM runs x \
+     JOIN generations n ON n.run_id = x.run_id WHERE x.run_id = jobs.run_id \
+     AND n.generation = jobs.generation AND (x.behaviour = 'salience' \
+     OR (x.selection_in_foraging = 1 AND n.kind = 'selection'))))";
+
+/// What an engine's `store_results` found.
+#[derive(Default)]
+pub(super) struct StoredBatch {
+    /// The worker is registered with the secret it presented.
+    pub(super) worker_known: bool,
+    /// Results stored.
+    pub(super) stored: usize,
+    /// (run, generation) whose last job the batch was.
+    pub(super) completed: Vec<(RunId, u32)>,
+    /// The counts of the worker's share of a lease once the results are stored, when asked for.
+    pub(super) share_counts: Option<ShareCounts>,
+}
+
+/// The counts a worker's share of a lease is computed from (see [`push_share_counts`]).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct ShareCounts {
+    /// The worker's threads; `None` for an unknown worker.
+    pub(super) threads: Option<i64>,
+    /// Threads of the live workers and the worker's own.
+    pub(super) live_threads: i64,
+    /// Jobs not yet done in the open generations.
+    pub(super) open_jobs: i64,
+    /// Jobs the worker holds.
+    pub(super) held: i64,
+}
+
+impl ShareCounts {
+    /// The four counts in columns `first..first + 4` of `row`.
+    pub(super) fn from_row(row: &DbRow, first: usize) -> Result<ShareCounts> {
+        Ok(ShareCounts {
+            threads: row.try_get(first)?,
+            live_threads: row.try_get(first + 1)?,
+            open_jobs: row.try_get(first + 2)?,
+            held: row.try_get(first + 3)?,
+        })
+    }
+
+    /// The demand of a lease of up to `max_jobs` (capped at [`MAX_JOBS_PER_LEASE`]); `None` for
+    /// an unknown worker.
+    fn demand(&self, max_jobs: u32) -> Result<Option<LeaseDemand>> {
+        let Some(threads) = self.threads else {
+            return Ok(None);
+        };
+        let count = |value: i64| -> Result<u64> {
+            u64::try_from(value)
+                .map_err(|_| Error::Corrupt(format!("a negative job count {value}")))
+        };
+        Ok(Some(LeaseDemand {
+            asked: u64::from(max_jobs.min(MAX_JOBS_PER_LEASE)),
+            threads: u64::try_from(threads)
+                .map_err(|_| Error::Corrupt(format!("a worker with {threads} threads")))?,
+            live_threads: count(self.live_threads)?,
+            open_jobs: count(self.open_jobs)?,
+            held: count(self.held)?,
+        }))
+    }
 }
 
 /// One job a lease marked, as its UPDATE returned it.
@@ -731,17 +699,16 @@ fn json_of_tokens(tokens: &[&str]) -> String {
     json
 }
 
-/// The batch's job ids as a JSON array (for `json_each`).
-fn json_of_results(results: &[JobResult]) -> String {
-    let ids: Vec<String> = results.iter().map(|r| r.job_id.to_string()).collect();
-    format!("[{}]", ids.join(","))
-}
-
 /// Appends the statement that reads, tagged `'share'`, the counts a worker's share of a lease
-/// is computed from (see [`share_of`]): its threads (NULL for an unknown worker), the threads of
+/// is computed from ([`ShareCounts`]): its threads (NULL for an unknown worker), the threads of
 /// the live workers (seen within `lease_ms` of `now`) and its own, the jobs not yet done in the
 /// open generations, and the jobs it holds.
-fn push_share_counts(query: &mut Statements, worker: &WorkerKey, now: i64, lease_ms: i64) {
+pub(super) fn push_share_counts(
+    query: &mut Statements,
+    worker: &WorkerKey,
+    now: i64,
+    lease_ms: i64,
+) {
     let worker_id = worker.id.as_str();
     query.push("SELECT 'share', (SELECT threads FROM workers WHERE worker_id = ");
     query.push_bind(worker_id.to_owned());
@@ -759,26 +726,6 @@ fn push_share_counts(query: &mut Statements, worker: &WorkerKey, now: i64, lease
     query.push_bind(worker_id.to_owned());
     query.push(")");
     query.end_statement();
-}
-
-/// The demand of a lease of up to `max_jobs` (capped at [`MAX_JOBS_PER_LEASE`]) from its
-/// `'share'` row; `None` for an unknown worker.
-fn share_of(row: &DbRow, max_jobs: u32) -> Result<Option<LeaseDemand>> {
-    let Some(threads) = row.try_get::<Option<i64>, _>(1)? else {
-        return Ok(None);
-    };
-    let count = |index: usize| -> Result<u64> {
-        let value: i64 = row.try_get(index)?;
-        u64::try_from(value).map_err(|_| Error::Corrupt(format!("a negative job count {value}")))
-    };
-    Ok(Some(LeaseDemand {
-        asked: u64::from(max_jobs.min(MAX_JOBS_PER_LEASE)),
-        threads: u64::try_from(threads)
-            .map_err(|_| Error::Corrupt(format!("a worker with {threads} threads")))?,
-        live_threads: count(2)?,
-        open_jobs: count(3)?,
-        held: count(4)?,
-    }))
 }
 
 /// Appends the statement that leases `share` pending jobs (oldest first; fewer if fewer are
