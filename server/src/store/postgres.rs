@@ -44,7 +44,7 @@ mod worker_cleanup;
 use std::{
     collections::BTreeMap,
     str::FromStr,
-    sync::{Arc, Mutex},
+    sync::{Arc, Mutex, atomic::AtomicI64},
     time::Duration,
 };
 
@@ -362,6 +362,11 @@ pub struct Engine {
     pub(super) lease_ms: i64,
     /// Each running run's job task without the genome (see `Engine::task_template`).
     templates: Arc<Mutex<BTreeMap<(RunId, bool), work::TaskTemplate>>>,
+    /// No job below this id is pending, but for a lease rolled back or an id SQLite reused: a
+    /// lease scans the pending jobs from here, past the index entries of the jobs leased
+    /// before it (PostgreSQL keeps those until they are vacuumed), and below it only when it
+    /// found too few. Raised by leases, lowered when jobs are re-queued; 0 at start.
+    pub(super) pending_floor: Arc<AtomicI64>,
 }
 
 impl Engine {
@@ -426,6 +431,7 @@ impl Engine {
             lock: Arc::new(tokio::sync::Mutex::new(Some(lock))),
             lease_ms: i64::from(lease_seconds) * 1000,
             templates: Arc::default(),
+            pending_floor: Arc::default(),
         })
     }
 

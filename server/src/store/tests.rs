@@ -94,6 +94,7 @@ on_both_engines!(
     an_empty_lease_writes_nothing,
     a_run_id_is_never_handed_out_twice,
     idle_registrations_are_retired_and_provenance_is_kept,
+    leases_take_the_oldest_pending_jobs_wherever_they_lie,
 );
 
 /// On PostgreSQL the references written on the hot path are not declared
@@ -257,6 +258,44 @@ async fn leases_never_hand_a_job_out_twice(kind: Kind) {
         1
     );
     assert_eq!(store.job_counts().await.unwrap().pending, 5);
+}
+
+async fn leases_take_the_oldest_pending_jobs_wherever_they_lie(kind: Kind) {
+    let (_dir, store, _) = store_with_run(kind, 6, 1, 10).await;
+    let a = store.register_worker("a", 1, "v", T0).await.unwrap();
+    let ids = |jobs: &[LeasedJob]| jobs.iter().map(|j| j.job_id.0).collect::<Vec<_>>();
+    let first = store.lease_jobs(&a, 2, T0).await.unwrap();
+    let second = store.lease_jobs(&a, 2, T0).await.unwrap();
+    assert!(ids(&first)[1] < ids(&second)[0], "oldest first");
+    // A released job goes to the next lease before the newer pending ones.
+    let released = (first[0].job_id, first[0].lease_token.clone());
+    assert_eq!(store.release_jobs(&a, &[released], T0).await.unwrap(), 1);
+    let third = store.lease_jobs(&a, 1, T0).await.unwrap();
+    assert_eq!(ids(&third), vec![ids(&first)[0]]);
+    // The oldest job made pending again behind the leases' backs (a hand edit) is still
+    // leased once the newer pending jobs are gone.
+    let oldest = ids(&third)[0];
+    store
+        .raw()
+        .await
+        .execute_with_i64(
+            "UPDATE jobs SET state = 'pending', lease_token = NULL, worker_id = NULL, \
+             deadline_unix_ms = NULL WHERE job_id = $1",
+            oldest,
+        )
+        .await;
+    let mut rest = Vec::new();
+    for _ in 0..6 {
+        rest.extend(ids(&store.lease_jobs(&a, 6, T0).await.unwrap()));
+    }
+    rest.sort_unstable();
+    assert_eq!(
+        rest.len(),
+        3,
+        "the two never leased and the one made pending: {rest:?}"
+    );
+    assert!(rest.contains(&oldest), "{rest:?}");
+    assert_eq!(store.job_counts().await.unwrap(), counts(0, 6, 0));
 }
 
 async fn leases_deal_a_generation_in_guided_shares_while_other_workers_are_live(kind: Kind) {

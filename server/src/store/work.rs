@@ -4,7 +4,7 @@
 
 use std::{
     collections::{BTreeMap, BTreeSet},
-    sync::PoisonError,
+    sync::{PoisonError, atomic::Ordering},
 };
 
 use evo::lease::LeaseDemand;
@@ -112,8 +112,17 @@ impl Engine {
             return Ok(Vec::new());
         }
         let token = random_token();
+        let floor = self.pending_floor.load(Ordering::Relaxed);
         let mut query = Statements::new("");
-        push_lease(&mut query, worker_id, share, &token, now, self.lease_ms);
+        push_lease(
+            &mut query,
+            worker_id,
+            share,
+            &token,
+            now,
+            self.lease_ms,
+            floor,
+        );
         query.push("UPDATE workers SET last_seen_unix_ms = ");
         query.push_bind(now);
         query.push(" WHERE worker_id = ");
@@ -126,8 +135,56 @@ impl Engine {
         query.push(")");
         query.end_statement();
         let rows = query.fetch_all(&mut conn).await?;
-        let leased = rows.iter().map(leased_row).collect::<Result<Vec<_>>>()?;
+        let mut leased = rows.iter().map(leased_row).collect::<Result<Vec<_>>>()?;
+        self.raise_pending_floor(&leased);
+        if (leased.len() as u64) < share && floor > 0 {
+            let more = share - leased.len() as u64;
+            let below = self
+                .lease_below_floor(&mut conn, worker_id, more, &token, now)
+                .await?;
+            if leased.is_empty() && !below.is_empty() {
+                sqlx::query("UPDATE workers SET last_seen_unix_ms = $1 WHERE worker_id = $2")
+                    .bind(now)
+                    .bind(worker_id)
+                    .execute(&mut *conn)
+                    .await?;
+            }
+            leased.extend(below);
+        }
         self.jobs_of_lease(&mut conn, leased, &token).await
+    }
+
+    /// Raises the pending floor past a lease's jobs found at or above it: every pending job
+    /// between the floor and the highest of them was leased (a lease takes the lowest ids).
+    fn raise_pending_floor(&self, leased: &[LeasedRow]) {
+        if let Some(highest) = leased.iter().map(|job| job.job_id.0).max() {
+            self.pending_floor
+                .fetch_max(highest.saturating_add(1), Ordering::Relaxed);
+        }
+    }
+
+    /// Lowers the pending floor to the lowest of jobs made pending again.
+    fn lower_pending_floor(&self, requeued: impl IntoIterator<Item = i64>) {
+        if let Some(lowest) = requeued.into_iter().min() {
+            self.pending_floor.fetch_min(lowest, Ordering::Relaxed);
+        }
+    }
+
+    /// Leases up to `share` pending jobs below the pending floor, where a rolled-back lease or
+    /// an id SQLite handed out again (after rows were deleted by hand) can leave some: a lease
+    /// that found fewer than its share at or above the floor looks there before it gives up.
+    async fn lease_below_floor(
+        &self,
+        conn: &mut Conn,
+        worker_id: &str,
+        share: u64,
+        token: &str,
+        now: i64,
+    ) -> Result<Vec<LeasedRow>> {
+        let mut query = Statements::new("");
+        push_lease(&mut query, worker_id, share, token, now, self.lease_ms, 0);
+        let rows = query.fetch_all(&mut *conn).await?;
+        rows.iter().map(leased_row).collect()
     }
 
     /// A worker's share of the pending jobs for a lease of up to `max_jobs` (see
@@ -181,10 +238,28 @@ impl Engine {
         if share == 0 {
             return Ok(Vec::new());
         }
+        let floor = self.pending_floor.load(Ordering::Relaxed);
         let mut query = Statements::new("");
-        push_lease(&mut query, worker_id, share, token, now, self.lease_ms);
+        push_lease(
+            &mut query,
+            worker_id,
+            share,
+            token,
+            now,
+            self.lease_ms,
+            floor,
+        );
         let rows = query.fetch_all(&mut *conn).await?;
-        rows.iter().map(leased_row).collect()
+        let mut leased = rows.iter().map(leased_row).collect::<Result<Vec<_>>>()?;
+        self.raise_pending_floor(&leased);
+        if (leased.len() as u64) < share && floor > 0 {
+            let more = share - leased.len() as u64;
+            leased.extend(
+                self.lease_below_floor(conn, worker_id, more, token, now)
+                    .await?,
+            );
+        }
+        Ok(leased)
     }
 
     /// The jobs of a lease from its rows: each run's cached task with the job's genome.
@@ -290,7 +365,7 @@ impl Engine {
         let mut tx = self.writer.begin().await?;
         Self::touch_worker(&mut tx, worker, now).await?;
         let released = if leases.is_empty() {
-            0
+            Vec::new()
         } else {
             let ids: Vec<JobId> = leases.iter().map(|(id, _)| *id).collect();
             let tokens: Vec<&str> = leases.iter().map(|(_, token)| token.as_str()).collect();
@@ -298,30 +373,35 @@ impl Engine {
                 "UPDATE jobs SET state = 'pending', lease_token = NULL, worker_id = NULL, \
                  deadline_unix_ms = NULL FROM {} AS handed \
                  WHERE jobs.job_id = handed.job_id AND jobs.lease_token = handed.token \
-                 AND jobs.worker_id = $3 AND jobs.state = 'leased'",
+                 AND jobs.worker_id = $3 AND jobs.state = 'leased' RETURNING jobs.job_id",
                 json_id_token_pairs("$1", "$2")
             )))
             .bind(json_of_ids(&ids))
             .bind(json_of_tokens(&tokens))
             .bind(&worker.id)
-            .execute(&mut *tx)
+            .fetch_all(&mut *tx)
             .await?
-            .rows_affected() as u32
+            .iter()
+            .map(|row| row.try_get::<i64, _>(0))
+            .collect::<std::result::Result<Vec<_>, _>>()?
         };
         tx.commit().await?;
-        Ok(released)
+        self.lower_pending_floor(released.iter().copied());
+        Ok(released.len() as u32)
     }
 
     /// Re-queues every lease whose deadline has passed; returns how many.
     pub async fn requeue_expired(&self, now: i64) -> Result<u64> {
-        Ok(sqlx::query(
+        let requeued: Vec<i64> = sqlx::query_scalar(
             "UPDATE jobs SET state = 'pending', lease_token = NULL, worker_id = NULL, \
-             deadline_unix_ms = NULL WHERE state = 'leased' AND deadline_unix_ms < $1",
+             deadline_unix_ms = NULL WHERE state = 'leased' AND deadline_unix_ms < $1 \
+             RETURNING job_id",
         )
         .bind(now)
-        .execute(&self.writer)
-        .await?
-        .rows_affected())
+        .fetch_all(&self.writer)
+        .await?;
+        self.lower_pending_floor(requeued.iter().copied());
+        Ok(requeued.len() as u64)
     }
 
     /// Re-queues every lease (at start: the previous server's leases are void).
@@ -728,8 +808,8 @@ pub(super) fn push_share_counts(
     query.end_statement();
 }
 
-/// Appends the statement that leases `share` pending jobs (oldest first; fewer if fewer are
-/// pending) to a worker under `token` for `lease_ms` from `now`, returning them tagged `'job'`
+/// Appends the statement that leases `share` pending jobs at or above `floor` (oldest first;
+/// fewer if fewer are pending) to a worker under `token` for `lease_ms` from `now`, returning them tagged `'job'`
 /// with their genomes' weights.
 fn push_lease(
     query: &mut Statements,
@@ -738,6 +818,7 @@ fn push_lease(
     token: &str,
     now: i64,
     lease_ms: i64,
+    floor: i64,
 ) {
     query.push("UPDATE jobs SET state = 'leased', lease_token = ");
     query.push_bind(token.to_owned());
@@ -745,10 +826,9 @@ fn push_lease(
     query.push_bind(worker_id.to_owned());
     query.push(", deadline_unix_ms = ");
     query.push_bind(now + lease_ms);
-    query.push(
-        " WHERE job_id IN (SELECT job_id FROM jobs WHERE state = 'pending' ORDER BY job_id \
-         LIMIT ",
-    );
+    query.push(" WHERE job_id IN (SELECT job_id FROM jobs WHERE state = 'pending' AND job_id >= ");
+    query.push_bind(floor);
+    query.push(" ORDER BY job_id LIMIT ");
     query.push_bind(i64::try_from(share).unwrap_or(i64::MAX));
     query.push(
         ") RETURNING 'job', job_id, seed, run_id, \
