@@ -16,8 +16,8 @@
 //!   world.in_collision()  world.time()  world.steps()  world.scenario()  world.diverged()
 //!   world.set_stepping(Stepping::Fast | Stepping::Full)  world.engine_steps()
 //!   ```
-//!   Fast stepping (the default) skips rapier's pipeline in steps where nothing can touch the
-//!   robot; full stepping runs it every step.
+//!   Fast stepping (opt-in) skips rapier's pipeline in steps where nothing can touch the
+//!   robot; full stepping (the default) runs it every step.
 //! - [`trial`]: [`run_trial`] for wall-seek and corner-seek with the paper's fitness (eq. 1, 2)
 //!   as pure functions, and [`scenario_for`].
 //! - [`wall_following`] and [`wall_seeking`]: criteria, from held-out replays, of what

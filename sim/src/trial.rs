@@ -66,7 +66,7 @@ pub struct TrialOptions {
     pub record_trace: bool,
     /// Another arena instead of the behaviour's own ([`scenario_for`]).
     pub scenario: Option<Scenario>,
-    /// How the world advances the physics ([`Stepping::Fast`] by default).
+    /// How the world advances the physics ([`Stepping::Full`] by default).
     #[serde(default)]
     pub stepping: Stepping,
 }

@@ -23,8 +23,8 @@
 //!   50 mm reach overlaps (none at all in open floor). No query pipeline is involved, so the
 //!   readings do not depend on whether rapier's pipeline stepped. Readings are computed once per
 //!   step and cached.
-//! - **Fast stepping** ([`Stepping::Fast`], the default): while the robot's body is more than
-//!   [`FREE_STEP_CLEARANCE`] (2 mm) beyond its own travel in the step from every wall and free
+//! - **Fast stepping** ([`Stepping::Fast`], opt-in; [`Stepping::Full`] is the default): while the robot's body is more than
+//!   [`FREE_STEP_CLEARANCE`] (2 mm, rapier's prediction distance) beyond its own travel in the step from every wall and free
 //!   cylinder, has no contact left from the last engine step, every free cylinder is asleep, and
 //!   the gripper neither grips nor releases, nothing can touch anything in the step and rapier's
 //!   pipeline would only integrate the robot's velocity. The step then skips the pipeline and
@@ -33,9 +33,13 @@
 //!   [`Stepping::Full`], the pipeline steps; every contact and every ray-shape test is rapier's
 //!   and parry's either way. The two are not always bit-identical over a trial: the broad phase
 //!   and narrow phase keep state between steps (the tree, which pairs exist and in what order)
-//!   that skipped steps leave as it was, so a later contact can come out different in the last
-//!   bits, and a trajectory with many contacts drifts from there. `tests/fast_stepping.rs`
-//!   bounds the difference.
+//!   that skipped steps leave as it was: the broad phase makes and drops the robot's pairs with
+//!   walls 3–6 mm away, where its enlarged bounding box was last refitted, which depends on the
+//!   steps it saw. The pair set then differs for a few steps, a later contact can come out
+//!   different in the last bits, and a trajectory with many contacts drifts from there.
+//!   `tests/fast_stepping.rs` bounds the difference. The clearance test itself costs nothing:
+//!   the wall and cylinder distances the collision test measured at the end of the last step
+//!   (the sines and cosines of the walls' rotations computed once) are the ones it needs.
 //! - **Gripper physics**: arm and fingers move at their rates (see `robot`). When closing fingers
 //!   pass [`FINGER_GRIP_THRESHOLD`] with the arm down and a free cylinder in reach, the cylinder is
 //!   held: its body is disabled (no collisions, invisible to the IR) and carried at the gripper
@@ -59,7 +63,7 @@ use crate::robot::{
     RAYS_PER_SENSOR, ROBOT_MASS, ROBOT_RADIUS, SENSOR_MOUNTS, body_velocity, noisy_reading,
     ray_offsets,
 };
-use crate::scenario::{Scenario, ScenarioError};
+use crate::scenario::{Scenario, ScenarioError, Wall};
 
 /// One control step: 1/150 s (a 20 s trial is 3000 steps).
 pub const CONTROL_STEP_SECONDS: f64 = 1.0 / 150.0;
@@ -78,8 +82,9 @@ const LENGTH_UNIT: f32 = 0.1;
 const CONTACT_NATURAL_FREQUENCY: f32 = 120.0;
 const RAY_COUNT: usize = IR_SENSOR_COUNT * RAYS_PER_SENSOR;
 /// A step may skip the engine only while the robot's body is this much farther than its own
-/// travel in the step from every wall and free cylinder: ten times rapier's prediction distance
-/// (0.2 mm at this length unit), so no contact point can exist during the step. Measured over
+/// travel in the step from every wall and free cylinder: rapier's prediction distance at this
+/// length unit (0.02 × 0.1 m), within which its narrow phase makes contact points, so no contact
+/// point can exist during the step. Measured over
 /// 1000 random trials (`tests/fast_stepping.rs`): at 2 mm 94 % of the trials are bit-identical
 /// to full stepping and the worst differs by 0.18 % of its fitness; at 0.5 mm the engine steps
 /// as often, but only 70 % are identical and the worst differs by 8.5 %.
@@ -129,6 +134,47 @@ struct ColliderBox {
     aabb: Aabb,
 }
 
+/// A wall as the per-step distance test needs it: the sine and cosine of its rotation are
+/// computed once (walls never move), not in every test.
+#[derive(Clone, Copy, Debug)]
+struct WallFrame {
+    centre: [f64; 2],
+    half_extents: [f64; 2],
+    sin: f64,
+    cos: f64,
+}
+
+impl WallFrame {
+    fn new(wall: &Wall) -> WallFrame {
+        let (sin, cos) = wall.angle.sin_cos();
+        WallFrame {
+            centre: wall.centre,
+            half_extents: wall.half_extents,
+            sin,
+            cos,
+        }
+    }
+
+    /// [`Wall::signed_distance`], bit for bit: the same arithmetic, with `hypot(a, 0)` taken as
+    /// `|a|` (which IEEE 754 makes exact), the case beside a straight stretch of wall.
+    fn signed_distance(&self, point: [f64; 2]) -> f64 {
+        let dx = point[0] - self.centre[0];
+        let dy = point[1] - self.centre[1];
+        let local_x = (self.cos * dx + self.sin * dy).abs() - self.half_extents[0];
+        let local_y = (-self.sin * dx + self.cos * dy).abs() - self.half_extents[1];
+        let (outside_x, outside_y) = (local_x.max(0.0), local_y.max(0.0));
+        let outside = if outside_y == 0.0 {
+            outside_x.abs()
+        } else if outside_x == 0.0 {
+            outside_y.abs()
+        } else {
+            outside_x.hypot(outside_y)
+        };
+        let inside = local_x.max(local_y).min(0.0);
+        outside + inside
+    }
+}
+
 /// A ray in the robot frame.
 #[derive(Clone, Copy, Debug)]
 struct LocalRay {
@@ -145,7 +191,14 @@ pub struct World {
     cylinder_bodies: Vec<RigidBodyHandle>,
     cylinder_colliders: Vec<ColliderHandle>,
     walls: Vec<ColliderBox>,
+    wall_frames: Vec<WallFrame>,
     nearby: Vec<ColliderBox>,
+    /// The robot's pose at the end of the last step (or at the start).
+    pose_now: Pose,
+    /// The robot centre's distance to the nearest wall surface at `pose_now`.
+    wall_distance_now: f64,
+    /// Each cylinder centre's distance to the robot centre at `pose_now` (infinite while held).
+    cylinder_distances_now: Vec<f64>,
     stepping: Stepping,
     engine_steps: u64,
     rays: [LocalRay; RAY_COUNT],
@@ -278,7 +331,11 @@ impl World {
             cylinder_bodies,
             cylinder_colliders,
             walls,
+            wall_frames: scenario.walls.iter().map(WallFrame::new).collect(),
             nearby: Vec::new(),
+            pose_now: pose,
+            wall_distance_now: f64::INFINITY,
+            cylinder_distances_now: vec![f64::INFINITY; scenario.cylinders.len()],
             stepping: Stepping::default(),
             engine_steps: 0,
             rays,
@@ -329,8 +386,9 @@ impl World {
         }
 
         let (speed, turn_rate) = body_velocity(motors);
+        // The heading of the robot's rotation, as `pose_now` holds it (f32 → f64 → f32 is exact).
+        let heading = self.pose_now.heading as f32;
         let robot = &mut self.physics.bodies[self.robot_body];
-        let heading = robot.rotation().angle();
         let (sin, cos) = heading.sin_cos();
         let speed = speed as f32;
         robot.set_linvel(Vector::new(cos * speed, sin * speed), true);
@@ -356,7 +414,7 @@ impl World {
         events
     }
 
-    /// Sets how the following steps advance the physics ([`Stepping::Fast`] unless set).
+    /// Sets how the following steps advance the physics ([`Stepping::Full`] unless set).
     pub fn set_stepping(&mut self, stepping: Stepping) {
         self.stepping = stepping;
     }
@@ -494,6 +552,7 @@ impl World {
     /// Recomputes divergence, collision, IR readings and the object-present sensor.
     fn update_state(&mut self) {
         let pose = self.pose();
+        self.pose_now = pose;
         let inside = pose.x >= -ESCAPE_MARGIN
             && pose.x <= self.scenario.width + ESCAPE_MARGIN
             && pose.y >= -ESCAPE_MARGIN
@@ -506,23 +565,41 @@ impl World {
             self.diverged = true;
             return;
         }
-        self.in_collision = self.touching(pose);
+        self.measure_distances(pose);
+        self.in_collision = self.touching();
         self.sense(pose);
         self.gripper.object_present = self.gripper.held.is_some()
             || (self.gripper.arm_down() && self.cylinder_in_reach().is_some());
     }
 
-    fn touching(&self, pose: Pose) -> bool {
+    /// The distances from the robot's centre at `pose` to the nearest wall and to each free
+    /// cylinder's centre, kept for [`World::touching`] now and [`World::robot_moves_freely`] at
+    /// the start of the next step (the robot has not moved in between).
+    fn measure_distances(&mut self, pose: Pose) {
+        self.wall_distance_now = self
+            .wall_frames
+            .iter()
+            .map(|wall| wall.signed_distance([pose.x, pose.y]))
+            .fold(f64::INFINITY, f64::min);
+        for (index, &handle) in self.cylinder_bodies.iter().enumerate() {
+            self.cylinder_distances_now[index] = if self.gripper.held == Some(index) {
+                f64::INFINITY
+            } else {
+                let centre = self.physics.bodies[handle].translation();
+                (f64::from(centre.x) - pose.x).hypot(f64::from(centre.y) - pose.y)
+            };
+        }
+    }
+
+    fn touching(&self) -> bool {
         let reach = ROBOT_RADIUS + CONTACT_TOLERANCE;
-        if self.scenario.wall_distance([pose.x, pose.y]) <= reach {
+        if self.wall_distance_now <= reach {
             return true;
         }
-        (0..self.cylinder_bodies.len()).any(|index| {
-            let cylinder = self.cylinder(index);
-            !cylinder.held
-                && (cylinder.position[0] - pose.x).hypot(cylinder.position[1] - pose.y)
-                    <= reach + cylinder.radius
-        })
+        self.cylinder_distances_now
+            .iter()
+            .zip(&self.scenario.cylinders)
+            .any(|(&distance, cylinder)| distance <= reach + cylinder.radius)
     }
 
     fn sense(&mut self, pose: Pose) {
@@ -592,30 +669,25 @@ impl World {
     /// the next engine step would start from): rapier's step would then only integrate the
     /// robot's velocity.
     fn robot_moves_freely(&self, speed: f64) -> bool {
-        if self
-            .physics
-            .narrow_phase
-            .contact_pairs_with(self.robot_collider)
-            .any(|pair| pair.has_any_active_contact())
-        {
-            return false;
-        }
-        let pose = self.pose();
         let clearance = ROBOT_RADIUS + speed.abs() * CONTROL_STEP_SECONDS + FREE_STEP_CLEARANCE;
-        if self.scenario.wall_distance([pose.x, pose.y]) <= clearance {
+        if self.wall_distance_now <= clearance
+            || self
+                .physics
+                .narrow_phase
+                .contact_pairs_with(self.robot_collider)
+                .any(|pair| pair.has_any_active_contact())
+        {
             return false;
         }
         self.cylinder_bodies
             .iter()
             .enumerate()
             .all(|(index, &handle)| {
-                if self.gripper.held == Some(index) {
-                    return true;
-                }
-                let body = &self.physics.bodies[handle];
-                let centre = body.translation();
-                let distance = (f64::from(centre.x) - pose.x).hypot(f64::from(centre.y) - pose.y);
-                body.is_sleeping() && distance - self.scenario.cylinders[index].radius > clearance
+                self.gripper.held == Some(index)
+                    || (self.physics.bodies[handle].is_sleeping()
+                        && self.cylinder_distances_now[index]
+                            - self.scenario.cylinders[index].radius
+                            > clearance)
             })
     }
 

@@ -137,6 +137,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         ..forage::ForagingConfig::reference()
     };
     let mut collisions = [0u64; 2];
+    let mut contact_steps = [0u64; 2];
     for round in 0..args.trials {
         let seed = evo::derive_seed(2007, &[u64::from(round)]);
         for (slot, stepping) in [Stepping::Fast, Stepping::Full].into_iter().enumerate() {
@@ -158,9 +159,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 slot,
                 time(|| report = Some(sim::run_trial(*behaviour, controller, seed, &fast_options))),
             );
-            collisions[slot] += report
-                .and_then(Result::ok)
-                .map_or(0, |r| u64::from(r.collisions));
+            if let Some(Ok(report)) = report {
+                collisions[slot] += u64::from(report.collisions);
+                contact_steps[slot] += u64::from(report.collision_steps);
+            }
             add(
                 |t| &mut t.full,
                 slot,
@@ -246,10 +248,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         engine_share[0] * 100.0,
         engine_share[1] * 100.0
     );
+    // The pipeline must step while the robot touches a wall: a collision that lasts (a robot
+    // sliding along a wall) keeps it stepping, so the steps in contact explain the share above.
     println!(
-        "collisions per trial: wall-seek {:.1}, corner-seek {:.1}",
+        "collisions begun per trial: wall-seek {:.1}, corner-seek {:.1}; steps in contact per \
+         trial: wall-seek {:.0}, corner-seek {:.0} of {}",
         collisions[0] as f64 / n,
-        collisions[1] as f64 / n
+        collisions[1] as f64 / n,
+        contact_steps[0] as f64 / n,
+        contact_steps[1] as f64 / n,
+        args.steps
     );
     Ok(())
 }
