@@ -362,11 +362,14 @@ pub struct Engine {
     pub(super) lease_ms: i64,
     /// Each running run's job task without the genome (see `Engine::task_template`).
     templates: Arc<Mutex<BTreeMap<(RunId, bool), work::TaskTemplate>>>,
-    /// No job below this id is pending, but for a lease rolled back or an id SQLite reused: a
+    /// No job below this id is pending, but for one made pending behind the store's back: a
     /// lease scans the pending jobs from here, past the index entries of the jobs leased
     /// before it (PostgreSQL keeps those until they are vacuumed), and below it only when it
-    /// found too few. Raised by leases, lowered when jobs are re-queued; 0 at start.
+    /// found too few. Raised by leases, lowered when jobs are re-queued or a lease is rolled
+    /// back; 0 at start.
     pub(super) pending_floor: Arc<AtomicI64>,
+    /// When a lease last looked below the pending floor (see `Engine::may_look_below_floor`).
+    pub(super) looked_below_floor_ms: Arc<AtomicI64>,
 }
 
 impl Engine {
@@ -432,6 +435,7 @@ impl Engine {
             lease_ms: i64::from(lease_seconds) * 1000,
             templates: Arc::default(),
             pending_floor: Arc::default(),
+            looked_below_floor_ms: Arc::new(AtomicI64::new(i64::MIN)),
         })
     }
 

@@ -23,6 +23,10 @@ use crate::experiment::hand_picked_salience;
 
 use crate::store::requests::*;
 
+/// The least time between two looks below the pending floor (see
+/// [`Engine::may_look_below_floor`]).
+const LOOK_BELOW_FLOOR_EVERY_MS: i64 = 1000;
+
 impl Engine {
     /// Records a new worker and returns its id with the registration's secret (of which only
     /// the hash is stored).
@@ -137,7 +141,7 @@ impl Engine {
         let rows = query.fetch_all(&mut conn).await?;
         let mut leased = rows.iter().map(leased_row).collect::<Result<Vec<_>>>()?;
         self.raise_pending_floor(&leased);
-        if (leased.len() as u64) < share && floor > 0 {
+        if (leased.len() as u64) < share && self.may_look_below_floor(floor, now) {
             let more = share - leased.len() as u64;
             let below = self
                 .lease_below_floor(&mut conn, worker_id, more, &token, now)
@@ -163,6 +167,23 @@ impl Engine {
         }
     }
 
+    /// Whether a lease that found too few jobs at or above `floor` looks below it now: at most
+    /// once a second, so the leases at a generation's end, which find nothing anywhere, do not
+    /// each scan the pending jobs from the start. The floor is exact unless a job was made
+    /// pending behind the store's back (a hand edit, or an id SQLite handed out again after rows
+    /// were deleted), and such a job waits at most that second once the jobs above it are gone.
+    fn may_look_below_floor(&self, floor: i64, now: i64) -> bool {
+        if floor <= 0 {
+            return false;
+        }
+        let last = self.looked_below_floor_ms.load(Ordering::Relaxed);
+        if now.saturating_sub(last) < LOOK_BELOW_FLOOR_EVERY_MS {
+            return false;
+        }
+        self.looked_below_floor_ms.store(now, Ordering::Relaxed);
+        true
+    }
+
     /// Lowers the pending floor to the lowest of jobs made pending again.
     fn lower_pending_floor(&self, requeued: impl IntoIterator<Item = i64>) {
         if let Some(lowest) = requeued.into_iter().min() {
@@ -170,9 +191,8 @@ impl Engine {
         }
     }
 
-    /// Leases up to `share` pending jobs below the pending floor, where a rolled-back lease or
-    /// an id SQLite handed out again (after rows were deleted by hand) can leave some: a lease
-    /// that found fewer than its share at or above the floor looks there before it gives up.
+    /// Leases up to `share` pending jobs below the pending floor (see
+    /// [`Engine::may_look_below_floor`]).
     async fn lease_below_floor(
         &self,
         conn: &mut Conn,
@@ -252,7 +272,7 @@ impl Engine {
         let rows = query.fetch_all(&mut *conn).await?;
         let mut leased = rows.iter().map(leased_row).collect::<Result<Vec<_>>>()?;
         self.raise_pending_floor(&leased);
-        if (leased.len() as u64) < share && floor > 0 {
+        if (leased.len() as u64) < share && self.may_look_below_floor(floor, now) {
             let more = share - leased.len() as u64;
             leased.extend(
                 self.lease_below_floor(conn, worker_id, more, token, now)
@@ -484,8 +504,36 @@ impl Engine {
             }
             return Err(batch_error(problems));
         }
+        // A lease rolled back leaves its jobs pending below the floor it raised: put it back.
+        let floor = self.pending_floor.load(Ordering::Relaxed);
+        let outcome = self
+            .lease_and_commit(tx, worker, &round_trip, lease_max_jobs, &token, now)
+            .await;
+        if outcome.is_err() {
+            self.pending_floor.fetch_min(floor, Ordering::Relaxed);
+        }
+        let (changes, jobs) = outcome?;
+        Ok(SubmitOutcome {
+            accepted: results.len() as u32,
+            changes,
+            jobs,
+        })
+    }
+
+    /// The rest of a submission whose results are stored in `tx`: leases the worker's share,
+    /// writes the successors of the generations the batch completed (leasing their jobs too
+    /// when the share came up short) and commits.
+    async fn lease_and_commit(
+        &self,
+        mut tx: sqlx::Transaction<'static, super::Db>,
+        worker: &WorkerKey,
+        round_trip: &RoundTrip,
+        lease_max_jobs: u32,
+        token: &str,
+        now: i64,
+    ) -> Result<(Changes, Vec<LeasedJob>)> {
         let leased = self
-            .lease_rows(&mut tx, worker_id, round_trip.share, &token, now)
+            .lease_rows(&mut tx, &worker.id, round_trip.share, token, now)
             .await?;
         let mut changes = Changes::default();
         for &(run_id, generation) in &round_trip.completed {
@@ -493,7 +541,7 @@ impl Engine {
                 .runs
                 .extend(complete_generation(&mut tx, run_id, generation, now).await?);
         }
-        let mut jobs = self.jobs_of_lease(&mut tx, leased, &token).await?;
+        let mut jobs = self.jobs_of_lease(&mut tx, leased, token).await?;
         let wanted = lease_max_jobs.min(MAX_JOBS_PER_LEASE) as usize;
         if !round_trip.completed.is_empty() && jobs.len() < wanted {
             // The generations this batch completed have new jobs now.
@@ -503,11 +551,7 @@ impl Engine {
         tx.commit().await?;
         changes.runs.sort_unstable();
         changes.runs.dedup();
-        Ok(SubmitOutcome {
-            accepted: results.len() as u32,
-            changes,
-            jobs,
-        })
+        Ok((changes, jobs))
     }
 
     /// NOT_FOUND unless the worker is registered with this secret.
