@@ -144,7 +144,7 @@ impl Engine {
         if (leased.len() as u64) < share && self.may_look_below_floor(floor, now) {
             let more = share - leased.len() as u64;
             let below = self
-                .lease_below_floor(&mut conn, worker_id, more, &token, now)
+                .lease_from(&mut conn, worker_id, more, &token, now, 0)
                 .await?;
             if leased.is_empty() && !below.is_empty() {
                 sqlx::query("UPDATE workers SET last_seen_unix_ms = $1 WHERE worker_id = $2")
@@ -191,18 +191,27 @@ impl Engine {
         }
     }
 
-    /// Leases up to `share` pending jobs below the pending floor (see
-    /// [`Engine::may_look_below_floor`]).
-    async fn lease_below_floor(
+    /// Leases up to `share` pending jobs from id `floor` up (see [`push_lease`]): below the
+    /// pending floor when `floor` is 0 (see [`Engine::may_look_below_floor`]).
+    async fn lease_from(
         &self,
         conn: &mut Conn,
         worker_id: &str,
         share: u64,
         token: &str,
         now: i64,
+        floor: i64,
     ) -> Result<Vec<LeasedRow>> {
         let mut query = Statements::new("");
-        push_lease(&mut query, worker_id, share, token, now, self.lease_ms, 0);
+        push_lease(
+            &mut query,
+            worker_id,
+            share,
+            token,
+            now,
+            self.lease_ms,
+            floor,
+        );
         let rows = query.fetch_all(&mut *conn).await?;
         rows.iter().map(leased_row).collect()
     }
@@ -259,23 +268,14 @@ impl Engine {
             return Ok(Vec::new());
         }
         let floor = self.pending_floor.load(Ordering::Relaxed);
-        let mut query = Statements::new("");
-        push_lease(
-            &mut query,
-            worker_id,
-            share,
-            token,
-            now,
-            self.lease_ms,
-            floor,
-        );
-        let rows = query.fetch_all(&mut *conn).await?;
-        let mut leased = rows.iter().map(leased_row).collect::<Result<Vec<_>>>()?;
+        let mut leased = self
+            .lease_from(conn, worker_id, share, token, now, floor)
+            .await?;
         self.raise_pending_floor(&leased);
         if (leased.len() as u64) < share && self.may_look_below_floor(floor, now) {
             let more = share - leased.len() as u64;
             leased.extend(
-                self.lease_below_floor(conn, worker_id, more, token, now)
+                self.lease_from(conn, worker_id, more, token, now, 0)
                     .await?,
             );
         }
