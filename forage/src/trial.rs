@@ -135,14 +135,14 @@ pub struct ForagingConfig {
     pub duration_seconds: f64,
     /// Keep the per-step trace in the report.
     pub record_trace: bool,
-    /// How the world advances the physics ([`Stepping::Fast`] by default).
+    /// How the world advances the physics ([`Stepping::Full`] by default).
     pub stepping: Stepping,
 }
 
 impl ForagingConfig {
     /// A configuration with the given networks and every other setting at its default: the
     /// hand-picked salience weights, brain's salience mapping and selection thresholds, the GPR
-    /// defaults, [`DEFAULT_DURATION_SECONDS`], [`DEFAULT_SEED`], no trace, fast stepping.
+    /// defaults, [`DEFAULT_DURATION_SECONDS`], [`DEFAULT_SEED`], no trace, full stepping.
     pub fn new(wall_seek: Mlp, corner_seek: Mlp, cylinder_seek: Mlp) -> ForagingConfig {
         ForagingConfig {
             wall_seek,
