@@ -140,22 +140,45 @@ impl Engine {
         query.end_statement();
         let rows = query.fetch_all(&mut conn).await?;
         let mut leased = rows.iter().map(leased_row).collect::<Result<Vec<_>>>()?;
-        self.raise_pending_floor(&leased);
-        if (leased.len() as u64) < share && self.may_look_below_floor(floor, now) {
-            let more = share - leased.len() as u64;
-            let below = self
-                .lease_from(&mut conn, worker_id, more, &token, now, 0)
+        let found_above = !leased.is_empty();
+        let found_below = self
+            .top_up_lease(&mut conn, &mut leased, share, floor, worker_id, &token, now)
+            .await?;
+        if found_below && !found_above {
+            sqlx::query("UPDATE workers SET last_seen_unix_ms = $1 WHERE worker_id = $2")
+                .bind(now)
+                .bind(worker_id)
+                .execute(&mut *conn)
                 .await?;
-            if leased.is_empty() && !below.is_empty() {
-                sqlx::query("UPDATE workers SET last_seen_unix_ms = $1 WHERE worker_id = $2")
-                    .bind(now)
-                    .bind(worker_id)
-                    .execute(&mut *conn)
-                    .await?;
-            }
-            leased.extend(below);
         }
         self.jobs_of_lease(&mut conn, leased, &token).await
+    }
+
+    /// After a lease's scan from `floor` found `leased`: raises the pending floor past them and,
+    /// when they are fewer than `share` and it may look (see [`Engine::may_look_below_floor`]),
+    /// adds the pending jobs found below the floor. Returns whether it added any.
+    #[allow(clippy::too_many_arguments)] // the lease's own arguments, passed on
+    async fn top_up_lease(
+        &self,
+        conn: &mut Conn,
+        leased: &mut Vec<LeasedRow>,
+        share: u64,
+        floor: i64,
+        worker_id: &str,
+        token: &str,
+        now: i64,
+    ) -> Result<bool> {
+        self.raise_pending_floor(leased);
+        if (leased.len() as u64) >= share || !self.may_look_below_floor(floor, now) {
+            return Ok(false);
+        }
+        let more = share - leased.len() as u64;
+        let below = self
+            .lease_from(conn, worker_id, more, token, now, 0)
+            .await?;
+        let found = !below.is_empty();
+        leased.extend(below);
+        Ok(found)
     }
 
     /// Raises the pending floor past a lease's jobs found at or above it: every pending job
@@ -271,14 +294,8 @@ impl Engine {
         let mut leased = self
             .lease_from(conn, worker_id, share, token, now, floor)
             .await?;
-        self.raise_pending_floor(&leased);
-        if (leased.len() as u64) < share && self.may_look_below_floor(floor, now) {
-            let more = share - leased.len() as u64;
-            leased.extend(
-                self.lease_from(conn, worker_id, more, token, now, 0)
-                    .await?,
-            );
-        }
+        self.top_up_lease(conn, &mut leased, share, floor, worker_id, token, now)
+            .await?;
         Ok(leased)
     }
 
