@@ -1,9 +1,9 @@
-# Workers for a bounded experiment: a Job of `parallelism` worker pods that the cluster stops
-# after activeDeadlineSeconds (the experiment's budget of wall-clock time), instead of a
-# Deployment that runs until it is deleted. When the deadline passes every pod gets SIGTERM,
-# drains (--drain-timeout) and hands back what it did not finish; the coordinator keeps the
-# run, and a later Job (or the Deployment) continues it. Delete the Job once
-# `evolve-cli watch` shows the runs finished: `kubectl delete job evolve-worker-batch`.
+# Workers for a bounded experiment: a Job of `parallelism` worker pods, instead of a Deployment
+# that runs until it is deleted. Create the runs first: with --exit-when-done each pod exits 0
+# once the coordinator has no run running or waiting, and the Job is then Complete. At
+# activeDeadlineSeconds (the experiment's budget of wall-clock time) every pod still running
+# gets SIGTERM, drains (--drain-timeout) and hands back what it did not finish; the coordinator
+# keeps the runs, and a later Job (or the Deployment) continues them.
 #
 # As in workers.yaml: --threads equals the CPU request, and terminationGracePeriodSeconds is
 # longer than the drain.
@@ -34,7 +34,7 @@ spec:
       containers:
         - name: evolve-worker
           image: localhost/evolve:0.1.0
-          command: ["evolve-worker", "--threads", "4", "--drain-timeout", "60"]
+          command: ["evolve-worker", "--threads", "4", "--drain-timeout", "60", "--exit-when-done"]
           env:
             - name: EVOLVE_SERVER
               value: http://evolve-coordinator:50051

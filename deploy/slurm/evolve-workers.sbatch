@@ -20,7 +20,9 @@
 # Environment read here:
 #   EVOLVE_WORKER         the evolve-worker binary (default: evolve-worker on PATH)
 #   EVOLVE_DRAIN_TIMEOUT  seconds a stopping worker waits for its trials (default 20)
-#   EVOLVE_WORKER_ARGS    more evolve-worker flags, e.g. "--tls-ca ca.pem"
+#   EVOLVE_WORKER_ARGS    more evolve-worker flags, e.g. "--tls-ca ca.pem", or
+#                         "--exit-when-done" for an array that ends when the runs (created
+#                         first) have all finished
 #SBATCH --job-name=evolve-workers
 #SBATCH --array=0-3
 #SBATCH --ntasks=1

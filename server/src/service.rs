@@ -251,9 +251,13 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
             let now = tokio::time::Instant::now();
             if !jobs.is_empty() || now >= deadline || *stopping.borrow() {
                 let retry_after_ms = if jobs.is_empty() { 500 } else { 0 };
+                // Said only of a server that is not stopping: a stopping one's runs go on later.
+                let no_open_runs =
+                    jobs.is_empty() && !*stopping.borrow() && !shared.store.has_open_runs().await?;
                 return Ok(Response::new(pb::LeaseJobsResponse {
                     jobs: wire::jobs(jobs),
                     retry_after_ms,
+                    no_open_runs,
                 }));
             }
             tokio::select! {
@@ -265,6 +269,7 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
                         return Ok(Response::new(pb::LeaseJobsResponse {
                             jobs: Vec::new(),
                             retry_after_ms: 500,
+                            no_open_runs: false,
                         }));
                     }
                 }

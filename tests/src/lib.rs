@@ -528,6 +528,16 @@ impl WorkerProcess {
         wait_exit(&mut child, timeout).await
     }
 
+    /// Waits for the worker to exit by itself, at most `timeout`; returns its exit status.
+    pub async fn wait_exit(&mut self, timeout: Duration) -> Result<ExitStatus> {
+        let Some(child) = self.child.as_mut() else {
+            bail!("worker not running")
+        };
+        let status = wait_exit(child, timeout).await?;
+        self.child = None;
+        Ok(status)
+    }
+
     /// Stops the worker with SIGTERM and panics, showing its log, unless it exits 0 within 20 s.
     pub async fn stop_cleanly(&mut self) {
         let status = self

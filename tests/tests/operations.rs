@@ -2,7 +2,7 @@
 //! `EVOLVE_*` environment variable (a flag winning over its variable), JSON log lines, the
 //! Prometheus endpoint scraped during and after a load and checked against the store, and the
 //! plaintext health port (no token, no TLS, health only) turning NOT_SERVING when shutdown
-//! begins.
+//! begins, and workers that stop by themselves once no run is open (`--exit-when-done`).
 
 use std::{
     collections::BTreeMap,
@@ -15,8 +15,8 @@ use std::{
 };
 
 use evolve_tests::{
-    ServerOptions, ServerProcess, Store, TEST_TOKEN, TlsFiles, binary, create_run, free_port,
-    run_status, small_run, wait_exit, wait_finished, wait_for,
+    ServerOptions, ServerProcess, Store, TEST_TOKEN, TlsFiles, WorkerProcess, binary, create_run,
+    free_port, run_status, small_run, wait_exit, wait_finished, wait_for,
 };
 use evolve_worker::ClientConfig;
 use proto::v1::{
@@ -769,4 +769,75 @@ async fn the_health_port_needs_no_token_serves_health_alone_and_says_not_serving
         "{}",
         server.log()
     );
+}
+
+/// Workers started with `--exit-when-done` (a Kubernetes Job's, a Slurm array's) do a run's
+/// work alone and stop by themselves, exit code 0, once it is finished, and at once when no run is
+/// open; a worker without the flag goes on waiting for work.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn workers_told_to_exit_when_done_stop_once_no_run_is_open() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let server = ServerProcess::start(dir.path(), ServerOptions::default())
+        .await
+        .expect("server");
+    let mut client = server.user_client().await.expect("client");
+    let run = create_run(
+        &mut client,
+        "bounded",
+        small_run(Behaviour::WallSeek, 8, 3, 1, 50, 11),
+    )
+    .await
+    .expect("run");
+    let start_bounded = |name: &str| {
+        WorkerProcess::start_with(
+            &server,
+            1,
+            dir.path().join(format!("{name}.log")),
+            &["--exit-when-done"],
+        )
+        .expect("worker")
+    };
+    // Only these two work on the run: one that stopped early would leave it unfinished.
+    let mut bounded = [start_bounded("bounded0"), start_bounded("bounded1")];
+    wait_finished(
+        &server.client_config(),
+        run.run_id,
+        Duration::from_secs(120),
+    )
+    .await
+    .expect("the run finishes");
+    for worker in &mut bounded {
+        let status = worker
+            .wait_exit(Duration::from_secs(30))
+            .await
+            .unwrap_or_else(|e| panic!("{e:#}; log:\n{}", worker.log()));
+        assert!(status.success(), "exit {status}; log:\n{}", worker.log());
+        assert!(
+            worker.log().contains("no run is open on the server"),
+            "{}",
+            worker.log()
+        );
+    }
+    let store = server.store().await.expect("store");
+    let jobs = store.jobs(run.run_id).await.expect("jobs");
+    assert!(!jobs.is_empty() && jobs.iter().all(|job| job.state == "done"));
+    store.close().await;
+
+    // With nothing open, a worker with the flag stops at once; one without it stays.
+    let mut lasting =
+        WorkerProcess::start(&server, 1, dir.path().join("lasting.log")).expect("worker");
+    let mut late = start_bounded("late");
+    let status = late
+        .wait_exit(Duration::from_secs(30))
+        .await
+        .unwrap_or_else(|e| panic!("{e:#}; log:\n{}", late.log()));
+    assert!(status.success(), "exit {status}; log:\n{}", late.log());
+    assert!(late.log().contains("submitted=0"), "{}", late.log());
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    assert!(
+        !lasting.has_exited(),
+        "a worker without the flag stopped:\n{}",
+        lasting.log()
+    );
+    lasting.stop_cleanly().await;
 }

@@ -1,5 +1,5 @@
 //! `evolve-worker`: parses flags, sets up tracing (to stderr) and runs the worker until SIGINT or
-//! SIGTERM. Exit code 0 after a clean shutdown, 1 on an error (bad token, server unreachable
+//! SIGTERM (with `--exit-when-done`, also until the server has no open run). Exit code 0 after a clean shutdown, 1 on an error (bad token, server unreachable
 //! within `--connect-timeout`), 2 on a bad flag.
 
 use std::{process::ExitCode, time::Duration};
@@ -36,6 +36,11 @@ struct Cli {
         default_value_t = 60
     )]
     drain_timeout: u64,
+    /// Stop once the server says no run is running or waiting and nothing is in hand (exit code
+    /// 0): for a bounded experiment, such as a Kubernetes Job or a Slurm job array. Create the
+    /// runs before starting such workers.
+    #[arg(long, env = "EVOLVE_EXIT_WHEN_DONE")]
+    exit_when_done: bool,
     /// Log lines as text, or as one JSON object a line for log collectors.
     #[arg(long, env = "EVOLVE_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
     log_format: LogFormat,
@@ -98,6 +103,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     config.batch = cli.batch.map(|batch| batch as usize);
     config.connect_timeout = cli.connect_timeout.map(Duration::from_secs);
     config.drain_timeout = Duration::from_secs(cli.drain_timeout);
+    config.exit_when_done = cli.exit_when_done;
     // The runtime only moves messages; the trials run on the worker's own threads.
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -84,11 +84,15 @@ pub struct WorkerConfig {
     pub drain_timeout: Duration,
     /// The name the worker registers under.
     pub hostname: String,
+    /// Stop, as after a shutdown signal, once the server says no run is open (none running or
+    /// waiting) and nothing is in hand: for a bounded experiment (a Kubernetes Job, a Slurm array).
+    pub exit_when_done: bool,
 }
 
 impl WorkerConfig {
     /// A configuration for `client` with one thread per available core ([`crate::cores`]),
-    /// an adapted batch, no connect timeout, a 60 s drain timeout and this machine's host name.
+    /// an adapted batch, no connect timeout, a 60 s drain timeout, this machine's host name, and
+    /// no stop when the runs are done.
     pub fn new(client: ClientConfig) -> WorkerConfig {
         WorkerConfig {
             client,
@@ -97,6 +101,7 @@ impl WorkerConfig {
             connect_timeout: None,
             drain_timeout: Duration::from_secs(60),
             hostname: local_hostname(),
+            exit_when_done: false,
         }
     }
 }
@@ -191,6 +196,7 @@ async fn run_boxed(
         backoff: Backoff::default(),
         unsubmitted_since: None,
         summary: WorkerSummary::default(),
+        no_open_runs: false,
     };
     // The dashboard's replays run beside the jobs, on the same connection (crate::replay).
     let replays = tokio::spawn(crate::replay::serve_replays(
@@ -278,6 +284,8 @@ struct Worker {
     /// The wait before retrying a failed call.
     backoff: Backoff,
     summary: WorkerSummary,
+    /// The last lease found no job and the server said no run is open.
+    no_open_runs: bool,
 }
 
 impl Worker {
@@ -411,6 +419,17 @@ impl Worker {
                     Err(failure) => retry_at = self.failed(failure, &mut heartbeat).await?,
                 }
             }
+            if self.config.exit_when_done
+                && self.no_open_runs
+                && self.held().in_hand() == 0
+                && self.to_release.is_empty()
+            {
+                info!(
+                    submitted = self.summary.submitted,
+                    "no run is open on the server: stopping (--exit-when-done)"
+                );
+                break;
+            }
         }
         self.shut_down().await;
         Ok(())
@@ -532,6 +551,7 @@ impl Worker {
             .map_err(|status| classify(status, true))?;
         let round_trip = sent.elapsed();
         self.backoff.reset();
+        self.no_open_runs = response.jobs.is_empty() && response.no_open_runs;
         let next = self.policy.lease_answered(LeaseAnswer {
             asked: wanted,
             received: response.jobs.len(),

@@ -148,6 +148,7 @@ impl WorkerService for Mock {
         Ok(Response::new(LeaseJobsResponse {
             jobs,
             retry_after_ms: 20,
+            no_open_runs: false,
         }))
     }
 

@@ -152,6 +152,8 @@ delegate! {
     pub async fn retire_idle_workers(&self, now: i64) -> Result<RetiredWorkers>;
     /// True when the database holds no run at all.
     pub async fn is_empty(&self) -> Result<bool>;
+    /// True when some run is running or waiting.
+    pub async fn has_open_runs(&self) -> Result<bool>;
     /// The engine's own check of the database: `"ok"` when it is sound.
     pub async fn integrity_check(&self) -> Result<String>;
     /// Moves committed work to its final place in the background (SQLite: a WAL checkpoint; the

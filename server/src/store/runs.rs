@@ -83,6 +83,16 @@ impl Engine {
         Ok(count == 0)
     }
 
+    /// True when some run is running or waiting: its jobs are pending or leased, or will be.
+    pub async fn has_open_runs(&self) -> Result<bool> {
+        let open: Option<i64> = sqlx::query_scalar(
+            "SELECT CAST(1 AS BIGINT) FROM runs WHERE state <> 'finished' LIMIT 1",
+        )
+        .fetch_optional(&self.reader)
+        .await?;
+        Ok(open.is_some())
+    }
+
     /// Creates a run. With `depends_on` runs that have not all finished it waits; otherwise it
     /// starts at once (a salience run needs finished wall-seek, corner-seek and cylinder-seek runs
     /// among its dependencies). Returns the run id and the changes.
