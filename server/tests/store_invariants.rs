@@ -1,15 +1,18 @@
-//! A property test of the store's invariants on a real SQLite file: random sequences of leases
+//! A property test of the store's invariants on each engine, a real SQLite file and a real
+//! PostgreSQL database: random sequences of leases
 //! (some whose reply is lost), heartbeats, submissions (some with a stale lease), hand-backs
 //! (some under a forged token), lease timeouts with the reaper, and crashes (the store dropped
-//! and opened again on the same file, its leases re-queued as at a server's start). The store's
-//! every answer is checked against a model of the leases; after every step no job is lost (every
-//! job is pending, leased or done), none is counted twice, a refused call changed nothing in the
-//! file, and the completed part of the history is unchanged. At the end the run is finished and
-//! its history equals that of a clean run with the same seed.
+//! and opened again on the same database, its leases re-queued as at a server's start). The
+//! store's every answer is checked against a model of the leases; after every step no job is lost
+//! (every job is pending, leased or done), none is counted twice, a refused call changed nothing
+//! in the database, and the completed part of the history is unchanged. At the end the run is
+//! finished and its history equals that of a clean run with the same seed, which is the same on
+//! both engines.
 
 use std::{
     collections::{BTreeMap, BTreeSet},
-    path::Path,
+    path::{Path, PathBuf},
+    time::Duration,
 };
 
 use evo::run::RunState;
@@ -21,6 +24,7 @@ use evolve_server::{
 };
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+use sqlx::Connection;
 
 use crate::every_rpc::database_fingerprint;
 
@@ -207,17 +211,90 @@ impl Model {
     }
 }
 
-/// Opens the store at `path` as a server's start does: every lease of a previous process is
-/// re-queued. Returns the store and how many leases it re-queued.
-async fn open(path: &Path) -> (Store, u64) {
-    let store = Store::open(path, LEASE_SECONDS).await.unwrap();
-    let requeued = store.requeue_all_leases().await.unwrap();
-    (store, requeued)
+/// The engine a case runs on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Engine {
+    Sqlite,
+    Postgres,
+}
+
+/// Where a store's database lives.
+#[derive(Clone, Debug)]
+enum Database {
+    Sqlite(PathBuf),
+    Postgres(String),
+}
+
+impl Database {
+    /// A new, empty database on `engine` (a file in `dir`, or a database on the test cluster).
+    fn fresh(engine: Engine, dir: &Path, name: &str) -> Database {
+        match engine {
+            Engine::Sqlite => Database::Sqlite(dir.join(format!("{name}.db"))),
+            Engine::Postgres => Database::Postgres(testpg::tests().fresh_database()),
+        }
+    }
+
+    /// Opens the store as a server's start does: every lease of a previous process is re-queued.
+    /// Returns the store and how many leases it re-queued. On PostgreSQL the session of a store
+    /// just dropped holds the one-coordinator lock until the server sees it closed: wait for it.
+    async fn open(&self) -> (Store, u64) {
+        let store = match self {
+            Database::Sqlite(path) => Store::open(path, LEASE_SECONDS).await.unwrap(),
+            Database::Postgres(url) => {
+                let mut tries = 0;
+                loop {
+                    match Store::open_postgres(url, LEASE_SECONDS).await {
+                        Ok(store) => break store,
+                        Err(Error::FailedPrecondition(message))
+                            if message.contains("another evolve-server") && tries < 250 =>
+                        {
+                            tries += 1;
+                            tokio::time::sleep(Duration::from_millis(20)).await;
+                        }
+                        Err(error) => panic!("{error}"),
+                    }
+                }
+            }
+        };
+        let requeued = store.requeue_all_leases().await.unwrap();
+        (store, requeued)
+    }
+
+    /// Every row of every table, as text, in order.
+    async fn fingerprint(&self) -> Vec<String> {
+        match self {
+            Database::Sqlite(path) => database_fingerprint(path).await,
+            Database::Postgres(url) => postgres_fingerprint(url).await,
+        }
+    }
+}
+
+/// Every row of every table of the PostgreSQL database at `url`, as text, in order.
+async fn postgres_fingerprint(url: &str) -> Vec<String> {
+    let mut conn = sqlx::PgConnection::connect(url).await.unwrap();
+    let tables: Vec<String> = sqlx::query_scalar(
+        "SELECT CAST(table_name AS TEXT) FROM information_schema.tables \
+         WHERE table_schema = 'public' AND table_type = 'BASE TABLE' ORDER BY 1",
+    )
+    .fetch_all(&mut conn)
+    .await
+    .unwrap();
+    let mut rows = Vec::new();
+    for table in tables {
+        let query = format!("SELECT '{table}: ' || CAST(t AS TEXT) FROM \"{table}\" t ORDER BY 1");
+        let table_rows: Vec<String> = sqlx::query_scalar(sqlx::AssertSqlSafe(query))
+            .fetch_all(&mut conn)
+            .await
+            .unwrap();
+        rows.extend(table_rows);
+    }
+    conn.close().await.unwrap();
+    rows
 }
 
 /// A fresh store with the run and two registered workers.
-async fn start(path: &Path) -> (Store, RunId, Vec<WorkerKey>) {
-    let (store, _) = open(path).await;
+async fn start(database: &Database) -> (Store, RunId, Vec<WorkerKey>) {
+    let (store, _) = database.open().await;
     let (run_id, _) = store.create_run("p", &params(), &[], T0).await.unwrap();
     let mut workers = Vec::new();
     for _ in 0..WORKERS {
@@ -244,8 +321,8 @@ async fn finish(store: &Store, run_id: RunId, worker: &WorkerKey, now: i64) -> R
 }
 
 /// The history of a clean run with the same seed.
-async fn reference_history(dir: &Path) -> RunHistory {
-    let (store, run_id, workers) = start(&dir.join("reference.db")).await;
+async fn reference_history(engine: Engine, dir: &Path) -> RunHistory {
+    let (store, run_id, workers) = start(&Database::fresh(engine, dir, "reference")).await;
     let history = finish(&store, run_id, &workers[0], T0).await;
     store.close().await;
     history
@@ -279,9 +356,8 @@ async fn check(store: &Store, run_id: RunId, model: &Model, last: &mut RunHistor
     *last = history;
 }
 
-async fn play(steps: &[Step], dir: &Path, reference: &RunHistory) {
-    let path = dir.join("evolve.db");
-    let (mut store, run_id, workers) = start(&path).await;
+async fn play(steps: &[Step], database: &Database, reference: &RunHistory) {
+    let (mut store, run_id, workers) = start(database).await;
     let mut model = Model {
         now: T0,
         leases: BTreeMap::new(),
@@ -363,7 +439,7 @@ async fn play(steps: &[Step], dir: &Path, reference: &RunHistory) {
                 let before = if acceptable {
                     None
                 } else {
-                    Some(database_fingerprint(&path).await)
+                    Some(database.fingerprint().await)
                 };
                 let outcome = store
                     .submit_and_lease(&workers[worker], &results, lease_more, now)
@@ -386,7 +462,7 @@ async fn play(steps: &[Step], dir: &Path, reference: &RunHistory) {
                         }
                         if reply_lost {
                             // The same batch again: refused as a duplicate, nothing changes.
-                            let before = database_fingerprint(&path).await;
+                            let before = database.fingerprint().await;
                             let again = store
                                 .submit_results(&workers[worker], &results, now)
                                 .await
@@ -396,9 +472,9 @@ async fn play(steps: &[Step], dir: &Path, reference: &RunHistory) {
                                 "{again}"
                             );
                             assert_eq!(
-                                database_fingerprint(&path).await,
+                                database.fingerprint().await,
                                 before,
-                                "a repeated batch changed the file"
+                                "a repeated batch changed the database"
                             );
                         }
                     }
@@ -406,9 +482,9 @@ async fn play(steps: &[Step], dir: &Path, reference: &RunHistory) {
                         assert!(!acceptable, "a valid batch was refused: {message}");
                         assert!(message.contains("lease expired"), "{message}");
                         assert_eq!(
-                            database_fingerprint(&path).await,
+                            database.fingerprint().await,
                             before.unwrap(),
-                            "a refused batch changed the file"
+                            "a refused batch changed the database"
                         );
                     }
                     Err(error) => panic!("unexpected error: {error}"),
@@ -471,7 +547,7 @@ async fn play(steps: &[Step], dir: &Path, reference: &RunHistory) {
             Step::Crash => {
                 // No graceful close: the pools are dropped with whatever they hold.
                 drop(store);
-                let (reopened, requeued) = open(&path).await;
+                let (reopened, requeued) = database.open().await;
                 store = reopened;
                 assert_eq!(
                     requeued,
@@ -506,32 +582,55 @@ fn panic_text(panic: &Box<dyn std::any::Any + Send>) -> String {
         .unwrap_or_else(|| "a panic".into())
 }
 
-#[test]
-fn no_job_is_lost_or_counted_twice_whatever_the_leases_timeouts_and_crashes() {
+/// Plays `cases` random sequences of steps on `engine`, each on a fresh database, with a fixed
+/// seed (every run of the test plays the same sequences); returns the clean run's history.
+fn no_job_is_lost_or_counted_twice(engine: Engine, cases: u32) -> RunHistory {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let reference = runtime.block_on(reference_history(dir.path()));
+    let reference = runtime.block_on(reference_history(engine, dir.path()));
     assert_eq!(reference.run.jobs_done, 40, "the reference run's jobs");
     let config = Config {
-        cases: 24,
+        cases,
         failure_persistence: None,
         ..Config::default()
     };
-    // A fixed seed: every run of the test plays the same sequences.
     let rng = TestRng::deterministic_rng(RngAlgorithm::ChaCha);
     let mut runner = TestRunner::new_with_rng(config, rng);
     runner
         .run(&prop::collection::vec(step(), 1..60), |steps| {
             let case = tempfile::tempdir().unwrap();
+            let database = Database::fresh(engine, case.path(), "evolve");
             // A failed assertion is a failed case, which the runner then shrinks to a shortest
             // failing sequence (the proptest build here has no std feature to catch it itself).
             std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                runtime.block_on(play(&steps, case.path(), &reference))
+                runtime.block_on(play(&steps, &database, &reference))
             }))
             .map_err(|panic| TestCaseError::fail(panic_text(&panic)))
         })
         .unwrap();
+    reference
+}
+
+#[test]
+fn no_job_is_lost_or_counted_twice_whatever_the_leases_timeouts_and_crashes() {
+    no_job_is_lost_or_counted_twice(Engine::Sqlite, 24);
+}
+
+#[test]
+fn on_postgres_no_job_is_lost_or_counted_twice_whatever_the_leases_timeouts_and_crashes() {
+    let postgres = no_job_is_lost_or_counted_twice(Engine::Postgres, 24);
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let sqlite = runtime.block_on(reference_history(Engine::Sqlite, dir.path()));
+    assert_eq!(
+        (postgres.generations, postgres.genomes),
+        (sqlite.generations, sqlite.genomes),
+        "the clean run's history differs between the engines"
+    );
 }
