@@ -501,7 +501,7 @@ impl pb::user_service_server::UserService for UserApi {
         request: Request<pb::GetRunHistoryRequest>,
     ) -> Result<Response<pb::RunHistory>, Status> {
         let request = request.into_inner();
-        let run_id = RunId(request.run_id);
+        let run_id = wire::required_run_id(request.run_id)?;
         let page = if request.include_genomes {
             let run = self.0.store.run(run_id).await?;
             // The first page also carries a summary per generation.
@@ -533,14 +533,7 @@ impl pb::user_service_server::UserService for UserApi {
         request: Request<pb::ExportRunRequest>,
     ) -> Result<Response<ExportStream>, Status> {
         let request = request.into_inner();
-        if request.run_id <= 0 {
-            return Err(Error::InvalidArgument(format!(
-                "run_id {} is not a run id; run ids are positive",
-                request.run_id
-            ))
-            .into());
-        }
-        let run_id = RunId(request.run_id);
+        let run_id = wire::required_run_id(request.run_id)?;
         let run = self.0.store.run(run_id).await?;
         let limit = individuals_per_message(
             if request.include_weights {

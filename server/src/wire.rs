@@ -135,6 +135,16 @@ pub fn run_id_from_wire(value: i64) -> Result<Option<RunId>> {
     Ok((value > 0).then_some(RunId(value)))
 }
 
+/// A run id from the wire where one run must be named: 0 (unset) and negative ids are errors.
+pub fn required_run_id(value: i64) -> Result<RunId> {
+    if value <= 0 {
+        return Err(Error::InvalidArgument(format!(
+            "run_id {value} is not a run id; run ids are positive"
+        )));
+    }
+    Ok(RunId(value))
+}
+
 /// The wire form of a run.
 pub fn run(run: &RunSummary) -> pb::Run {
     pb::Run {

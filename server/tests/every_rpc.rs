@@ -724,14 +724,14 @@ async fn every_rpc_answers_bad_input_with_its_exact_status_and_stores_nothing() 
         (
             "history: run 0",
             history_of(0, false),
-            Code::NotFound,
-            "no run 0".into(),
+            invalid,
+            "run_id 0 is not a run id; run ids are positive".into(),
         ),
         (
             "history: a negative run",
             history_of(i64::MIN, true),
-            Code::NotFound,
-            format!("no run {}", i64::MIN),
+            invalid,
+            format!("run_id {} is not a run id; run ids are positive", i64::MIN),
         ),
         // ExportRun
         (
