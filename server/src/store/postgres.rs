@@ -69,6 +69,15 @@ pub(super) type DbRow = sqlx::postgres::PgRow;
 pub(super) const IN_JSON_IDS_OPEN: &str = "= ANY(CAST(translate(";
 pub(super) const IN_JSON_IDS_CLOSE: &str = ", '[]', '{}') AS BIGINT[]))";
 
+/// A generation's genomes (run `$1`, generation `$2`) with their trials' results, in index and
+/// trial order. Each genome's jobs are looked up by `(genome_id, trial)` in a subquery the
+/// planner may not flatten (`OFFSET 0`): the plan PostgreSQL keeps for the prepared statement
+/// otherwise joins by hashing every job of the database, a cost that grows with each generation.
+pub(super) const GENERATION_TRIALS: &str = "SELECT g.genome_id, g.idx, g.weights, g.parent_a, \
+    j.trial, j.fitness FROM genomes g CROSS JOIN LATERAL (SELECT trial, fitness FROM jobs \
+    WHERE jobs.genome_id = g.genome_id ORDER BY trial OFFSET 0) AS j \
+    WHERE g.run_id = $1 AND g.generation = $2 ORDER BY g.idx, j.trial";
+
 /// "Is one of the ids in the JSON array text bound at `param`" (e.g. `"$1"`), after a column.
 pub(super) fn in_json_ids(param: &str) -> String {
     format!("{IN_JSON_IDS_OPEN}{param}{IN_JSON_IDS_CLOSE}")
@@ -128,65 +137,136 @@ impl Statements {
 
 statements_write_to_the_current_query!();
 
-/// Inserts a generation's genomes (index = place in `rows`) in one statement, each column bound
-/// as one array (`unnest`): a statement of thousands of placeholders costs PostgreSQL far more
-/// to parse and plan than the rows cost to write. Returns each one's (index, genome id).
+/// A table's rows in PostgreSQL's binary `COPY` format, written as they are added.
+struct BinaryCopy {
+    data: Vec<u8>,
+}
+
+impl BinaryCopy {
+    /// The signature, no flags, no header extension.
+    fn new(capacity: usize) -> BinaryCopy {
+        let mut data = Vec::with_capacity(capacity + 21);
+        data.extend_from_slice(b"PGCOPY\n\xff\r\n\0");
+        data.extend_from_slice(&0i32.to_be_bytes());
+        data.extend_from_slice(&0i32.to_be_bytes());
+        BinaryCopy { data }
+    }
+
+    /// Starts a row of `fields` fields.
+    fn row(&mut self, fields: i16) -> &mut Self {
+        self.data.extend_from_slice(&fields.to_be_bytes());
+        self
+    }
+
+    /// A BIGINT field.
+    fn bigint(&mut self, value: i64) -> &mut Self {
+        self.data.extend_from_slice(&8i32.to_be_bytes());
+        self.data.extend_from_slice(&value.to_be_bytes());
+        self
+    }
+
+    /// A BIGINT field that may be NULL.
+    fn optional_bigint(&mut self, value: Option<i64>) -> &mut Self {
+        match value {
+            Some(value) => self.bigint(value),
+            None => {
+                self.data.extend_from_slice(&(-1i32).to_be_bytes());
+                self
+            }
+        }
+    }
+
+    /// A BYTEA or TEXT field: its bytes.
+    fn bytes(&mut self, value: &[u8]) -> &mut Self {
+        let length = i32::try_from(value.len()).expect("a field under 2 GiB");
+        self.data.extend_from_slice(&length.to_be_bytes());
+        self.data.extend_from_slice(value);
+        self
+    }
+
+    /// Sends the rows to `COPY … FROM STDIN (FORMAT binary)` as `statement` names it; returns
+    /// the rows copied.
+    async fn send(mut self, conn: &mut Conn, statement: &str) -> Result<u64> {
+        self.data.extend_from_slice(&(-1i16).to_be_bytes());
+        let mut copy = conn.copy_in_raw(statement).await?;
+        for chunk in self.data.chunks(COPY_CHUNK_BYTES) {
+            copy.send(chunk).await?;
+        }
+        Ok(copy.finish().await?)
+    }
+}
+
+/// The bytes of one CopyData message of a bulk insert.
+const COPY_CHUNK_BYTES: usize = 1 << 20;
+
+/// Inserts a generation's genomes (index = place in `rows`) by `COPY`, PostgreSQL's bulk load,
+/// which writes thousands of rows in about half the time of an `INSERT` of column arrays. Their
+/// ids are taken from the table's identity sequence first as one block, in index order, the ids an
+/// `INSERT` would have given them: the store's one writer is the only session that inserts
+/// genomes, so nothing draws from the sequence between the two calls of the statement. Returns
+/// each one's (index, genome id).
 pub(super) async fn insert_genomes(
     conn: &mut Conn,
     run_id: i64,
     generation: i64,
     rows: Vec<GenomeInsert>,
 ) -> Result<Vec<(i64, i64)>> {
-    let indexes: Vec<i64> = (0..rows.len() as i64).collect();
-    let mut weights = Vec::with_capacity(rows.len());
-    let mut parents_a = Vec::with_capacity(rows.len());
-    let mut parents_b = Vec::with_capacity(rows.len());
-    for row in rows {
-        weights.push(row.weights);
-        parents_a.push(row.parent_a);
-        parents_b.push(row.parent_b);
+    if rows.is_empty() {
+        return Ok(Vec::new());
     }
-    let rows = sqlx::query(
-        "INSERT INTO genomes (run_id, generation, idx, weights, parent_a, parent_b) \
-         SELECT $1, $2, g.idx, g.weights, g.parent_a, g.parent_b \
-         FROM unnest($3::BIGINT[], $4::BYTEA[], $5::BIGINT[], $6::BIGINT[]) \
-         AS g(idx, weights, parent_a, parent_b) ORDER BY g.idx RETURNING idx, genome_id",
+    let count = rows.len() as i64;
+    let last: i64 = sqlx::query_scalar(
+        "SELECT setval(pg_get_serial_sequence('genomes', 'genome_id'), \
+         nextval(pg_get_serial_sequence('genomes', 'genome_id')) + $1 - 1)",
     )
-    .bind(run_id)
-    .bind(generation)
-    .bind(indexes)
-    .bind(weights)
-    .bind(parents_a)
-    .bind(parents_b)
-    .fetch_all(&mut *conn)
+    .bind(count)
+    .fetch_one(&mut *conn)
     .await?;
-    rows.iter()
-        .map(|row| Ok((row.try_get("idx")?, row.try_get("genome_id")?)))
-        .collect()
+    let ids: Vec<i64> = (last - count + 1..=last).collect();
+    let weights_bytes: usize = rows.iter().map(|row| row.weights.len()).sum();
+    let mut copy = BinaryCopy::new(weights_bytes + rows.len() * 80);
+    for ((index, row), &id) in rows.iter().enumerate().zip(&ids) {
+        copy.row(7)
+            .bigint(id)
+            .bigint(run_id)
+            .bigint(generation)
+            .bigint(index as i64)
+            .bytes(&row.weights)
+            .optional_bigint(row.parent_a)
+            .optional_bigint(row.parent_b);
+    }
+    copy.send(
+        conn,
+        "COPY genomes (genome_id, run_id, generation, idx, weights, parent_a, parent_b) \
+         FROM STDIN (FORMAT binary)",
+    )
+    .await?;
+    Ok((0..count).zip(ids).collect())
 }
 
-/// Inserts a generation's jobs, pending, in one statement of column arrays.
+/// Inserts a generation's jobs, pending, in order, by `COPY` (see [`insert_genomes`]).
 pub(super) async fn insert_pending_jobs(
     conn: &mut Conn,
     run_id: i64,
     generation: i64,
     rows: &[JobInsert],
 ) -> Result<()> {
-    let genome_ids: Vec<i64> = rows.iter().map(|job| job.genome_id).collect();
-    let trials: Vec<i64> = rows.iter().map(|job| job.trial).collect();
-    let seeds: Vec<i64> = rows.iter().map(|job| job.seed).collect();
-    sqlx::query(
-        "INSERT INTO jobs (genome_id, run_id, generation, trial, seed, state) \
-         SELECT j.genome_id, $1, $2, j.trial, j.seed, 'pending' \
-         FROM unnest($3::BIGINT[], $4::BIGINT[], $5::BIGINT[]) WITH ORDINALITY \
-         AS j(genome_id, trial, seed, n) ORDER BY j.n",
+    let pending = evo::run::JobState::Pending.as_str().as_bytes();
+    let mut copy = BinaryCopy::new(rows.len() * 80);
+    for job in rows {
+        copy.row(6)
+            .bigint(job.genome_id)
+            .bigint(run_id)
+            .bigint(generation)
+            .bigint(job.trial)
+            .bigint(job.seed)
+            .bytes(pending);
+    }
+    copy.send(
+        conn,
+        "COPY jobs (genome_id, run_id, generation, trial, seed, state) \
+         FROM STDIN (FORMAT binary)",
     )
-    .bind(run_id)
-    .bind(generation)
-    .bind(genome_ids)
-    .bind(trials)
-    .bind(seeds)
-    .execute(&mut *conn)
     .await?;
     Ok(())
 }

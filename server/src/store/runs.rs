@@ -774,15 +774,11 @@ pub(crate) async fn complete_generation(
             .fetch_one(&mut *conn)
             .await?;
     let kind = GenerationKind::parse(&kind)?;
-    let rows = sqlx::query(
-        "SELECT g.genome_id, g.idx, g.weights, g.parent_a, j.trial, j.fitness FROM genomes g \
-         JOIN jobs j ON j.genome_id = g.genome_id WHERE g.run_id = $1 AND g.generation = $2 \
-         ORDER BY g.idx, j.trial",
-    )
-    .bind(run_id.0)
-    .bind(i64::from(generation))
-    .fetch_all(&mut *conn)
-    .await?;
+    let rows = sqlx::query(super::GENERATION_TRIALS)
+        .bind(run_id.0)
+        .bind(i64::from(generation))
+        .fetch_all(&mut *conn)
+        .await?;
     let mut genomes: Vec<CompletedGenome> = Vec::new();
     for row in &rows {
         let genome_id = GenomeId(row.try_get("genome_id")?);

@@ -67,6 +67,12 @@ pub(super) type DbRow = sqlx::sqlite::SqliteRow;
 pub(super) const IN_JSON_IDS_OPEN: &str = "IN (SELECT value FROM json_each(";
 pub(super) const IN_JSON_IDS_CLOSE: &str = "))";
 
+/// A generation's genomes (run `$1`, generation `$2`) with their trials' results, in index and
+/// trial order. SQLite's planner looks each genome's jobs up by `(genome_id, trial)`.
+pub(super) const GENERATION_TRIALS: &str = "SELECT g.genome_id, g.idx, g.weights, g.parent_a, \
+    j.trial, j.fitness FROM genomes g JOIN jobs j ON j.genome_id = g.genome_id \
+    WHERE g.run_id = $1 AND g.generation = $2 ORDER BY g.idx, j.trial";
+
 /// "Is one of the ids in the JSON array text bound at `param`" (e.g. `"$1"`), after a column.
 pub(super) fn in_json_ids(param: &str) -> String {
     format!("{IN_JSON_IDS_OPEN}{param}{IN_JSON_IDS_CLOSE}")
