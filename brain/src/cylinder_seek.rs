@@ -63,7 +63,7 @@
 //!
 //! Rule 1 fixes the shape of the blind sweep but not its radius. It is chosen by a
 //! cylinder-seek-only benchmark, without any foraging run, basal ganglia or other behaviour
-//! (`cargo run --release -p evolve-tests --bin cylinder_seek_search -- --starts 100`): the
+//! (`cargo run --release -p evolve-bench --bin cylinder_seek_search -- --starts 100`): the
 //! network, trained with each candidate "nothing near" target, drives alone in the foraging
 //! arena from 100 starts (half as a foraging trial draws them, half in a corner facing out, as
 //! after a deposit) until cylinder-detect fires with a cylinder in the gripper's reach. With the

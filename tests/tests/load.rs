@@ -6,10 +6,10 @@
 //! fitness, the genomes of every completed generation carrying the mean of their jobs, the run
 //! several generations further on, the server's memory bounded, and `PRAGMA integrity_check` ok.
 //!
-//! The simulated workers are the benchmark's (`src/bin/coordinator_load.rs`), included here as a
+//! The simulated workers are the benchmark's (`bench/src/bin/coordinator_load.rs`), included here as a
 //! module; this test checks what they did, the benchmark measures how fast.
 
-#[path = "../src/bin/coordinator_load.rs"]
+#[path = "../../bench/src/bin/coordinator_load.rs"]
 #[allow(dead_code)]
 pub(crate) mod coordinator_load;
 

@@ -15,7 +15,7 @@
 //!
 //! ```text
 //! cargo build --release -p evolve-server
-//! cargo run --release -p evolve-tests --bin coordinator_load -- [--workers 200] [--seconds 20] \
+//! cargo run --release -p evolve-bench --bin coordinator_load -- [--workers 200] [--seconds 20] \
 //!     [--batch 64] [--population 20000] [--engines sqlite,postgres]
 //! ```
 //!
@@ -433,7 +433,7 @@ SQLite, trivial evaluation), with many simulated workers on one machine.
 
 Build the server first, in the same profile:
     cargo build --release -p evolve-server
-    cargo run --release -p evolve-tests --bin coordinator_load -- [OPTIONS]
+    cargo run --release -p evolve-bench --bin coordinator_load -- [OPTIONS]
 
 Options:
     --workers N      simulated workers, one connection each   [default: 200]

@@ -5,7 +5,7 @@
 //! and no other behaviour: only the network, the physics and forage's perception.
 //!
 //! ```text
-//! cargo run --release -p evolve-tests --bin cylinder_seek_search [-- --starts 60 --seconds 60]
+//! cargo run --release -p evolve-bench --bin cylinder_seek_search [-- --starts 60 --seconds 60]
 //! ```
 //!
 //! For each variant the 15 patterns are trained with the default options (pattern 1's targets

@@ -5,7 +5,7 @@
 //! the 4 cylinders it deposits, with each evolved stage's held-out criterion.
 //!
 //! ```text
-//! cargo build --release -p evolve-tests --bin controller_sweep
+//! cargo build --release -p evolve-bench --bin controller_sweep
 //! target/release/controller_sweep [--sets 401-412 | --sets 1,4] [--threads 2]
 //!     [--config FILE.toml] [--foraging-seeds 20] [--first-foraging-seed 4000000]
 //!     [--out DIR] [--quiet]

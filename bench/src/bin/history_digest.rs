@@ -4,7 +4,7 @@
 //! the same seeds give the same digest however many workers evaluated them.
 //!
 //! ```text
-//! cargo run --release -p evolve-tests --bin history_digest -- results/evolve.db [--dump]
+//! cargo run --release -p evolve-bench --bin history_digest -- results/evolve.db [--dump]
 //! ```
 //!
 //! What is left out: every `*_unix_ms` column (times and lease deadlines), lease tokens, worker

@@ -5,7 +5,7 @@
 //! a small fraction of a lease; this prints the figure for generations of given sizes.
 //!
 //! ```text
-//! cargo run --release -p evolve-tests --bin generation_boundary -- [JOBS ...]
+//! cargo run --release -p evolve-bench --bin generation_boundary -- [JOBS ...]
 //! ```
 //!
 //! Each size is a fresh coordinator (in this process, on a temporary database) with a wall-seek

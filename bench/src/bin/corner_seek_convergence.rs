@@ -6,7 +6,7 @@
 //! does per seed.
 //!
 //! ```text
-//! cargo build --release -p evolve-tests --bin corner_seek_convergence
+//! cargo build --release -p evolve-bench --bin corner_seek_convergence
 //! target/release/corner_seek_convergence [--seeds 1-5 | --seeds 1,4,9] [--threads 2]
 //!     [--generations N] [--stop-when-met] [--paper-ga] [--verbose] [--top K]
 //!     [--population P] [--trials T] [--initial-range R] [--per-gene-rate X]

@@ -13,7 +13,7 @@
 //!
 //! ```text
 //! cargo build --release -p evolve-server -p evolve-worker
-//! cargo run --release -p evolve-tests --bin throughput -- [--passes 3] [--population 100] [--generations 5]
+//! cargo run --release -p evolve-bench --bin throughput -- [--passes 3] [--population 100] [--generations 5]
 //!     [--trials 1] [--steps 3000] [--workers 2] [--runs 1|2] [--batch N (jobs in hand per worker; default adaptive)]
 //! ```
 
