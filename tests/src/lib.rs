@@ -681,6 +681,23 @@ pub async fn create_run(
         .into_inner())
 }
 
+/// A server with default options on a fresh SQLite database in `dir`, and one run created on it
+/// through `UserService.CreateRun`.
+pub async fn server_with_run(
+    dir: &Path,
+    name: &str,
+    parameters: RunParameters,
+) -> (ServerProcess, Run) {
+    let server = ServerProcess::start(dir, ServerOptions::default())
+        .await
+        .expect("server");
+    let mut client = server.user_client().await.expect("client");
+    let run = create_run(&mut client, name, parameters)
+        .await
+        .expect("run");
+    (server, run)
+}
+
 /// The run `run_id` as the server reports it (a fresh connection each time, so it survives
 /// server restarts).
 pub async fn run_status(config: &ClientConfig, run_id: i64) -> Result<Run> {

@@ -8,7 +8,7 @@ use std::time::Duration;
 use brain::mlp::Mlp;
 use evolve_tests::{
     ServerOptions, ServerProcess, Store, WorkerProcess, check_jobs_and_fitness, cli, create_run,
-    small_run, wait_finished, wait_jobs_done,
+    server_with_run, small_run, wait_finished, wait_jobs_done,
 };
 use proto::v1::{Behaviour, Genome, GetBestGenomeRequest, GetStatusRequest, RunParameters};
 use sim::{TrialBehaviour, TrialOptions};
@@ -77,14 +77,9 @@ async fn check_store(server: &ServerProcess, run_id: i64, trials: i64, expected_
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_workers_evolve_wall_seek_and_the_best_genome_replays_bit_for_bit() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let server = ServerProcess::start(dir.path(), ServerOptions::default())
-        .await
-        .expect("server");
-    let mut client = server.user_client().await.expect("client");
     let parameters = small_run(Behaviour::WallSeek, 12, 3, 2, 400, 2024);
-    let run = create_run(&mut client, "wall-seek e2e", parameters)
-        .await
-        .expect("run created");
+    let (server, run) = server_with_run(dir.path(), "wall-seek e2e", parameters).await;
+    let mut client = server.user_client().await.expect("client");
     let mut workers: Vec<WorkerProcess> = (0..2)
         .map(|i| {
             WorkerProcess::start(&server, 1, dir.path().join(format!("worker{i}.log")))

@@ -16,7 +16,7 @@ use std::{
 
 use evolve_tests::{
     ServerOptions, ServerProcess, Store, TEST_TOKEN, TlsFiles, WorkerProcess, binary, create_run,
-    free_port, run_status, small_run, wait_exit, wait_finished, wait_for,
+    free_port, run_status, server_with_run, small_run, wait_exit, wait_finished, wait_for,
 };
 use evolve_worker::ClientConfig;
 use proto::v1::{
@@ -777,17 +777,12 @@ async fn the_health_port_needs_no_token_serves_health_alone_and_says_not_serving
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn workers_told_to_exit_when_done_stop_once_no_run_is_open() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let server = ServerProcess::start(dir.path(), ServerOptions::default())
-        .await
-        .expect("server");
-    let mut client = server.user_client().await.expect("client");
-    let run = create_run(
-        &mut client,
+    let (server, run) = server_with_run(
+        dir.path(),
         "bounded",
         small_run(Behaviour::WallSeek, 8, 3, 1, 50, 11),
     )
-    .await
-    .expect("run");
+    .await;
     let start_bounded = |name: &str| {
         WorkerProcess::start_with(
             &server,

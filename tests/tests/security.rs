@@ -16,7 +16,7 @@ use std::{
 use evolve_server::certificates::{self, TlsInit};
 use evolve_tests::{
     ServerOptions, ServerProcess, Store, TEST_TOKEN, TlsFiles, WorkerProcess, binary,
-    check_jobs_and_fitness, cli, create_run, small_run, wait_exit, wait_finished,
+    check_jobs_and_fitness, cli, create_run, server_with_run, small_run, wait_exit, wait_finished,
 };
 use evolve_worker::ClientConfig;
 use proto::v1::{Behaviour, GetStatusRequest};
@@ -229,17 +229,13 @@ async fn a_ca_certificate_served_as_the_servers_or_an_expired_one_is_explained()
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_worker_with_a_wrong_or_no_token_stops_and_changes_nothing() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let server = ServerProcess::start(dir.path(), ServerOptions::default())
-        .await
-        .expect("server");
-    let mut client = server.user_client().await.expect("client");
-    let run = create_run(
-        &mut client,
+    let (server, run) = server_with_run(
+        dir.path(),
         "auth",
         small_run(Behaviour::WallSeek, 6, 2, 1, 300, 8),
     )
-    .await
-    .expect("run");
+    .await;
+    let mut client = server.user_client().await.expect("client");
     for token in [Some("not-the-token"), None] {
         let mut command = Command::new(binary("evolve-worker"));
         command

@@ -14,7 +14,7 @@ use std::{
 
 use evolve_tests::{
     ServerOptions, ServerProcess, Store, TEST_TOKEN, WorkerProcess, binary, create_run, free_port,
-    small_run, wait_exit, wait_finished, wait_for,
+    server_with_run, small_run, wait_exit, wait_finished, wait_for,
 };
 use proto::v1::{Behaviour, GetStatusRequest, RunParameters};
 
@@ -243,13 +243,7 @@ fn text(bytes: &[u8]) -> String {
 /// The run's stored history after local worker processes evolved it.
 async fn history_with_local_workers() -> evolve_tests::History {
     let dir = tempfile::tempdir().expect("temp dir");
-    let server = ServerProcess::start(dir.path(), ServerOptions::default())
-        .await
-        .expect("server");
-    let mut client = server.user_client().await.expect("client");
-    let run = create_run(&mut client, "local", parameters())
-        .await
-        .expect("run");
+    let (server, run) = server_with_run(dir.path(), "local", parameters()).await;
     let mut workers: Vec<WorkerProcess> = (0..2)
         .map(|i| {
             WorkerProcess::start(&server, 1, dir.path().join(format!("worker{i}.log")))
