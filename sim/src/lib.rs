@@ -17,9 +17,12 @@
 //!   world.set_stepping(Stepping::Fast | Stepping::Full)  world.engine_steps()
 //!   ```
 //!   Fast stepping (opt-in) skips rapier's pipeline in steps where nothing can touch the
-//!   robot; full stepping (the default) runs it every step.
+//!   robot; full stepping (the default) runs it every step. [`WorldBatch`] holds several robots
+//!   on their own trials in one arena without cylinders, stepped in full together: each moves
+//!   bit for bit as alone, and rapier's fixed work per step is shared.
 //! - [`trial`]: [`run_trial`] for wall-seek and corner-seek with the paper's fitness (eq. 1, 2)
-//!   as pure functions, and [`scenario_for`].
+//!   as pure functions, [`run_trials_batched`] for several at once (the same reports), and
+//!   [`scenario_for`].
 //! - [`wall_following`] and [`wall_seeking`]: criteria, from held-out replays, of what
 //!   corner-seek and wall-seek networks must do (follow walls; reach walls and avoid them).
 //! - [`bench`](mod@bench): a bare rapier2d loop with the same bodies and rays, to compare the cost of
@@ -44,6 +47,6 @@ pub use robot::{GripperState, Pose};
 pub use scenario::{Cylinder, Scenario, ScenarioError, StartRegion, Wall};
 pub use trial::{
     Termination, TraceStep, TrialBehaviour, TrialError, TrialOptions, TrialReport, run_trial,
-    scenario_for,
+    run_trials_batched, scenario_for,
 };
-pub use world::{CONTROL_STEP_SECONDS, CylinderState, StepEvents, Stepping, World};
+pub use world::{CONTROL_STEP_SECONDS, CylinderState, StepEvents, Stepping, World, WorldBatch};

@@ -26,7 +26,7 @@ use thiserror::Error;
 
 use crate::robot::Pose;
 use crate::scenario::{Scenario, ScenarioError};
-use crate::world::{CONTROL_STEP_SECONDS, Stepping, World};
+use crate::world::{CONTROL_STEP_SECONDS, Stepping, World, WorldBatch};
 
 /// The default trial length: 3000 control steps, 20 simulated seconds.
 pub const DEFAULT_CONTROL_STEPS: u32 = 3000;
@@ -36,6 +36,10 @@ pub const CLOSE_TO_WALL_THRESHOLD: u16 = 500;
 pub const CLOSE_TO_WALL_SENSORS: [usize; 2] = [0, 5];
 /// The sensors that must not see a wall for "close to a wall": the central front ones.
 pub const CLEAR_AHEAD_SENSORS: [usize; 2] = [2, 3];
+/// How many trials evolve's runners step side by side in one [`WorldBatch`] by default
+/// [choice]: eight 20-s trials together cost about 0.4 of eight alone (`evolve-cli bench`);
+/// sixteen or more save only a little more per trial.
+pub const TRIALS_PER_BATCH: usize = 8;
 /// The longest trial accepted: 10 simulated hours.
 pub const MAX_CONTROL_STEPS: u32 = 5_400_000;
 
@@ -163,6 +167,9 @@ pub enum TrialError {
     #[error("a trial runs at most {MAX_CONTROL_STEPS} control steps, {0} were asked for")]
     /// More than [`MAX_CONTROL_STEPS`] control steps were asked for.
     TooManySteps(u32),
+    #[error("a batch of trials steps rapier's pipeline every step; stepping {0:?} was asked for")]
+    /// [`run_trials_batched`] was asked for a stepping other than [`Stepping::Full`].
+    BatchStepping(Stepping),
 }
 
 /// The wall-seek fitness term of one step (paper eq. 1): ls · (1 − √ds) · (1 − maxIR), with the
@@ -199,19 +206,89 @@ pub fn run_trial(
     seed: u64,
     options: &TrialOptions,
 ) -> Result<TrialReport, TrialError> {
+    let scenario = trial_scenario(behaviour, options)?;
+    let world = World::try_new(&scenario, seed)?;
+    Ok(run_trial_in(behaviour, controller, world, options))
+}
+
+/// The arena of a trial: the options' own or the behaviour's, once the options are checked.
+fn trial_scenario(
+    behaviour: TrialBehaviour,
+    options: &TrialOptions,
+) -> Result<std::borrow::Cow<'_, Scenario>, TrialError> {
     if options.control_steps > MAX_CONTROL_STEPS {
         return Err(TrialError::TooManySteps(options.control_steps));
     }
-    let default_scenario;
-    let scenario = match &options.scenario {
-        Some(scenario) => scenario,
-        None => {
-            default_scenario = scenario_for(behaviour);
-            &default_scenario
+    Ok(match &options.scenario {
+        Some(scenario) => std::borrow::Cow::Borrowed(scenario),
+        None => std::borrow::Cow::Owned(scenario_for(behaviour)),
+    })
+}
+
+/// Runs several fitness trials side by side, [`WorldBatch::MAX_ROBOTS`] at most to a
+/// [`WorldBatch`], sharing rapier's fixed work per step: trial `k` is `trials[k].0` from the
+/// start pose `trials[k].1` gives. The reports are [`run_trial`]'s with [`Stepping::Full`], bit
+/// for bit (`tests/batch.rs`), in the same order; `options.stepping` must be [`Stepping::Full`]
+/// (a batch always steps the pipeline).
+pub fn run_trials_batched(
+    behaviour: TrialBehaviour,
+    trials: &[(&Mlp, u64)],
+    options: &TrialOptions,
+) -> Result<Vec<TrialReport>, TrialError> {
+    if options.stepping != Stepping::Full {
+        return Err(TrialError::BatchStepping(options.stepping));
+    }
+    let scenario = trial_scenario(behaviour, options)?;
+    let mut reports = Vec::with_capacity(trials.len());
+    for trials in trials.chunks(WorldBatch::MAX_ROBOTS) {
+        reports.extend(run_batch(behaviour, trials, &scenario, options)?);
+    }
+    Ok(reports)
+}
+
+fn run_batch(
+    behaviour: TrialBehaviour,
+    trials: &[(&Mlp, u64)],
+    scenario: &Scenario,
+    options: &TrialOptions,
+) -> Result<Vec<TrialReport>, TrialError> {
+    let seeds: Vec<u64> = trials.iter().map(|&(_, seed)| seed).collect();
+    let mut batch = WorldBatch::try_new(scenario, &seeds)?;
+    let mut scores: Vec<TrialScore> = (0..batch.len())
+        .map(|k| TrialScore::new(batch.pose(k), batch.in_collision(k), options))
+        .collect();
+    let mut commands: Vec<Option<(MotorCommand, GripperCommand)>> = vec![None; batch.len()];
+    for step in 0..options.control_steps {
+        for (k, (score, command)) in scores.iter_mut().zip(&mut commands).enumerate() {
+            *command = score.running().then(|| {
+                let motors = score.command(
+                    step,
+                    trials[k].0,
+                    batch.ir_readings(k),
+                    batch.in_collision(k),
+                    || batch.pose(k),
+                );
+                (motors, GripperCommand::default())
+            });
         }
-    };
-    let world = World::try_new(scenario, seed)?;
-    Ok(run_trial_in(behaviour, controller, world, options))
+        if commands.iter().all(Option::is_none) {
+            break;
+        }
+        batch.step(&commands);
+        for (k, (score, command)) in scores.iter_mut().zip(&commands).enumerate() {
+            if command.is_some() {
+                score.stepped(step, batch.diverged(k), batch.in_collision(k));
+            }
+        }
+    }
+    Ok(scores
+        .into_iter()
+        .enumerate()
+        .map(|(k, score)| {
+            let steps = score.steps;
+            score.report(behaviour, batch.pose(k), steps)
+        })
+        .collect())
 }
 
 /// Replays `controller` in `scenario` on each seed for `control_steps`, with the trace recorded:
@@ -246,72 +323,135 @@ pub fn run_trial_in(
     options: &TrialOptions,
 ) -> TrialReport {
     world.set_stepping(options.stepping);
-    let start_pose = world.pose();
     let engine_steps_before = world.engine_steps();
-    let mut trace = options
-        .record_trace
-        .then(|| Vec::with_capacity(options.control_steps as usize));
-    let mut wall_seek_fitness = 0.0;
-    let mut close_steps = 0u32;
-    let mut collisions = 0u32;
-    let mut collision_steps = 0u32;
-    let mut was_colliding = world.in_collision();
-    let mut termination = Termination::Completed;
-    let mut steps = 0u32;
+    let mut score = TrialScore::new(world.pose(), world.in_collision(), options);
     for step in 0..options.control_steps {
-        let readings = world.ir_readings();
-        let colliding = world.in_collision();
-        let motors = controller.motor_command(&binary_inputs(&readings));
-        wall_seek_fitness += step_fitness(motors, &readings);
-        if close_to_wall(&readings, colliding) {
-            close_steps += 1;
+        let motors = score.command(
+            step,
+            controller,
+            world.ir_readings(),
+            world.in_collision(),
+            || world.pose(),
+        );
+        world.step(motors, GripperCommand::default());
+        score.stepped(step, world.diverged(), world.in_collision());
+        if !score.running() {
+            break;
         }
-        if let Some(trace) = trace.as_mut() {
+    }
+    let engine_steps =
+        u32::try_from(world.engine_steps() - engine_steps_before).unwrap_or(u32::MAX);
+    score.report(behaviour, world.pose(), engine_steps)
+}
+
+/// A trial's running score: the fitness terms, wall time and collisions summed step by step,
+/// the same for a trial alone ([`run_trial_in`]) and in a batch ([`run_trials_batched`]).
+struct TrialScore {
+    start_pose: Pose,
+    control_steps: u32,
+    trace: Option<Vec<TraceStep>>,
+    wall_seek_fitness: f64,
+    close_steps: u32,
+    collisions: u32,
+    collision_steps: u32,
+    was_colliding: bool,
+    termination: Termination,
+    steps: u32,
+}
+
+impl TrialScore {
+    fn new(start_pose: Pose, in_collision: bool, options: &TrialOptions) -> TrialScore {
+        TrialScore {
+            start_pose,
+            control_steps: options.control_steps,
+            trace: options
+                .record_trace
+                .then(|| Vec::with_capacity(options.control_steps as usize)),
+            wall_seek_fitness: 0.0,
+            close_steps: 0,
+            collisions: 0,
+            collision_steps: 0,
+            was_colliding: in_collision,
+            termination: Termination::Completed,
+            steps: 0,
+        }
+    }
+
+    /// True until the trial has run its steps or diverged.
+    fn running(&self) -> bool {
+        self.termination == Termination::Completed && self.steps < self.control_steps
+    }
+
+    /// Control step `step` begins: the controller's command for what the robot senses, with
+    /// the step's fitness term and wall time counted (and traced, with the `pose`).
+    fn command(
+        &mut self,
+        step: u32,
+        controller: &Mlp,
+        readings: IrReadings,
+        colliding: bool,
+        pose: impl FnOnce() -> Pose,
+    ) -> MotorCommand {
+        let motors = controller.motor_command(&binary_inputs(&readings));
+        self.wall_seek_fitness += step_fitness(motors, &readings);
+        if close_to_wall(&readings, colliding) {
+            self.close_steps += 1;
+        }
+        if let Some(trace) = self.trace.as_mut() {
             trace.push(TraceStep {
                 time: f64::from(step) * CONTROL_STEP_SECONDS,
-                pose: world.pose(),
+                pose: pose(),
                 ir: readings,
                 motors,
                 in_collision: colliding,
             });
         }
-        world.step(motors, GripperCommand::default());
-        steps = step + 1;
-        if world.diverged() {
-            termination = Termination::Diverged { step };
-            break;
+        motors
+    }
+
+    /// Control step `step` has been stepped: counts it and its collision, or ends the trial if
+    /// the world diverged.
+    fn stepped(&mut self, step: u32, diverged: bool, now_colliding: bool) {
+        self.steps = step + 1;
+        if diverged {
+            self.termination = Termination::Diverged { step };
+            return;
         }
-        let now_colliding = world.in_collision();
         if now_colliding {
-            collision_steps += 1;
-            if !was_colliding {
-                collisions += 1;
+            self.collision_steps += 1;
+            if !self.was_colliding {
+                self.collisions += 1;
             }
         }
-        was_colliding = now_colliding;
+        self.was_colliding = now_colliding;
     }
-    let wall_time_fraction = if steps == 0 {
-        0.0
-    } else {
-        f64::from(close_steps) / f64::from(steps)
-    };
-    let fitness = match behaviour {
-        TrialBehaviour::WallSeek => wall_seek_fitness,
-        TrialBehaviour::CornerSeek => corner_seek_fitness(wall_seek_fitness, wall_time_fraction),
-    };
-    TrialReport {
-        behaviour,
-        fitness,
-        steps,
-        collisions,
-        collision_steps,
-        termination,
-        wall_time_fraction,
-        wall_seek_fitness,
-        start_pose,
-        final_pose: world.pose(),
-        trace,
-        engine_steps: u32::try_from(world.engine_steps() - engine_steps_before).unwrap_or(u32::MAX),
+
+    fn report(self, behaviour: TrialBehaviour, final_pose: Pose, engine_steps: u32) -> TrialReport {
+        let wall_time_fraction = if self.steps == 0 {
+            0.0
+        } else {
+            f64::from(self.close_steps) / f64::from(self.steps)
+        };
+        let fitness = match behaviour {
+            TrialBehaviour::WallSeek => self.wall_seek_fitness,
+            TrialBehaviour::CornerSeek => {
+                corner_seek_fitness(self.wall_seek_fitness, wall_time_fraction)
+            }
+        };
+        TrialReport {
+            behaviour,
+            fitness,
+            steps: self.steps,
+            collisions: self.collisions,
+            collision_steps: self.collision_steps,
+            termination: self.termination,
+            wall_time_fraction,
+            wall_seek_fitness: self.wall_seek_fitness,
+            start_pose: self.start_pose,
+            final_pose,
+            trace: self.trace,
+            engine_steps,
+        }
     }
 }
 

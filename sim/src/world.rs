@@ -53,8 +53,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier2d::parry::bounding_volume::BoundingVolume;
 use rapier2d::prelude::{
-    Aabb, ColliderBuilder, ColliderHandle, IntegrationParameters, PhysicsWorld, Ray,
-    RigidBodyBuilder, RigidBodyHandle, Rotation, Vector,
+    Aabb, ColliderBuilder, ColliderHandle, Group, IntegrationParameters, InteractionGroups,
+    InteractionTestMode, PhysicsWorld, Ray, RigidBodyBuilder, RigidBodyHandle, Rotation, Vector,
 };
 use serde::{Deserialize, Serialize};
 
@@ -182,16 +182,23 @@ struct LocalRay {
     direction: [f32; 2],
 }
 
-/// The simulated arena with the robot in it.
-pub struct World {
+/// What every robot in a world shares: the arena's walls in one rapier world, and the sensor
+/// rays in the robot frame.
+struct Arena {
     scenario: Scenario,
     physics: PhysicsWorld,
-    robot_body: RigidBodyHandle,
-    robot_collider: ColliderHandle,
-    cylinder_bodies: Vec<RigidBodyHandle>,
-    cylinder_colliders: Vec<ColliderHandle>,
     walls: Vec<ColliderBox>,
     wall_frames: Vec<WallFrame>,
+    rays: [LocalRay; RAY_COUNT],
+}
+
+/// One robot: its body and its own copy of the scenario's cylinders in the arena's rapier world
+/// (in its own collision group), its sensors, gripper and noise.
+struct Robot {
+    body: RigidBodyHandle,
+    collider: ColliderHandle,
+    cylinder_bodies: Vec<RigidBodyHandle>,
+    cylinder_colliders: Vec<ColliderHandle>,
     nearby: Vec<ColliderBox>,
     /// The robot's pose at the end of the last step (or at the start).
     pose_now: Pose,
@@ -199,15 +206,438 @@ pub struct World {
     wall_distance_now: f64,
     /// Each cylinder centre's distance to the robot centre at `pose_now` (infinite while held).
     cylinder_distances_now: Vec<f64>,
-    stepping: Stepping,
-    engine_steps: u64,
-    rays: [LocalRay; RAY_COUNT],
     rng: ChaCha8Rng,
     gripper: GripperState,
     readings: IrReadings,
     in_collision: bool,
     diverged: bool,
     steps: u64,
+}
+
+/// Walls are in every collision group and meet everything; robot `k` of a [`WorldBatch`] and
+/// its cylinders are in group `k` alone (a [`World`]'s robot in the first), so each robot meets
+/// the walls and its own cylinders and passes through every other robot and cylinder.
+const WALL_GROUPS: InteractionGroups =
+    InteractionGroups::new(Group::ALL, Group::ALL, InteractionTestMode::And);
+
+/// The collision groups of robot `k` and its cylinders (`k` < [`WorldBatch::MAX_ROBOTS`]).
+fn robot_groups(k: usize) -> InteractionGroups {
+    let group = Group::from_bits_truncate(1 << k);
+    InteractionGroups::new(group, group, InteractionTestMode::And)
+}
+
+impl Arena {
+    fn new(scenario: &Scenario) -> Arena {
+        let mut physics = PhysicsWorld {
+            gravity: Vector::ZERO,
+            integration_parameters: integration_parameters(),
+            ..PhysicsWorld::default()
+        };
+        let walls = scenario
+            .walls
+            .iter()
+            .map(|wall| {
+                let collider = ColliderBuilder::cuboid(
+                    wall.half_extents[0] as f32,
+                    wall.half_extents[1] as f32,
+                )
+                .translation(Vector::new(wall.centre[0] as f32, wall.centre[1] as f32))
+                .rotation(wall.angle as f32)
+                .friction(0.0)
+                .restitution(0.0)
+                .collision_groups(WALL_GROUPS);
+                // Each wall on a fixed body of its own, at the origin (the collider keeps its
+                // pose exactly): rapier then orders a robot's contacts that begin in the same
+                // step by wall, where walls without a body would be ordered by the contact's
+                // slot in the narrow phase, which the other robots of a batch shift.
+                let (_, collider) = physics.insert(RigidBodyBuilder::fixed(), collider);
+                ColliderBox {
+                    collider,
+                    aabb: physics.colliders[collider].compute_aabb(),
+                }
+            })
+            .collect();
+        let offsets = ray_offsets();
+        let rays = std::array::from_fn(|k| {
+            let mount = SENSOR_MOUNTS[k / RAYS_PER_SENSOR];
+            let angle = mount.heading + offsets[k % RAYS_PER_SENSOR];
+            LocalRay {
+                origin: [mount.x as f32, mount.y as f32],
+                direction: [angle.cos() as f32, angle.sin() as f32],
+            }
+        });
+        Arena {
+            scenario: scenario.clone(),
+            physics,
+            walls,
+            wall_frames: scenario.walls.iter().map(WallFrame::new).collect(),
+            rays,
+        }
+    }
+
+    /// Puts the scenario's cylinders and a robot's body at `pose` in collision group `k`; their
+    /// state is measured by [`Arena::settle`].
+    fn add_robot(&mut self, k: usize, pose: Pose, rng: ChaCha8Rng) -> Robot {
+        let groups = robot_groups(k);
+        let physics = &mut self.physics;
+        let (cylinder_bodies, cylinder_colliders) = self
+            .scenario
+            .cylinders
+            .iter()
+            .map(|cylinder| {
+                let body = RigidBodyBuilder::dynamic()
+                    .translation(Vector::new(cylinder.x as f32, cylinder.y as f32))
+                    .linear_damping(CYLINDER_DAMPING as f32)
+                    .angular_damping(CYLINDER_DAMPING as f32);
+                let collider = ColliderBuilder::ball(cylinder.radius as f32)
+                    .mass(CYLINDER_MASS as f32)
+                    .friction(0.2)
+                    .restitution(0.0)
+                    .collision_groups(groups);
+                physics.insert(body, collider)
+            })
+            .unzip();
+        let body = RigidBodyBuilder::dynamic()
+            .translation(Vector::new(pose.x as f32, pose.y as f32))
+            .rotation(pose.heading as f32)
+            .can_sleep(false);
+        let shape = ColliderBuilder::ball(ROBOT_RADIUS as f32)
+            .mass(ROBOT_MASS as f32)
+            .friction(0.2)
+            .restitution(0.0)
+            .collision_groups(groups);
+        let (body, collider) = self.physics.insert(body, shape);
+        Robot {
+            body,
+            collider,
+            cylinder_bodies,
+            cylinder_colliders,
+            nearby: Vec::new(),
+            pose_now: pose,
+            wall_distance_now: f64::INFINITY,
+            cylinder_distances_now: vec![f64::INFINITY; self.scenario.cylinders.len()],
+            rng,
+            gripper: GripperState::default(),
+            readings: [0; IR_SENSOR_COUNT],
+            in_collision: false,
+            diverged: false,
+            steps: 0,
+        }
+    }
+
+    /// Lets the broad phase see every collider (a step of zero length), then measures each
+    /// robot's collisions and first readings.
+    fn settle(&mut self, robots: &mut [Robot]) {
+        self.physics.integration_parameters.dt = 0.0;
+        self.physics.step();
+        self.physics.integration_parameters.dt = CONTROL_STEP_SECONDS as f32;
+        for robot in robots {
+            robot.update_state(self);
+        }
+    }
+}
+
+impl Robot {
+    fn cylinder(&self, arena: &Arena, index: usize) -> CylinderState {
+        let translation = arena.physics.bodies[self.cylinder_bodies[index]].translation();
+        CylinderState {
+            position: [f64::from(translation.x), f64::from(translation.y)],
+            radius: arena.scenario.cylinders[index].radius,
+            held: self.gripper.held == Some(index),
+        }
+    }
+
+    fn pose(&self, arena: &Arena) -> Pose {
+        let body = &arena.physics.bodies[self.body];
+        let translation = body.translation();
+        Pose {
+            x: f64::from(translation.x),
+            y: f64::from(translation.y),
+            heading: f64::from(body.rotation().angle()),
+        }
+    }
+
+    fn gripper_point(&self, arena: &Arena) -> [f64; 2] {
+        self.pose(arena).to_world(GRIPPER_REACH, 0.0)
+    }
+
+    /// The first half of a control step, before the physics moves anything: moves the gripper,
+    /// grips or releases, and gives the body its differential drive's velocity. Returns the
+    /// step's events so far and the forward speed (m/s).
+    fn begin_step(
+        &mut self,
+        arena: &mut Arena,
+        motors: MotorCommand,
+        gripper: GripperCommand,
+    ) -> (StepEvents, f32) {
+        let mut events = StepEvents::default();
+        let previous_fingers = self.gripper.fingers;
+        self.gripper
+            .actuate(gripper.arm, gripper.fingers, CONTROL_STEP_SECONDS);
+        match self.gripper.held {
+            None => {
+                let closing = previous_fingers < FINGER_GRIP_THRESHOLD
+                    && self.gripper.fingers >= FINGER_GRIP_THRESHOLD;
+                if closing
+                    && self.gripper.arm_down()
+                    && let Some(index) = self.cylinder_in_reach(arena)
+                {
+                    self.hold(arena, index);
+                    events.picked_up = Some(index);
+                }
+            }
+            Some(index) => {
+                if self.gripper.fingers < FINGER_GRIP_THRESHOLD {
+                    events.released = Some((index, self.release(arena, index)));
+                }
+            }
+        }
+
+        let (speed, turn_rate) = body_velocity(motors);
+        // The heading of the robot's rotation, as `pose_now` holds it (f32 → f64 → f32 is exact).
+        let heading = self.pose_now.heading as f32;
+        let body = &mut arena.physics.bodies[self.body];
+        let (sin, cos) = heading.sin_cos();
+        let speed = speed as f32;
+        body.set_linvel(Vector::new(cos * speed, sin * speed), true);
+        body.set_angvel(turn_rate as f32, true);
+        (events, speed)
+    }
+
+    /// The second half of a control step, after the physics moved: carries a held cylinder to
+    /// the gripper point and measures collisions and readings.
+    fn end_step(&mut self, arena: &mut Arena, mut events: StepEvents) -> StepEvents {
+        if let Some(index) = self.gripper.held {
+            let point = self.gripper_point(arena);
+            let body = &mut arena.physics.bodies[self.cylinder_bodies[index]];
+            body.set_translation(Vector::new(point[0] as f32, point[1] as f32), false);
+        }
+        self.update_state(arena);
+        events.collided = self.in_collision;
+        events
+    }
+
+    fn cylinder_in_reach(&self, arena: &Arena) -> Option<usize> {
+        let point = self.gripper_point(arena);
+        let mut best: Option<(usize, f64)> = None;
+        for index in 0..self.cylinder_bodies.len() {
+            if self.gripper.held == Some(index) {
+                continue;
+            }
+            let position = self.cylinder(arena, index).position;
+            let distance = (position[0] - point[0]).hypot(position[1] - point[1]);
+            if distance <= GRIPPER_TOLERANCE && best.is_none_or(|(_, d)| distance < d) {
+                best = Some((index, distance));
+            }
+        }
+        best.map(|(index, _)| index)
+    }
+
+    fn hold(&mut self, arena: &mut Arena, index: usize) {
+        let point = self.gripper_point(arena);
+        let body = &mut arena.physics.bodies[self.cylinder_bodies[index]];
+        body.set_enabled(false);
+        body.set_linvel(Vector::ZERO, false);
+        body.set_angvel(0.0, false);
+        body.set_translation(Vector::new(point[0] as f32, point[1] as f32), false);
+        self.gripper.held = Some(index);
+    }
+
+    fn release(&mut self, arena: &mut Arena, index: usize) -> [f64; 2] {
+        let pose = self.pose(arena);
+        let radius = arena.scenario.cylinders[index].radius;
+        // The gripper point, or the farthest point short of it that keeps the cylinder off walls.
+        let mut point = [pose.x, pose.y];
+        let mut reach = GRIPPER_REACH;
+        while reach > 0.0 {
+            let candidate = pose.to_world(reach, 0.0);
+            if arena.scenario.wall_distance(candidate) >= radius + CONTACT_TOLERANCE {
+                point = candidate;
+                break;
+            }
+            reach -= 0.001;
+        }
+        let body = &mut arena.physics.bodies[self.cylinder_bodies[index]];
+        body.set_translation(Vector::new(point[0] as f32, point[1] as f32), true);
+        body.set_linvel(Vector::ZERO, true);
+        body.set_angvel(0.0, true);
+        body.set_enabled(true);
+        self.gripper.held = None;
+        point
+    }
+
+    /// Recomputes divergence, collision, IR readings and the object-present sensor.
+    fn update_state(&mut self, arena: &Arena) {
+        let pose = self.pose(arena);
+        self.pose_now = pose;
+        let scenario = &arena.scenario;
+        let inside = pose.x >= -ESCAPE_MARGIN
+            && pose.x <= scenario.width + ESCAPE_MARGIN
+            && pose.y >= -ESCAPE_MARGIN
+            && pose.y <= scenario.height + ESCAPE_MARGIN;
+        let cylinders_finite = self.cylinder_bodies.iter().all(|&handle| {
+            let translation = arena.physics.bodies[handle].translation();
+            translation.x.is_finite() && translation.y.is_finite()
+        });
+        if !pose.is_finite() || !inside || !cylinders_finite {
+            self.diverged = true;
+            return;
+        }
+        self.measure_distances(arena, pose);
+        self.in_collision = self.touching(arena);
+        self.sense(arena, pose);
+        self.gripper.object_present = self.gripper.held.is_some()
+            || (self.gripper.arm_down() && self.cylinder_in_reach(arena).is_some());
+    }
+
+    /// The distances from the robot's centre at `pose` to the nearest wall and to each free
+    /// cylinder's centre, kept for [`Robot::touching`] now and [`Robot::moves_freely`] at
+    /// the start of the next step (the robot has not moved in between).
+    fn measure_distances(&mut self, arena: &Arena, pose: Pose) {
+        self.wall_distance_now = arena
+            .wall_frames
+            .iter()
+            .map(|wall| wall.signed_distance([pose.x, pose.y]))
+            .fold(f64::INFINITY, f64::min);
+        for (index, &handle) in self.cylinder_bodies.iter().enumerate() {
+            self.cylinder_distances_now[index] = if self.gripper.held == Some(index) {
+                f64::INFINITY
+            } else {
+                let centre = arena.physics.bodies[handle].translation();
+                (f64::from(centre.x) - pose.x).hypot(f64::from(centre.y) - pose.y)
+            };
+        }
+    }
+
+    fn touching(&self, arena: &Arena) -> bool {
+        let reach = ROBOT_RADIUS + CONTACT_TOLERANCE;
+        if self.wall_distance_now <= reach {
+            return true;
+        }
+        self.cylinder_distances_now
+            .iter()
+            .zip(&arena.scenario.cylinders)
+            .any(|(&distance, cylinder)| distance <= reach + cylinder.radius)
+    }
+
+    fn sense(&mut self, arena: &Arena, pose: Pose) {
+        let centre = Vector::new(pose.x as f32, pose.y as f32);
+        let reach = (ROBOT_RADIUS + IR_RANGE) as f32 + 0.005;
+        let sensing_box = Aabb::new(centre - Vector::splat(reach), centre + Vector::splat(reach));
+        // The walls and free cylinders within sensing range: usually none or one or two walls.
+        let mut nearby = std::mem::take(&mut self.nearby);
+        nearby.clear();
+        nearby.extend(
+            arena
+                .walls
+                .iter()
+                .filter(|wall| wall.aabb.intersects(&sensing_box))
+                .copied(),
+        );
+        for (index, &collider) in self.cylinder_colliders.iter().enumerate() {
+            if self.gripper.held == Some(index) {
+                continue;
+            }
+            let aabb = arena.physics.colliders[collider].compute_aabb();
+            if aabb.intersects(&sensing_box) {
+                nearby.push(ColliderBox { collider, aabb });
+            }
+        }
+        if nearby.is_empty() {
+            self.readings = [0; IR_SENSOR_COUNT];
+            self.nearby = nearby;
+            return;
+        }
+        let (sin, cos) = (pose.heading as f32).sin_cos();
+        let rotate = |v: [f32; 2]| Vector::new(cos * v[0] - sin * v[1], sin * v[0] + cos * v[1]);
+        let range = IR_RANGE as f32;
+        let mut nearest = [f32::INFINITY; IR_SENSOR_COUNT];
+        for (sensor, rays) in arena.rays.chunks_exact(RAYS_PER_SENSOR).enumerate() {
+            let origin = centre + rotate(rays[0].origin);
+            let sensor_box =
+                Aabb::new(origin - Vector::splat(range), origin + Vector::splat(range));
+            for ray in rays {
+                let world_ray = Ray::new(origin, rotate(ray.direction));
+                let hit = nearby
+                    .iter()
+                    .filter(|shape| shape.aabb.intersects(&sensor_box))
+                    .filter_map(|shape| {
+                        let collider = &arena.physics.colliders[shape.collider];
+                        collider
+                            .shape()
+                            .cast_ray(collider.position(), &world_ray, range, true)
+                    })
+                    .reduce(f32::min);
+                if let Some(distance) = hit {
+                    nearest[sensor] = nearest[sensor].min(distance);
+                }
+            }
+        }
+        self.nearby = nearby;
+        for (reading, distance) in self.readings.iter_mut().zip(nearest) {
+            *reading = if distance.is_finite() {
+                noisy_reading(Some(f64::from(distance)), standard_normal(&mut self.rng))
+            } else {
+                0
+            };
+        }
+    }
+
+    /// True when nothing can touch the robot's body during a step at `speed` (m/s), no free
+    /// cylinder is awake, and the robot has no contact from the last engine step (whose impulses
+    /// the next engine step would start from): rapier's step would then only integrate the
+    /// robot's velocity.
+    fn moves_freely(&self, arena: &Arena, speed: f64) -> bool {
+        let clearance = ROBOT_RADIUS + speed.abs() * CONTROL_STEP_SECONDS + FREE_STEP_CLEARANCE;
+        if self.wall_distance_now <= clearance
+            || arena
+                .physics
+                .narrow_phase
+                .contact_pairs_with(self.collider)
+                .any(|pair| pair.has_any_active_contact())
+        {
+            return false;
+        }
+        self.cylinder_bodies
+            .iter()
+            .enumerate()
+            .all(|(index, &handle)| {
+                self.gripper.held == Some(index)
+                    || (arena.physics.bodies[handle].is_sleeping()
+                        && self.cylinder_distances_now[index]
+                            - arena.scenario.cylinders[index].radius
+                            > clearance)
+            })
+    }
+
+    /// Moves the robot by its velocity over one step the way rapier's solver moves a body with
+    /// no contacts: per solver substep, the rotation advanced linearly and renormalised, the
+    /// translation advanced by the linear velocity. Bit for bit what the engine computes.
+    fn move_freely(&self, arena: &mut Arena) {
+        let parameters = &arena.physics.integration_parameters;
+        let substeps = parameters.num_solver_iterations;
+        let dt = parameters.dt / substeps as f32;
+        let body = &mut arena.physics.bodies[self.body];
+        let linear = body.linvel();
+        let angular = body.angvel();
+        let mut position = *body.position();
+        for _ in 0..substeps {
+            let turn = angular * dt;
+            let (cos, sin) = (position.rotation.cos(), position.rotation.sin());
+            position.rotation =
+                Rotation::from_cos_sin_unchecked(cos - turn * sin, sin + turn * cos).normalize();
+            position.translation += linear * dt;
+        }
+        body.set_position(position, false);
+    }
+}
+
+/// The simulated arena with the robot in it.
+pub struct World {
+    arena: Arena,
+    robot: Robot,
+    stepping: Stepping,
+    engine_steps: u64,
 }
 
 impl World {
@@ -264,154 +694,39 @@ impl World {
     }
 
     fn build(scenario: &Scenario, pose: Pose, rng: ChaCha8Rng) -> World {
-        let mut physics = PhysicsWorld {
-            gravity: Vector::ZERO,
-            integration_parameters: integration_parameters(),
-            ..PhysicsWorld::default()
-        };
-        let walls = scenario
-            .walls
-            .iter()
-            .map(|wall| {
-                let collider = ColliderBuilder::cuboid(
-                    wall.half_extents[0] as f32,
-                    wall.half_extents[1] as f32,
-                )
-                .translation(Vector::new(wall.centre[0] as f32, wall.centre[1] as f32))
-                .rotation(wall.angle as f32)
-                .friction(0.0)
-                .restitution(0.0)
-                .build();
-                let aabb = collider.compute_aabb();
-                ColliderBox {
-                    collider: physics.colliders.insert(collider),
-                    aabb,
-                }
-            })
-            .collect();
-        let (cylinder_bodies, cylinder_colliders) = scenario
-            .cylinders
-            .iter()
-            .map(|cylinder| {
-                let body = RigidBodyBuilder::dynamic()
-                    .translation(Vector::new(cylinder.x as f32, cylinder.y as f32))
-                    .linear_damping(CYLINDER_DAMPING as f32)
-                    .angular_damping(CYLINDER_DAMPING as f32);
-                let collider = ColliderBuilder::ball(cylinder.radius as f32)
-                    .mass(CYLINDER_MASS as f32)
-                    .friction(0.2)
-                    .restitution(0.0);
-                physics.insert(body, collider)
-            })
-            .unzip();
-        let robot = RigidBodyBuilder::dynamic()
-            .translation(Vector::new(pose.x as f32, pose.y as f32))
-            .rotation(pose.heading as f32)
-            .can_sleep(false);
-        let robot_shape = ColliderBuilder::ball(ROBOT_RADIUS as f32)
-            .mass(ROBOT_MASS as f32)
-            .friction(0.2)
-            .restitution(0.0);
-        let (robot_body, robot_collider) = physics.insert(robot, robot_shape);
-
-        let offsets = ray_offsets();
-        let rays = std::array::from_fn(|k| {
-            let mount = SENSOR_MOUNTS[k / RAYS_PER_SENSOR];
-            let angle = mount.heading + offsets[k % RAYS_PER_SENSOR];
-            LocalRay {
-                origin: [mount.x as f32, mount.y as f32],
-                direction: [angle.cos() as f32, angle.sin() as f32],
-            }
-        });
-        let mut world = World {
-            scenario: scenario.clone(),
-            physics,
-            robot_body,
-            robot_collider,
-            cylinder_bodies,
-            cylinder_colliders,
-            walls,
-            wall_frames: scenario.walls.iter().map(WallFrame::new).collect(),
-            nearby: Vec::new(),
-            pose_now: pose,
-            wall_distance_now: f64::INFINITY,
-            cylinder_distances_now: vec![f64::INFINITY; scenario.cylinders.len()],
+        let mut arena = Arena::new(scenario);
+        let mut robot = arena.add_robot(0, pose, rng);
+        arena.settle(std::slice::from_mut(&mut robot));
+        World {
+            arena,
+            robot,
             stepping: Stepping::default(),
             engine_steps: 0,
-            rays,
-            rng,
-            gripper: GripperState::default(),
-            readings: [0; IR_SENSOR_COUNT],
-            in_collision: false,
-            diverged: false,
-            steps: 0,
-        };
-        // Let the broad phase see every collider before the first readings.
-        world.physics.integration_parameters.dt = 0.0;
-        world.physics.step();
-        world.physics.integration_parameters.dt = CONTROL_STEP_SECONDS as f32;
-        world.update_state();
-        world
+        }
     }
 
     /// Advances one control step: moves the gripper, grips or releases, drives the wheels, steps
     /// the physics, then updates collisions and the IR readings.
     pub fn step(&mut self, motors: MotorCommand, gripper: GripperCommand) -> StepEvents {
-        let mut events = StepEvents::default();
-        self.steps += 1;
-        if self.diverged {
-            events.collided = self.in_collision;
-            return events;
+        self.robot.steps += 1;
+        if self.robot.diverged {
+            return StepEvents {
+                collided: self.robot.in_collision,
+                ..StepEvents::default()
+            };
         }
-        let previous_fingers = self.gripper.fingers;
-        self.gripper
-            .actuate(gripper.arm, gripper.fingers, CONTROL_STEP_SECONDS);
-        match self.gripper.held {
-            None => {
-                let closing = previous_fingers < FINGER_GRIP_THRESHOLD
-                    && self.gripper.fingers >= FINGER_GRIP_THRESHOLD;
-                if closing
-                    && self.gripper.arm_down()
-                    && let Some(index) = self.cylinder_in_reach()
-                {
-                    self.hold(index);
-                    events.picked_up = Some(index);
-                }
-            }
-            Some(index) => {
-                if self.gripper.fingers < FINGER_GRIP_THRESHOLD {
-                    events.released = Some((index, self.release(index)));
-                }
-            }
-        }
-
-        let (speed, turn_rate) = body_velocity(motors);
-        // The heading of the robot's rotation, as `pose_now` holds it (f32 → f64 → f32 is exact).
-        let heading = self.pose_now.heading as f32;
-        let robot = &mut self.physics.bodies[self.robot_body];
-        let (sin, cos) = heading.sin_cos();
-        let speed = speed as f32;
-        robot.set_linvel(Vector::new(cos * speed, sin * speed), true);
-        robot.set_angvel(turn_rate as f32, true);
+        let (events, speed) = self.robot.begin_step(&mut self.arena, motors, gripper);
         let gripped_or_released = events.picked_up.is_some() || events.released.is_some();
         if self.stepping == Stepping::Fast
             && !gripped_or_released
-            && self.robot_moves_freely(f64::from(speed))
+            && self.robot.moves_freely(&self.arena, f64::from(speed))
         {
-            self.move_robot_freely();
+            self.robot.move_freely(&mut self.arena);
         } else {
-            self.physics.step();
+            self.arena.physics.step();
             self.engine_steps += 1;
         }
-
-        if let Some(index) = self.gripper.held {
-            let point = self.gripper_point();
-            let body = &mut self.physics.bodies[self.cylinder_bodies[index]];
-            body.set_translation(Vector::new(point[0] as f32, point[1] as f32), false);
-        }
-        self.update_state();
-        events.collided = self.in_collision;
-        events
+        self.robot.end_step(&mut self.arena, events)
     }
 
     /// Sets how the following steps advance the physics ([`Stepping::Full`] unless set).
@@ -431,28 +746,22 @@ impl World {
 
     /// The IR readings at the end of the last step (or at the start).
     pub fn ir_readings(&self) -> IrReadings {
-        self.readings
+        self.robot.readings
     }
 
     /// The robot's pose.
     pub fn pose(&self) -> Pose {
-        let body = &self.physics.bodies[self.robot_body];
-        let translation = body.translation();
-        Pose {
-            x: f64::from(translation.x),
-            y: f64::from(translation.y),
-            heading: f64::from(body.rotation().angle()),
-        }
+        self.robot.pose(&self.arena)
     }
 
     /// The gripper's arm, fingers, object-present sensor and held cylinder.
     pub fn gripper(&self) -> GripperState {
-        self.gripper
+        self.robot.gripper
     }
 
     /// Every cylinder in scenario order.
     pub fn cylinders(&self) -> Vec<CylinderState> {
-        (0..self.cylinder_bodies.len())
+        (0..self.robot.cylinder_bodies.len())
             .map(|index| self.cylinder(index))
             .collect()
     }
@@ -462,254 +771,179 @@ impl World {
     /// # Panics
     /// If `index` is not below the scenario's cylinder count.
     pub fn cylinder(&self, index: usize) -> CylinderState {
-        let translation = self.physics.bodies[self.cylinder_bodies[index]].translation();
-        CylinderState {
-            position: [f64::from(translation.x), f64::from(translation.y)],
-            radius: self.scenario.cylinders[index].radius,
-            held: self.gripper.held == Some(index),
-        }
+        self.robot.cylinder(&self.arena, index)
     }
 
     /// True when the robot touches a wall or a free cylinder now.
     pub fn in_collision(&self) -> bool {
-        self.in_collision
+        self.robot.in_collision
     }
 
     /// Simulated time, seconds.
     pub fn time(&self) -> f64 {
-        self.steps as f64 * CONTROL_STEP_SECONDS
+        self.robot.steps as f64 * CONTROL_STEP_SECONDS
     }
 
     /// Control steps taken.
     pub fn steps(&self) -> u64 {
-        self.steps
+        self.robot.steps
     }
 
     /// The arena.
     pub fn scenario(&self) -> &Scenario {
-        &self.scenario
+        &self.arena.scenario
     }
 
     /// True once the simulation has gone non-finite or the robot has left the arena.
     pub fn diverged(&self) -> bool {
-        self.diverged
+        self.robot.diverged
     }
 
     /// The centre between the fingers, in world coordinates.
     pub fn gripper_point(&self) -> [f64; 2] {
-        self.pose().to_world(GRIPPER_REACH, 0.0)
+        self.robot.gripper_point(&self.arena)
+    }
+}
+
+/// Several robots in one arena without cylinders, each on its own trial: they share the walls
+/// and one rapier world; robot `k` is in collision group `k` alone, so it meets the walls and
+/// passes through the other robots, and its IR rays are cast only against the walls. Each robot
+/// then moves exactly as it would alone with [`Stepping::Full`], while rapier's fixed work per
+/// step is shared. Every control step steps the pipeline once for all of them.
+///
+/// Bit for bit: each robot's trajectory, readings and collisions are those of a [`World`] with
+/// the same scenario and seed stepped in full (`tests/batch.rs` checks it over 1000 random
+/// trials in batches of 1 to 16). Arenas with cylinders are refused: each robot could have its
+/// own cylinders in its own group, but a robot that pushes and grips them then comes out
+/// different in the last bits depending on the other robots' contacts (measured on foraging
+/// runs: one in twelve drifted after 50 s), so a batch would not be the lone trials.
+pub struct WorldBatch {
+    arena: Arena,
+    robots: Vec<Robot>,
+    /// Robots whose trial has ended: their bodies are disabled and no longer move.
+    retired: Vec<bool>,
+}
+
+impl WorldBatch {
+    /// The most robots in one batch: one collision group each.
+    pub const MAX_ROBOTS: usize = 32;
+
+    /// One robot per seed, each at the start pose its seed draws, as [`World::try_new`] places
+    /// it. Fails if the scenario is invalid or has cylinders, a seed has no free start pose, or
+    /// there are more than [`WorldBatch::MAX_ROBOTS`] seeds.
+    pub fn try_new(scenario: &Scenario, seeds: &[u64]) -> Result<WorldBatch, ScenarioError> {
+        if !scenario.cylinders.is_empty() {
+            return Err(ScenarioError::Invalid(format!(
+                "scenario {} has {} cylinders; a batch of robots needs an arena without any",
+                scenario.name,
+                scenario.cylinders.len()
+            )));
+        }
+        if seeds.len() > WorldBatch::MAX_ROBOTS {
+            return Err(ScenarioError::Invalid(format!(
+                "a batch holds at most {} robots, {} were asked for",
+                WorldBatch::MAX_ROBOTS,
+                seeds.len()
+            )));
+        }
+        let mut arena = Arena::new(scenario);
+        let mut robots = Vec::with_capacity(seeds.len());
+        for (k, &seed) in seeds.iter().enumerate() {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let pose = scenario.draw_start_pose(&mut rng)?;
+            robots.push(arena.add_robot(k, pose, rng));
+        }
+        arena.settle(&mut robots);
+        Ok(WorldBatch {
+            arena,
+            retired: vec![false; robots.len()],
+            robots,
+        })
     }
 
-    fn cylinder_in_reach(&self) -> Option<usize> {
-        let point = self.gripper_point();
-        let mut best: Option<(usize, f64)> = None;
-        for index in 0..self.cylinder_bodies.len() {
-            if self.gripper.held == Some(index) {
+    /// The number of robots.
+    pub fn len(&self) -> usize {
+        self.robots.len()
+    }
+
+    /// True for a batch of no robots.
+    pub fn is_empty(&self) -> bool {
+        self.robots.is_empty()
+    }
+
+    /// Advances one control step: robot `k` drives (and moves its gripper) with `commands[k]`,
+    /// as [`World::step`]; a robot given `None` has ended its trial and is retired (its body
+    /// stops, for good). A diverged robot is retired too, as a [`World`] stops a
+    /// diverged robot. Returns each robot's events (none for a retired one).
+    ///
+    /// # Panics
+    /// If `commands` does not have one entry per robot.
+    pub fn step(&mut self, commands: &[Option<(MotorCommand, GripperCommand)>]) -> Vec<StepEvents> {
+        assert_eq!(commands.len(), self.robots.len(), "one command per robot");
+        let mut events = vec![StepEvents::default(); self.robots.len()];
+        let mut any_moving = false;
+        for (index, (robot, command)) in self.robots.iter_mut().zip(commands).enumerate() {
+            if self.retired[index] {
                 continue;
             }
-            let position = self.cylinder(index).position;
-            let distance = (position[0] - point[0]).hypot(position[1] - point[1]);
-            if distance <= GRIPPER_TOLERANCE && best.is_none_or(|(_, d)| distance < d) {
-                best = Some((index, distance));
-            }
-        }
-        best.map(|(index, _)| index)
-    }
-
-    fn hold(&mut self, index: usize) {
-        let point = self.gripper_point();
-        let body = &mut self.physics.bodies[self.cylinder_bodies[index]];
-        body.set_enabled(false);
-        body.set_linvel(Vector::ZERO, false);
-        body.set_angvel(0.0, false);
-        body.set_translation(Vector::new(point[0] as f32, point[1] as f32), false);
-        self.gripper.held = Some(index);
-    }
-
-    fn release(&mut self, index: usize) -> [f64; 2] {
-        let pose = self.pose();
-        let radius = self.scenario.cylinders[index].radius;
-        // The gripper point, or the farthest point short of it that keeps the cylinder off walls.
-        let mut point = [pose.x, pose.y];
-        let mut reach = GRIPPER_REACH;
-        while reach > 0.0 {
-            let candidate = pose.to_world(reach, 0.0);
-            if self.scenario.wall_distance(candidate) >= radius + CONTACT_TOLERANCE {
-                point = candidate;
-                break;
-            }
-            reach -= 0.001;
-        }
-        let body = &mut self.physics.bodies[self.cylinder_bodies[index]];
-        body.set_translation(Vector::new(point[0] as f32, point[1] as f32), true);
-        body.set_linvel(Vector::ZERO, true);
-        body.set_angvel(0.0, true);
-        body.set_enabled(true);
-        self.gripper.held = None;
-        point
-    }
-
-    /// Recomputes divergence, collision, IR readings and the object-present sensor.
-    fn update_state(&mut self) {
-        let pose = self.pose();
-        self.pose_now = pose;
-        let inside = pose.x >= -ESCAPE_MARGIN
-            && pose.x <= self.scenario.width + ESCAPE_MARGIN
-            && pose.y >= -ESCAPE_MARGIN
-            && pose.y <= self.scenario.height + ESCAPE_MARGIN;
-        let cylinders_finite = self.cylinder_bodies.iter().all(|&handle| {
-            let translation = self.physics.bodies[handle].translation();
-            translation.x.is_finite() && translation.y.is_finite()
-        });
-        if !pose.is_finite() || !inside || !cylinders_finite {
-            self.diverged = true;
-            return;
-        }
-        self.measure_distances(pose);
-        self.in_collision = self.touching();
-        self.sense(pose);
-        self.gripper.object_present = self.gripper.held.is_some()
-            || (self.gripper.arm_down() && self.cylinder_in_reach().is_some());
-    }
-
-    /// The distances from the robot's centre at `pose` to the nearest wall and to each free
-    /// cylinder's centre, kept for [`World::touching`] now and [`World::robot_moves_freely`] at
-    /// the start of the next step (the robot has not moved in between).
-    fn measure_distances(&mut self, pose: Pose) {
-        self.wall_distance_now = self
-            .wall_frames
-            .iter()
-            .map(|wall| wall.signed_distance([pose.x, pose.y]))
-            .fold(f64::INFINITY, f64::min);
-        for (index, &handle) in self.cylinder_bodies.iter().enumerate() {
-            self.cylinder_distances_now[index] = if self.gripper.held == Some(index) {
-                f64::INFINITY
-            } else {
-                let centre = self.physics.bodies[handle].translation();
-                (f64::from(centre.x) - pose.x).hypot(f64::from(centre.y) - pose.y)
-            };
-        }
-    }
-
-    fn touching(&self) -> bool {
-        let reach = ROBOT_RADIUS + CONTACT_TOLERANCE;
-        if self.wall_distance_now <= reach {
-            return true;
-        }
-        self.cylinder_distances_now
-            .iter()
-            .zip(&self.scenario.cylinders)
-            .any(|(&distance, cylinder)| distance <= reach + cylinder.radius)
-    }
-
-    fn sense(&mut self, pose: Pose) {
-        let centre = Vector::new(pose.x as f32, pose.y as f32);
-        let reach = (ROBOT_RADIUS + IR_RANGE) as f32 + 0.005;
-        let sensing_box = Aabb::new(centre - Vector::splat(reach), centre + Vector::splat(reach));
-        // The walls and free cylinders within sensing range: usually none or one or two walls.
-        let mut nearby = std::mem::take(&mut self.nearby);
-        nearby.clear();
-        nearby.extend(
-            self.walls
-                .iter()
-                .filter(|wall| wall.aabb.intersects(&sensing_box))
-                .copied(),
-        );
-        for (index, &collider) in self.cylinder_colliders.iter().enumerate() {
-            if self.gripper.held == Some(index) {
-                continue;
-            }
-            let aabb = self.physics.colliders[collider].compute_aabb();
-            if aabb.intersects(&sensing_box) {
-                nearby.push(ColliderBox { collider, aabb });
-            }
-        }
-        if nearby.is_empty() {
-            self.readings = [0; IR_SENSOR_COUNT];
-            self.nearby = nearby;
-            return;
-        }
-        let (sin, cos) = (pose.heading as f32).sin_cos();
-        let rotate = |v: [f32; 2]| Vector::new(cos * v[0] - sin * v[1], sin * v[0] + cos * v[1]);
-        let range = IR_RANGE as f32;
-        let mut nearest = [f32::INFINITY; IR_SENSOR_COUNT];
-        for (sensor, rays) in self.rays.chunks_exact(RAYS_PER_SENSOR).enumerate() {
-            let origin = centre + rotate(rays[0].origin);
-            let sensor_box =
-                Aabb::new(origin - Vector::splat(range), origin + Vector::splat(range));
-            for ray in rays {
-                let world_ray = Ray::new(origin, rotate(ray.direction));
-                let hit = nearby
-                    .iter()
-                    .filter(|shape| shape.aabb.intersects(&sensor_box))
-                    .filter_map(|shape| {
-                        let collider = &self.physics.colliders[shape.collider];
-                        collider
-                            .shape()
-                            .cast_ray(collider.position(), &world_ray, range, true)
-                    })
-                    .reduce(f32::min);
-                if let Some(distance) = hit {
-                    nearest[sensor] = nearest[sensor].min(distance);
+            match command {
+                Some((motors, gripper)) if !robot.diverged => {
+                    robot.steps += 1;
+                    events[index] = robot.begin_step(&mut self.arena, *motors, *gripper).0;
+                    any_moving = true;
+                }
+                _ => {
+                    self.retired[index] = true;
+                    self.arena.physics.bodies[robot.body].set_enabled(false);
                 }
             }
         }
-        self.nearby = nearby;
-        for (reading, distance) in self.readings.iter_mut().zip(nearest) {
-            *reading = if distance.is_finite() {
-                noisy_reading(Some(f64::from(distance)), standard_normal(&mut self.rng))
-            } else {
-                0
-            };
+        if any_moving {
+            self.arena.physics.step();
         }
-    }
-
-    /// True when nothing can touch the robot's body during a step at `speed` (m/s), no free
-    /// cylinder is awake, and the robot has no contact from the last engine step (whose impulses
-    /// the next engine step would start from): rapier's step would then only integrate the
-    /// robot's velocity.
-    fn robot_moves_freely(&self, speed: f64) -> bool {
-        let clearance = ROBOT_RADIUS + speed.abs() * CONTROL_STEP_SECONDS + FREE_STEP_CLEARANCE;
-        if self.wall_distance_now <= clearance
-            || self
-                .physics
-                .narrow_phase
-                .contact_pairs_with(self.robot_collider)
-                .any(|pair| pair.has_any_active_contact())
+        for ((robot, &retired), events) in
+            self.robots.iter_mut().zip(&self.retired).zip(&mut events)
         {
-            return false;
+            if !retired {
+                *events = robot.end_step(&mut self.arena, *events);
+            }
         }
-        self.cylinder_bodies
-            .iter()
-            .enumerate()
-            .all(|(index, &handle)| {
-                self.gripper.held == Some(index)
-                    || (self.physics.bodies[handle].is_sleeping()
-                        && self.cylinder_distances_now[index]
-                            - self.scenario.cylinders[index].radius
-                            > clearance)
-            })
+        events
     }
 
-    /// Moves the robot by its velocity over one step the way rapier's solver moves a body with
-    /// no contacts: per solver substep, the rotation advanced linearly and renormalised, the
-    /// translation advanced by the linear velocity. Bit for bit what the engine computes.
-    fn move_robot_freely(&mut self) {
-        let parameters = &self.physics.integration_parameters;
-        let substeps = parameters.num_solver_iterations;
-        let dt = parameters.dt / substeps as f32;
-        let robot = &mut self.physics.bodies[self.robot_body];
-        let linear = robot.linvel();
-        let angular = robot.angvel();
-        let mut position = *robot.position();
-        for _ in 0..substeps {
-            let turn = angular * dt;
-            let (cos, sin) = (position.rotation.cos(), position.rotation.sin());
-            position.rotation =
-                Rotation::from_cos_sin_unchecked(cos - turn * sin, sin + turn * cos).normalize();
-            position.translation += linear * dt;
-        }
-        robot.set_position(position, false);
+    /// Robot `k`'s IR readings at the end of the last step (or at the start).
+    pub fn ir_readings(&self, k: usize) -> IrReadings {
+        self.robots[k].readings
+    }
+
+    /// Robot `k`'s pose.
+    pub fn pose(&self, k: usize) -> Pose {
+        self.robots[k].pose(&self.arena)
+    }
+
+    /// Robot `k`'s gripper.
+    pub fn gripper(&self, k: usize) -> GripperState {
+        self.robots[k].gripper
+    }
+
+    /// True when robot `k` touches a wall now.
+    pub fn in_collision(&self, k: usize) -> bool {
+        self.robots[k].in_collision
+    }
+
+    /// True once robot `k` has gone non-finite or left the arena.
+    pub fn diverged(&self, k: usize) -> bool {
+        self.robots[k].diverged
+    }
+
+    /// Control steps robot `k` has taken.
+    pub fn steps(&self, k: usize) -> u64 {
+        self.robots[k].steps
+    }
+
+    /// The arena.
+    pub fn scenario(&self) -> &Scenario {
+        &self.arena.scenario
     }
 }
 

@@ -12,7 +12,6 @@
 
 use crate::common;
 
-use brain::mlp::{Mlp, WEIGHT_COUNT};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sim::{Stepping, TrialBehaviour, TrialOptions, run_trial};
@@ -24,23 +23,6 @@ const FITNESS_TOLERANCE: f64 = 0.02;
 const MEAN_TOLERANCE: f64 = 0.0005;
 /// Bit-identical trials required.
 const MIN_IDENTICAL_SHARE: f64 = 0.9;
-
-/// The controller of trial `index`: random genomes in (−1, 1) and (−4, 4) (the GA's first
-/// generation of the paper and of the default experiment), the avoider, the wall follower.
-fn controller(index: usize, rng: &mut ChaCha8Rng) -> Mlp {
-    let random = |range: f64, rng: &mut ChaCha8Rng| {
-        let weights: Vec<f64> = (0..WEIGHT_COUNT)
-            .map(|_| rng.random_range(-range..range))
-            .collect();
-        Mlp::from_weights(&weights).expect("40 finite weights")
-    };
-    match index % 4 {
-        0 => random(1.0, rng),
-        1 => random(4.0, rng),
-        2 => common::avoider(),
-        _ => common::wall_follower(),
-    }
-}
 
 #[test]
 fn fast_stepping_agrees_with_full_stepping_over_1000_random_trials() {
@@ -57,7 +39,7 @@ fn fast_stepping_agrees_with_full_stepping_over_1000_random_trials() {
         } else {
             TrialBehaviour::CornerSeek
         };
-        let controller = controller(index, &mut rng);
+        let controller = common::random_trial_controller(index, &mut rng);
         let seed = rng.random::<u64>();
         let run = |stepping| {
             let options = TrialOptions {

@@ -68,3 +68,22 @@ pub fn arbitrary() -> Mlp {
         .collect();
     Mlp::from_weights(&weights).unwrap()
 }
+
+/// The controller of random trial `index`, by turns: random genomes in (−1, 1) and (−4, 4) (the
+/// GA's first generation of the paper and of the default experiment), the avoider, the wall
+/// follower.
+pub fn random_trial_controller(index: usize, rng: &mut rand_chacha::ChaCha8Rng) -> Mlp {
+    use rand::Rng;
+    let random = |range: f64, rng: &mut rand_chacha::ChaCha8Rng| {
+        let weights: Vec<f64> = (0..WEIGHT_COUNT)
+            .map(|_| rng.random_range(-range..range))
+            .collect();
+        Mlp::from_weights(&weights).expect("40 finite weights")
+    };
+    match index % 4 {
+        0 => random(1.0, rng),
+        1 => random(4.0, rng),
+        2 => avoider(),
+        _ => wall_follower(),
+    }
+}
