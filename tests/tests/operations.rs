@@ -186,6 +186,7 @@ async fn a_server_and_a_worker_set_up_by_environment_variables_alone_finish_a_ru
         .env("EVOLVE_SERVER", format!("http://127.0.0.1:{port}"))
         .env("EVOLVE_TOKEN", TEST_TOKEN)
         .env("EVOLVE_THREADS", "2")
+        .env("EVOLVE_TRIALS_TOGETHER", "3")
         .env("EVOLVE_DRAIN_TIMEOUT", "5")
         .env("EVOLVE_LOG_FORMAT", "json");
     let mut worker = spawn_logged(worker, &worker_log);
@@ -272,6 +273,13 @@ async fn a_server_and_a_worker_set_up_by_environment_variables_alone_finish_a_ru
             && line["target"]
                 .as_str()
                 .is_some_and(|t| t.starts_with("evolve_worker"))),
+        "{worker_lines:?}"
+    );
+    // It registered with the fitness trials per take EVOLVE_TRIALS_TOGETHER gave.
+    assert!(
+        worker_lines
+            .iter()
+            .any(|line| line["fields"]["trials_together"] == 3),
         "{worker_lines:?}"
     );
 }

@@ -48,18 +48,90 @@ pub enum ExecuteError {
 /// Runs `job` and returns its result (with the job's id and lease token).
 pub fn execute(job: &Job) -> Result<JobResult, ExecuteError> {
     let job_id = job.job_id;
-    let mut result = match &job.task {
+    let result = match &job.task {
         None => return Err(ExecuteError::NoTask { job_id }),
         Some(Task::FitnessTrial(trial)) => run_fitness_trial(job_id, job.seed, trial)?,
         Some(Task::ForagingTrial(trial)) => foraging_trial(job_id, job.seed, trial)?,
     };
+    finished(job, result)
+}
+
+/// Runs `jobs` and returns their results in the same order, each what [`execute`] gives for it,
+/// bit for bit: the fitness trials of one behaviour and length run side by side in one world
+/// (`sim::run_trials_batched`, whose reports are the lone trials'), every other job alone.
+pub fn execute_all(jobs: &[Job]) -> Vec<Result<JobResult, ExecuteError>> {
+    let mut results: Vec<Option<Result<JobResult, ExecuteError>>> =
+        jobs.iter().map(|_| None).collect();
+    // Fitness trials ready to run, grouped by behaviour and length in the order they come: each
+    // group's jobs by index in `jobs`, with their networks.
+    type Group = (TrialBehaviour, TrialOptions, Vec<(usize, Mlp)>);
+    let mut groups: Vec<Group> = Vec::new();
+    for (index, job) in jobs.iter().enumerate() {
+        let Some(Task::FitnessTrial(trial)) = &job.task else {
+            results[index] = Some(execute(job));
+            continue;
+        };
+        match fitness_trial_setup(job.job_id, trial) {
+            Err(error) => results[index] = Some(Err(error)),
+            Ok((behaviour, controller, options)) => {
+                match groups
+                    .iter_mut()
+                    .find(|(b, o, _)| *b == behaviour && o.control_steps == options.control_steps)
+                {
+                    Some((_, _, members)) => members.push((index, controller)),
+                    None => groups.push((behaviour, options, vec![(index, controller)])),
+                }
+            }
+        }
+    }
+    for (behaviour, options, members) in groups {
+        let trials: Vec<(&Mlp, u64)> = members
+            .iter()
+            .map(|(index, controller)| (controller, jobs[*index].seed))
+            .collect();
+        match sim::run_trials_batched(behaviour, &trials, &options) {
+            Ok(reports) => {
+                for ((index, _), report) in members.iter().zip(reports) {
+                    results[*index] = Some(finished(&jobs[*index], fitness_result(&report)));
+                }
+            }
+            Err(error) => {
+                for (index, _) in &members {
+                    results[*index] = Some(Err(ExecuteError::InvalidTrial {
+                        job_id: jobs[*index].job_id,
+                        reason: error.to_string(),
+                    }));
+                }
+            }
+        }
+    }
+    results
+        .into_iter()
+        .map(|result| result.expect("every job has a result"))
+        .collect()
+}
+
+/// True when `next` runs in one world with `first` ([`execute_all`] steps them side by side):
+/// both are fitness trials of the same behaviour and length.
+pub fn run_together(first: &Job, next: &Job) -> bool {
+    match (&first.task, &next.task) {
+        (Some(Task::FitnessTrial(a)), Some(Task::FitnessTrial(b))) => {
+            a.behaviour == b.behaviour && a.control_steps == b.control_steps
+        }
+        _ => false,
+    }
+}
+
+/// A trial's result as the server takes it: refused if its fitness is not finite, otherwise
+/// with the job's id and lease token.
+fn finished(job: &Job, mut result: JobResult) -> Result<JobResult, ExecuteError> {
     if !result.fitness.is_finite() {
         return Err(ExecuteError::NonFiniteFitness {
-            job_id,
+            job_id: job.job_id,
             fitness: result.fitness,
         });
     }
-    result.job_id = job_id;
+    result.job_id = job.job_id;
     result.lease_token = job.lease_token.clone();
     Ok(result)
 }
@@ -115,6 +187,21 @@ fn run_fitness_trial(
     seed: u64,
     trial: &FitnessTrial,
 ) -> Result<JobResult, ExecuteError> {
+    let (behaviour, controller, options) = fitness_trial_setup(job_id, trial)?;
+    let report = sim::run_trial(behaviour, &controller, seed, &options).map_err(|error| {
+        ExecuteError::InvalidTrial {
+            job_id,
+            reason: error.to_string(),
+        }
+    })?;
+    Ok(fitness_result(&report))
+}
+
+/// What a fitness trial job asks for: its behaviour, network and options, checked.
+fn fitness_trial_setup(
+    job_id: i64,
+    trial: &FitnessTrial,
+) -> Result<(TrialBehaviour, Mlp, TrialOptions), ExecuteError> {
     let behaviour = behaviour_from_proto(trial.behaviour)
         .and_then(fitness_trial)
         .ok_or_else(|| ExecuteError::NoFitnessTrial {
@@ -133,18 +220,16 @@ fn run_fitness_trial(
         },
         ..TrialOptions::default()
     };
-    let report = sim::run_trial(behaviour, &controller, seed, &options).map_err(|error| {
-        ExecuteError::InvalidTrial {
-            job_id,
-            reason: error.to_string(),
-        }
-    })?;
-    Ok(JobResult {
+    Ok((behaviour, controller, options))
+}
+
+fn fitness_result(report: &sim::TrialReport) -> JobResult {
+    JobResult {
         fitness: report.fitness,
         steps: report.steps,
         termination: termination_text(report.termination),
         ..JobResult::default()
-    })
+    }
 }
 
 fn foraging_trial(
@@ -268,6 +353,58 @@ mod tests {
         let result = execute(&job).expect("runs");
         assert_eq!(result.fitness.to_bits(), report.fitness.to_bits());
         assert_eq!(result.termination, termination_text(report.termination));
+    }
+
+    #[test]
+    fn jobs_run_together_give_each_the_bits_it_gives_alone() {
+        let job = |job_id: i64, behaviour: proto::v1::Behaviour, control_steps, scale: f64| Job {
+            job_id,
+            lease_token: format!("lease-{job_id}"),
+            seed: 1000 + job_id as u64,
+            task: Some(Task::FitnessTrial(FitnessTrial {
+                behaviour: behaviour as i32,
+                weights: genome()
+                    .iter()
+                    .enumerate()
+                    .map(|(i, w)| w * scale + 0.01 * (i as f64) * (job_id as f64).sin())
+                    .collect(),
+                control_steps,
+            })),
+        };
+        use proto::v1::Behaviour::{CornerSeek, Salience, WallSeek};
+        let mut jobs: Vec<Job> = (1..=12)
+            .map(|id| {
+                let behaviour = if id % 3 == 0 { CornerSeek } else { WallSeek };
+                // Two lengths of wall-seek trial, so groups split by length too.
+                let steps = if id % 4 == 1 { 200 } else { 450 };
+                job(id, behaviour, steps, 1.0 + id as f64 / 4.0)
+            })
+            .collect();
+        // Jobs that fail, between the others: a short genome, a behaviour with no fitness
+        // trial, an overlong trial, a job without a task.
+        jobs.insert(3, wall_seek_job(vec![0.5; 39], 1));
+        jobs.insert(6, job(40, Salience, 300, 1.0));
+        jobs.insert(
+            8,
+            job(41, CornerSeek, sim::trial::MAX_CONTROL_STEPS + 1, 1.0),
+        );
+        jobs.push(Job {
+            job_id: 42,
+            ..Job::default()
+        });
+        let together = execute_all(&jobs);
+        assert_eq!(together.len(), jobs.len());
+        let mut ran = 0;
+        for (job, result) in jobs.iter().zip(&together) {
+            let alone = execute(job);
+            assert_eq!(result, &alone, "job {}", job.job_id);
+            if let (Ok(together), Ok(alone)) = (result, &alone) {
+                assert_eq!(together.fitness.to_bits(), alone.fitness.to_bits());
+                ran += 1;
+            }
+        }
+        assert_eq!(ran, 12, "every good job ran");
+        assert!(execute_all(&[]).is_empty());
     }
 
     #[test]

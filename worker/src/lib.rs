@@ -13,7 +13,8 @@
 //!   crate's binary and the CLI's.
 //! - [`run()`]: the worker loop (register, lease, heartbeat, submit, release at shutdown).
 //! - [`replay`]: the dashboard's traced replays, leased and run beside the jobs.
-//! - `pool` (private): the trial threads and their queue.
+//! - [`pool`]: the trial threads and their queue, and how many fitness trials a thread steps
+//!   together ([`pool::MAX_JOBS_PER_TAKE`]).
 //! - `policy` (private): the pure batching and backoff decisions the loop follows (its
 //!   constants are public as `run::BATCH_WORK` and the like).
 
@@ -21,7 +22,7 @@ pub mod connect;
 pub mod diagnose;
 pub mod execute;
 mod policy;
-mod pool;
+pub mod pool;
 pub mod replay;
 pub mod run;
 pub mod terminal;
@@ -31,6 +32,6 @@ pub use connect::{
     AuthInterceptor, ClientArgs, ClientConfig, ConnectError, UserClient, WorkerClient,
 };
 pub use diagnose::ConnectionProblem;
-pub use execute::{ExecuteError, execute, fitness_trial};
-pub use pool::cores;
+pub use execute::{ExecuteError, execute, execute_all, fitness_trial};
+pub use pool::{cores, one_at_a_time};
 pub use run::{Executor, WorkerConfig, WorkerError, WorkerSummary, run, run_with};

@@ -24,6 +24,15 @@ struct Cli {
     /// Jobs to keep in hand (default: adapted to the trial and network times, 2 to 32 per thread).
     #[arg(long, env = "EVOLVE_BATCH", value_parser = clap::value_parser!(u32).range(1..=100_000))]
     batch: Option<u32>,
+    /// The most fitness trials a thread steps side by side in one world (1: one at a time); the
+    /// results are the same bits whatever it is.
+    #[arg(
+        long,
+        env = "EVOLVE_TRIALS_TOGETHER",
+        default_value_t = evolve_worker::pool::MAX_JOBS_PER_TAKE as u32,
+        value_parser = clap::value_parser!(u32).range(1..=256)
+    )]
+    trials_together: u32,
     /// Give up if the server has not answered within this many seconds at start (default:
     /// keep trying).
     #[arg(long, env = "EVOLVE_CONNECT_TIMEOUT", value_name = "SECONDS")]
@@ -101,6 +110,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         config.threads = threads as usize;
     }
     config.batch = cli.batch.map(|batch| batch as usize);
+    config.trials_together = cli.trials_together as usize;
     config.connect_timeout = cli.connect_timeout.map(Duration::from_secs);
     config.drain_timeout = Duration::from_secs(cli.drain_timeout);
     config.exit_when_done = cli.exit_when_done;

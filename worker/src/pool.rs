@@ -1,7 +1,10 @@
 //! The trial threads and their queue: `threads` plain std threads take jobs from a shared queue
 //! (a mutex and a condition variable, held only while pushing or popping, never across an
-//! `.await`), run each with the [`Executor`] and leave the result in the queue with the trial's
-//! duration. A thread wakes the network task (a signal on a tokio channel) only when the jobs
+//! `.await`), run them with the [`Executor`] and leave the results in the queue with the
+//! trials' duration. A thread takes the next job together with the queued jobs right behind it
+//! that run with it in one world ([`run_together`]: fitness trials of the same behaviour and
+//! length), up to an even share of the queue and the worker's `trials_together` (by default
+//! [`MAX_JOBS_PER_TAKE`]; [`jobs_to_take`]); any other job it takes alone. A thread wakes the network task (a signal on a tokio channel) only when the jobs
 //! left unfinished fall to the threshold the task set (so the last job always wakes it);
 //! otherwise the task collects the results when it chooses, with the moment the first of them
 //! was left. A batch of results costs the task a wake-up or two instead of one each (each is a
@@ -19,7 +22,7 @@ use std::{
 use proto::v1::{Job, JobResult};
 use tokio::sync::mpsc;
 
-use crate::execute::ExecuteError;
+use crate::execute::{ExecuteError, run_together};
 
 /// The number of cores available to this process (1 if unknown): the default size of every
 /// pool of trial threads (the worker's, the CLI's foraging and re-evaluation runs).
@@ -27,8 +30,31 @@ pub fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-/// A function that runs one job (the real one is [`crate::execute()`]; tests may inject another).
-pub type Executor = Arc<dyn Fn(&Job) -> Result<JobResult, ExecuteError> + Send + Sync>;
+/// Runs jobs and returns their results in the same order.
+pub type RunJobs = dyn Fn(&[Job]) -> Vec<Result<JobResult, ExecuteError>> + Send + Sync;
+
+/// The function the trial threads run jobs with (the real one is [`crate::execute_all`]; tests
+/// may inject another, e.g. through [`one_at_a_time`]).
+pub type Executor = Arc<RunJobs>;
+
+/// An [`Executor`] that runs each job with `run`, one after the other.
+pub fn one_at_a_time(
+    run: impl Fn(&Job) -> Result<JobResult, ExecuteError> + Send + Sync + 'static,
+) -> Executor {
+    Arc::new(move |jobs: &[Job]| jobs.iter().map(&run).collect())
+}
+
+/// The most jobs a thread takes from the queue at once by default: the batch size of
+/// [`sim::trial::TRIALS_PER_BATCH`]. `--trials-together` (`WorkerConfig::trials_together`) sets
+/// another.
+pub const MAX_JOBS_PER_TAKE: usize = sim::trial::TRIALS_PER_BATCH;
+
+/// How many of `queued` (≥ 1) jobs a thread takes, with `threads` threads sharing them: an even
+/// share rounded up, at least 1 and at most `cap`, so no thread takes work another would have
+/// started at once.
+pub fn jobs_to_take(queued: usize, threads: usize, cap: usize) -> usize {
+    queued.div_ceil(threads.max(1)).clamp(1, cap.max(1))
+}
 
 /// A finished job on its way back from a thread.
 pub(crate) struct Done {
@@ -79,10 +105,12 @@ impl Queue {
 }
 
 impl Pool {
-    /// Starts `threads` trial threads running jobs with `executor`; each sends on `wake` when the
-    /// unfinished jobs fall to the wake threshold (0 until [`Pool::wake_at`] sets it).
+    /// Starts `threads` trial threads running jobs with `executor`, taking up to `together` of
+    /// them at once; each sends on `wake` when the unfinished jobs fall to the wake threshold (0
+    /// until [`Pool::wake_at`] sets it).
     pub fn start(
         threads: usize,
+        together: usize,
         executor: Executor,
         wake: mpsc::UnboundedSender<()>,
     ) -> std::io::Result<Pool> {
@@ -94,7 +122,7 @@ impl Pool {
             let wake = wake.clone();
             let handle = std::thread::Builder::new()
                 .name(format!("trial-{index}"))
-                .spawn(move || trial_thread(&queue, &*executor, &wake))?;
+                .spawn(move || trial_thread(&queue, threads, together, &*executor, &wake))?;
             handles.push(handle);
         }
         Ok(Pool {
@@ -160,16 +188,28 @@ impl Pool {
 
 fn trial_thread(
     queue: &Queue,
-    executor: &(dyn Fn(&Job) -> Result<JobResult, ExecuteError> + Send + Sync),
+    threads: usize,
+    together: usize,
+    executor: &RunJobs,
     wake: &mpsc::UnboundedSender<()>,
 ) {
     loop {
         let mut waited_since = None;
-        let job = {
+        let jobs: Vec<Job> = {
             let mut state = queue.lock();
             loop {
-                if let Some(job) = state.jobs.pop_front() {
-                    break job;
+                let share = jobs_to_take(state.jobs.len(), threads, together);
+                if let Some(first) = state.jobs.pop_front() {
+                    let mut jobs = vec![first];
+                    while jobs.len() < share
+                        && state
+                            .jobs
+                            .front()
+                            .is_some_and(|next| run_together(&jobs[0], next))
+                    {
+                        jobs.extend(state.jobs.pop_front());
+                    }
+                    break jobs;
                 }
                 if state.closed {
                     return;
@@ -188,22 +228,35 @@ fn trial_thread(
             );
         }
         let started = Instant::now();
-        let outcome = executor(&job);
-        tracing::trace!(
-            job_id = job.job_id,
-            ms = started.elapsed().as_secs_f64() * 1000.0,
-            "ran job"
-        );
+        let outcomes = executor(&jobs);
         let elapsed = started.elapsed();
+        tracing::trace!(
+            jobs = jobs.len(),
+            ms = elapsed.as_secs_f64() * 1000.0,
+            "ran jobs"
+        );
+        // Each job's share of the time the jobs took together.
+        let each = elapsed / u32::try_from(jobs.len()).unwrap_or(u32::MAX).max(1);
+        let count = jobs.len();
         let wake_task = {
             let mut state = queue.lock();
-            state.finished.push(Done {
-                job,
-                outcome,
-                elapsed,
-            });
+            let mut outcomes = outcomes.into_iter();
+            for job in jobs {
+                let job_id = job.job_id;
+                let outcome = outcomes.next().unwrap_or_else(|| {
+                    Err(ExecuteError::InvalidTrial {
+                        job_id,
+                        reason: "the executor returned no result for it".to_owned(),
+                    })
+                });
+                state.finished.push(Done {
+                    job,
+                    outcome,
+                    elapsed: each,
+                });
+            }
             state.first_finished_at.get_or_insert_with(Instant::now);
-            state.unfinished = state.unfinished.saturating_sub(1);
+            state.unfinished = state.unfinished.saturating_sub(count);
             state.unfinished <= state.wake_at
         };
         if wake_task && wake.send(()).is_err() {
@@ -228,14 +281,14 @@ mod tests {
     /// Runs `count` instant jobs on one thread with the wake threshold at `wake_at`; returns
     /// the wake-ups and the results left in the queue.
     async fn wakes_for(count: i64, wake_at: usize) -> (usize, Finished) {
-        let executor: Executor = Arc::new(|job: &Job| {
+        let executor = one_at_a_time(|job: &Job| {
             Ok(JobResult {
                 job_id: job.job_id,
                 ..JobResult::default()
             })
         });
         let (wake_tx, mut wake_rx) = mpsc::unbounded_channel();
-        let mut pool = Pool::start(1, executor, wake_tx).expect("a thread");
+        let mut pool = Pool::start(1, MAX_JOBS_PER_TAKE, executor, wake_tx).expect("a thread");
         pool.wake_at(wake_at);
         pool.push(jobs(count));
         // Closed: the thread runs the queue out, then exits and drops its end of the channel.
@@ -267,6 +320,89 @@ mod tests {
         let (wakes, finished) = wakes_for(25, 0).await;
         assert_eq!(wakes, 1);
         assert_eq!(finished.done.len(), 25);
+    }
+
+    #[tokio::test]
+    async fn a_thread_takes_the_fitness_trials_that_run_together() {
+        use proto::v1::{FitnessTrial, ForagingTrial, job::Task};
+        let fitness = |job_id, behaviour: proto::v1::Behaviour, control_steps| Job {
+            job_id,
+            task: Some(Task::FitnessTrial(FitnessTrial {
+                behaviour: behaviour as i32,
+                weights: Vec::new(),
+                control_steps,
+            })),
+            ..Job::default()
+        };
+        use proto::v1::Behaviour::{CornerSeek, WallSeek};
+        let mut queued: Vec<Job> = (1..=10).map(|id| fitness(id, WallSeek, 300)).collect();
+        queued.push(fitness(11, WallSeek, 600));
+        queued.push(fitness(12, CornerSeek, 600));
+        queued.push(fitness(13, CornerSeek, 600));
+        queued.push(Job {
+            job_id: 14,
+            task: Some(Task::ForagingTrial(ForagingTrial::default())),
+            ..Job::default()
+        });
+        queued.push(fitness(15, CornerSeek, 600));
+        let takes = Arc::new(Mutex::new(Vec::new()));
+        let recorded = Arc::clone(&takes);
+        let executor: Executor = Arc::new(move |jobs: &[Job]| {
+            recorded
+                .lock()
+                .unwrap()
+                .push(jobs.iter().map(|job| job.job_id).collect::<Vec<_>>());
+            jobs.iter()
+                .map(|job| {
+                    Ok(JobResult {
+                        job_id: job.job_id,
+                        ..JobResult::default()
+                    })
+                })
+                .collect()
+        });
+        let (wake_tx, mut wake_rx) = mpsc::unbounded_channel();
+        let mut pool = Pool::start(1, MAX_JOBS_PER_TAKE, executor, wake_tx).expect("a thread");
+        pool.push(queued);
+        pool.close();
+        while wake_rx.recv().await.is_some() {}
+        let ids: Vec<i64> = pool
+            .take_finished()
+            .done
+            .iter()
+            .map(|d| d.job.job_id)
+            .collect();
+        assert_eq!(ids, (1..=15).collect::<Vec<_>>(), "every result, in order");
+        // At most eight at once; a change of length, of behaviour or a foraging trial starts a
+        // new take.
+        assert_eq!(
+            *takes.lock().unwrap(),
+            vec![
+                (1..=8).collect::<Vec<i64>>(),
+                vec![9, 10],
+                vec![11],
+                vec![12, 13],
+                vec![14],
+                vec![15]
+            ]
+        );
+    }
+
+    #[test]
+    fn threads_take_an_even_share_of_the_queue_up_to_the_cap() {
+        let cap = MAX_JOBS_PER_TAKE;
+        assert_eq!(jobs_to_take(1, 2, cap), 1);
+        assert_eq!(jobs_to_take(5, 2, cap), 3);
+        assert_eq!(jobs_to_take(6, 2, cap), 3);
+        assert_eq!(jobs_to_take(100, 2, cap), cap);
+        assert_eq!(jobs_to_take(7, 1, cap), 7);
+        assert_eq!(jobs_to_take(3, 8, cap), 1);
+        assert_eq!(jobs_to_take(100, 2, 3), 3);
+        // One at a time, and a cap of 0 counts as 1.
+        assert_eq!(jobs_to_take(100, 2, 1), 1);
+        assert_eq!(jobs_to_take(100, 2, 0), 1);
+        // No threads counted (never the case) still takes what is queued.
+        assert_eq!(jobs_to_take(2, 0, cap), 2);
     }
 
     #[test]

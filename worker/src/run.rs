@@ -58,7 +58,7 @@ pub use crate::policy::{
 pub use crate::pool::Executor;
 use crate::{
     connect::{ClientConfig, ConnectError, WorkerClient},
-    execute::execute,
+    execute::execute_all,
     policy::{BACKOFF_JITTER, Backoff, Held, LeaseAnswer, Policy},
     pool::{Done, Pool},
 };
@@ -87,12 +87,17 @@ pub struct WorkerConfig {
     /// Stop, as after a shutdown signal, once the server says no run is open (none running or
     /// waiting) and nothing is in hand: for a bounded experiment (a Kubernetes Job, a Slurm array).
     pub exit_when_done: bool,
+    /// The most fitness trials a thread steps side by side in one world (0 counts as 1; 1: one
+    /// at a time). The results are the same bits whatever it is; see
+    /// [`crate::pool::MAX_JOBS_PER_TAKE`], the default.
+    pub trials_together: usize,
 }
 
 impl WorkerConfig {
     /// A configuration for `client` with one thread per available core ([`crate::cores`]),
-    /// an adapted batch, no connect timeout, a 60 s drain timeout, this machine's host name, and
-    /// no stop when the runs are done.
+    /// an adapted batch, no connect timeout, a 60 s drain timeout, this machine's host name, no
+    /// stop when the runs are done, and up to [`crate::pool::MAX_JOBS_PER_TAKE`] fitness trials
+    /// stepped together.
     pub fn new(client: ClientConfig) -> WorkerConfig {
         WorkerConfig {
             client,
@@ -102,6 +107,7 @@ impl WorkerConfig {
             drain_timeout: Duration::from_secs(60),
             hostname: local_hostname(),
             exit_when_done: false,
+            trials_together: crate::pool::MAX_JOBS_PER_TAKE,
         }
     }
 }
@@ -151,12 +157,12 @@ pub enum WorkerError {
     Spawn(#[source] std::io::Error),
 }
 
-/// Runs a worker until `shutdown` completes, executing jobs with [`execute`].
+/// Runs a worker until `shutdown` completes, executing jobs with [`execute_all`].
 pub async fn run(
     config: WorkerConfig,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<WorkerSummary, WorkerError> {
-    run_with(config, Arc::new(execute), shutdown).await
+    run_with(config, Arc::new(execute_all), shutdown).await
 }
 
 /// Runs a worker until `shutdown` completes, executing jobs with `executor`.
@@ -181,7 +187,8 @@ async fn run_boxed(
     let channel = config.client.lazy_channel()?;
     let client = config.client.worker_client_on(channel.clone())?;
     let (wake_tx, wake_rx) = mpsc::unbounded_channel();
-    let pool = Pool::start(config.threads, executor, wake_tx).map_err(WorkerError::Spawn)?;
+    let pool = Pool::start(config.threads, config.trials_together, executor, wake_tx)
+        .map_err(WorkerError::Spawn)?;
     let mut worker = Worker {
         client,
         policy: Policy::new(config.threads, config.batch),
@@ -504,6 +511,7 @@ impl Worker {
             lease_seconds = response.lease_seconds,
             heartbeat_ms,
             threads = self.config.threads,
+            trials_together = self.config.trials_together,
             "registered with {}",
             self.config.client.server
         );

@@ -12,7 +12,7 @@ use std::{
     time::Duration,
 };
 
-use evolve_worker::{ClientConfig, Executor, WorkerConfig, WorkerError, run_with};
+use evolve_worker::{ClientConfig, Executor, WorkerConfig, WorkerError, one_at_a_time, run_with};
 use proto::v1::{
     FitnessTrial, HeartbeatRequest, HeartbeatResponse, Job, JobResult, LeaseJobsRequest,
     LeaseJobsResponse, RegisterRequest, RegisterResponse, ReleaseJobsRequest, ReleaseJobsResponse,
@@ -247,7 +247,7 @@ async fn serve(mock: Mock) -> String {
 
 /// An executor whose fitness is the seed, after `delay`.
 fn seed_executor(delay: Duration) -> Executor {
-    Arc::new(move |job: &Job| {
+    one_at_a_time(move |job: &Job| {
         std::thread::sleep(delay);
         Ok(JobResult {
             job_id: job.job_id,
@@ -367,20 +367,22 @@ async fn a_drained_worker_asks_for_no_more_jobs_until_it_has_submitted_what_it_h
 
 #[tokio::test]
 async fn shutdown_hands_back_queued_jobs_and_submits_running_ones() {
-    let mock = Mock::new(10);
+    // Twelve fitness trials of one kind on one thread: it takes eight to run together
+    // (`MAX_JOBS_PER_TAKE`), four stay queued.
+    let mock = Mock::new(20);
     let url = serve(mock.clone()).await;
     let (stop, stopped) = oneshot::channel::<()>();
     let mut config = config(&url, 1);
-    config.batch = Some(4);
+    config.batch = Some(12);
     let worker = tokio::spawn(run_with(
         config,
-        seed_executor(Duration::from_millis(400)),
+        seed_executor(Duration::from_millis(100)),
         async {
             let _ = stopped.await;
         },
     ));
-    wait_until("four jobs leased", || {
-        mock.state.lock().unwrap().leased.len() == 4
+    wait_until("twelve jobs leased", || {
+        mock.state.lock().unwrap().leased.len() == 12
     })
     .await;
     tokio::time::sleep(Duration::from_millis(50)).await;
@@ -389,12 +391,12 @@ async fn shutdown_hands_back_queued_jobs_and_submits_running_ones() {
     let state = mock.state.lock().unwrap();
     assert_eq!(
         state.done.len(),
-        1,
-        "the running job is finished and submitted"
+        8,
+        "the running jobs are finished and submitted"
     );
-    assert_eq!(state.released.len(), 3, "the queued jobs are handed back");
+    assert_eq!(state.released.len(), 4, "the queued jobs are handed back");
     assert!(state.leased.is_empty(), "nothing left leased");
-    assert_eq!((summary.submitted, summary.released), (1, 3));
+    assert_eq!((summary.submitted, summary.released), (8, 4));
 }
 
 #[tokio::test]
