@@ -82,8 +82,17 @@ pub fn rank_on_held_out_seeds(
             .map(|(tasks, slots)| {
                 let (networks, options) = (&networks, &options);
                 scope.spawn(move || -> anyhow::Result<()> {
-                    for (&(c, s), slot) in tasks.iter().zip(slots) {
-                        *slot = sim::run_trial(behaviour, &networks[c], seeds[s], options)?.fitness;
+                    // Stepped side by side, a batch at a time: the lone trials' bits.
+                    let batch = sim::trial::TRIALS_PER_BATCH;
+                    for (tasks, slots) in tasks.chunks(batch).zip(slots.chunks_mut(batch)) {
+                        let trials: Vec<(&Mlp, u64)> = tasks
+                            .iter()
+                            .map(|&(c, s)| (&networks[c], seeds[s]))
+                            .collect();
+                        let reports = sim::run_trials_batched(behaviour, &trials, options)?;
+                        for (report, slot) in reports.iter().zip(slots) {
+                            *slot = report.fitness;
+                        }
                     }
                     Ok(())
                 })

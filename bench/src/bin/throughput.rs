@@ -18,10 +18,7 @@
 //! ```
 
 use std::{
-    sync::{
-        Arc,
-        atomic::{AtomicUsize, Ordering},
-    },
+    sync::Arc,
     time::{Duration, Instant},
 };
 
@@ -92,7 +89,8 @@ struct Trial {
 }
 
 /// Runs `trials` on `threads` threads, one group after the other (each group's trials shared
-/// out as the threads free up, the next group started when the last trial of this one ends);
+/// out as the threads free up, in batches as a worker takes them; the next group started when
+/// the last trial of this one ends);
 /// returns the elapsed time and whether every fitness matched the stored one bit for bit.
 fn in_process(
     trials: &Arc<Vec<Trial>>,
@@ -107,23 +105,54 @@ fn in_process(
     let start = Instant::now();
     let mut all_match = true;
     for group in groups {
-        let next = AtomicUsize::new(group.start);
+        let next = std::sync::Mutex::new(group.start);
         std::thread::scope(|scope| {
             let handles: Vec<_> = (0..threads)
                 .map(|_| {
                     scope.spawn(|| {
                         let mut all_match = true;
                         loop {
-                            let index = next.fetch_add(1, Ordering::Relaxed);
-                            if index >= group.end {
+                            // As a worker's trial thread takes them: the next trial with those
+                            // of its behaviour right behind it, up to an even share and
+                            // `sim::trial::TRIALS_PER_BATCH`, stepped side by side.
+                            let taken = {
+                                let mut next = next.lock().expect("no thread panicked");
+                                let start = *next;
+                                let share = (group.end - start)
+                                    .div_ceil(threads)
+                                    .clamp(1, sim::trial::TRIALS_PER_BATCH);
+                                let mut end = start;
+                                while end < group.end
+                                    && end - start < share
+                                    && trials[end].behaviour == trials[start].behaviour
+                                {
+                                    end += 1;
+                                }
+                                *next = end;
+                                start..end
+                            };
+                            if taken.is_empty() {
                                 break;
                             }
-                            let trial = &trials[index];
-                            let controller = Mlp::from_weights(&trial.weights).expect("40 weights");
-                            let report =
-                                sim::run_trial(trial.behaviour, &controller, trial.seed, &options)
-                                    .expect("trial runs");
-                            all_match &= report.fitness.to_bits() == trial.stored_fitness.to_bits();
+                            let controllers: Vec<Mlp> = trials[taken.clone()]
+                                .iter()
+                                .map(|trial| Mlp::from_weights(&trial.weights).expect("40 weights"))
+                                .collect();
+                            let batch: Vec<(&Mlp, u64)> = controllers
+                                .iter()
+                                .zip(&trials[taken.clone()])
+                                .map(|(controller, trial)| (controller, trial.seed))
+                                .collect();
+                            let reports = sim::run_trials_batched(
+                                trials[taken.start].behaviour,
+                                &batch,
+                                &options,
+                            )
+                            .expect("trials run");
+                            for (report, trial) in reports.iter().zip(&trials[taken]) {
+                                all_match &=
+                                    report.fitness.to_bits() == trial.stored_fitness.to_bits();
+                            }
                         }
                         all_match
                     })

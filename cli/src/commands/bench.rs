@@ -1,6 +1,7 @@
 //! `evolve-cli bench`: the cost of a 20-second fitness trial with the world's fast stepping
 //! (rapier's pipeline skipped while nothing can touch the robot), with its full stepping (the
-//! pipeline every control step), and of a bare rapier2d loop with the same bodies and rays
+//! pipeline every control step), in a batch of trials stepped together (`--batch`, the full
+//! stepping's results bit for bit), and of a bare rapier2d loop with the same bodies and rays
 //! (`sim::bench::bare_rapier_loop`), measured side by side in one run.
 //!
 //! Meant for `cargo run --release -p evolve-cli -- bench`. The trials drive forage's hand-made
@@ -35,6 +36,9 @@ pub struct BenchArgs {
     /// A corner-seek genome file to time instead of the reference wall follower.
     #[arg(long)]
     pub corner_seek: Option<std::path::PathBuf>,
+    /// Trials stepped side by side in one world for the batched rows (`sim::run_trials_batched`).
+    #[arg(long, default_value_t = 8)]
+    pub batch: u32,
 }
 
 /// Seconds per run of each kind, indexed by arena (0 = wall-seek, 1 = corner-seek; foraging has
@@ -43,6 +47,8 @@ pub struct BenchArgs {
 struct Timings {
     fast: [f64; 2],
     full: [f64; 2],
+    /// Per trial: a batch's time over its size.
+    batched: [f64; 2],
     bare: [f64; 2],
     foraging: [f64; 2],
 }
@@ -82,8 +88,8 @@ fn time<T>(work: impl FnOnce() -> T) -> Measured {
 
 /// Entry point of `bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
-    if args.trials == 0 || args.steps == 0 {
-        bail!("--trials and --steps must be positive");
+    if args.trials == 0 || args.steps == 0 || args.batch == 0 {
+        bail!("--trials, --steps and --batch must be positive");
     }
     let wall_seek = match &args.wall_seek {
         Some(path) => read_mlp_genome(path, evo::Behaviour::WallSeek)?,
@@ -173,6 +179,21 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
                 slot,
                 time(|| sim::bench::bare_rapier_loop(arena, args.steps, seed)),
             );
+            let seeds: Vec<u64> = (0..args.batch)
+                .map(|k| evo::derive_seed(seed, &[u64::from(k)]))
+                .collect();
+            let trials: Vec<(&brain::mlp::Mlp, u64)> =
+                seeds.iter().map(|&seed| (*controller, seed)).collect();
+            let measured = time(|| sim::run_trials_batched(*behaviour, &trials, &full_options));
+            let per_trial = f64::from(args.batch);
+            add(
+                |t| &mut t.batched,
+                slot,
+                Measured {
+                    elapsed: measured.elapsed / per_trial,
+                    cpu: measured.cpu / per_trial,
+                },
+            );
         }
     }
     let n = f64::from(args.trials);
@@ -195,9 +216,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         "", "ms elapsed", "ms on CPU", "us/step", "x bare loop", "x real time/core"
     );
     type Pick = fn(&Timings) -> [f64; 2];
-    let kinds: [(&str, Pick); 3] = [
+    let batched_kind = format!("trials, batched by {}", args.batch);
+    let kinds: [(&str, Pick); 4] = [
         ("trial, fast stepping", |t: &Timings| t.fast),
         ("trial, full stepping", |t: &Timings| t.full),
+        (&batched_kind, |t: &Timings| t.batched),
         ("bare rapier loop", |t: &Timings| t.bare),
     ];
     for (slot, name) in ["wall-seek", "corner-seek"].iter().enumerate() {
@@ -226,23 +249,30 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             simulated / (seconds / n)
         );
     }
-    let worst_ratio = (0..2)
-        .map(|slot| cpu.fast[slot] / cpu.bare[slot])
-        .fold(0.0, f64::max);
-    let slowest = cpu.fast.iter().copied().fold(0.0, f64::max) / n;
-    println!(
-        "targets (fast stepping, on CPU time): <= 0.5x the bare loop: {} (worst {:.2}x); \
-         <= 1 ms per 20-s trial: {} (slowest {:.3} ms per {:.1} s)",
-        if worst_ratio <= 0.5 { "met" } else { "NOT met" },
-        worst_ratio,
-        if slowest * 20.0 / simulated <= 1e-3 {
-            "met"
-        } else {
-            "NOT met"
-        },
-        slowest * 1e3,
-        simulated
-    );
+    // The targets, on CPU time, for the fast stepping and for the batch (whose results are the
+    // full stepping's, bit for bit).
+    for (path, of) in [
+        ("fast stepping", cpu.fast),
+        ("batched, = full stepping", cpu.batched),
+    ] {
+        let worst_ratio = (0..2)
+            .map(|slot| of[slot] / cpu.bare[slot])
+            .fold(0.0, f64::max);
+        let slowest = of.iter().copied().fold(0.0, f64::max) / n;
+        println!(
+            "targets ({path}): <= 0.5x the bare loop: {} (worst {:.2}x); <= 1 ms per 20-s \
+             trial: {} (slowest {:.3} ms per {:.1} s)",
+            if worst_ratio <= 0.5 { "met" } else { "NOT met" },
+            worst_ratio,
+            if slowest * 20.0 / simulated <= 1e-3 {
+                "met"
+            } else {
+                "NOT met"
+            },
+            slowest * 1e3,
+            simulated
+        );
+    }
     println!(
         "steps the fast stepping hands to rapier's pipeline: wall-seek {:.1} %, corner-seek {:.1} %",
         engine_share[0] * 100.0,

@@ -18,6 +18,14 @@ pub struct LocalWorkerArgs {
     pub token: Option<String>,
     #[arg(long, default_value_t = 1)]
     pub threads: u32,
+    /// As `evolve-worker --trials-together` (the pipeline's workers inherit the variable).
+    #[arg(
+        long,
+        env = "EVOLVE_TRIALS_TOGETHER",
+        default_value_t = evolve_worker::pool::MAX_JOBS_PER_TAKE as u32,
+        value_parser = clap::value_parser!(u32).range(1..=256)
+    )]
+    pub trials_together: u32,
 }
 
 /// Runs a local worker until its standard input closes (the pipeline stopped or died).
@@ -28,6 +36,7 @@ pub fn run(args: LocalWorkerArgs) -> anyhow::Result<()> {
     }
     let mut config = WorkerConfig::new(client);
     config.threads = args.threads as usize;
+    config.trials_together = args.trials_together as usize;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
