@@ -257,18 +257,17 @@ fn run_batch(
     let mut scores: Vec<TrialScore> = (0..batch.len())
         .map(|k| TrialScore::new(batch.pose(k), batch.in_collision(k), options))
         .collect();
-    let mut commands: Vec<Option<(MotorCommand, GripperCommand)>> = vec![None; batch.len()];
+    let mut commands: Vec<Option<MotorCommand>> = vec![None; batch.len()];
     for step in 0..options.control_steps {
         for (k, (score, command)) in scores.iter_mut().zip(&mut commands).enumerate() {
             *command = score.running().then(|| {
-                let motors = score.command(
+                score.command(
                     step,
                     trials[k].0,
                     batch.ir_readings(k),
                     batch.in_collision(k),
                     || batch.pose(k),
-                );
-                (motors, GripperCommand::default())
+                )
             });
         }
         if commands.iter().all(Option::is_none) {

@@ -871,25 +871,24 @@ impl WorldBatch {
         self.robots.is_empty()
     }
 
-    /// Advances one control step: robot `k` drives (and moves its gripper) with `commands[k]`,
-    /// as [`World::step`]; a robot given `None` has ended its trial and is retired (its body
-    /// stops, for good). A diverged robot is retired too, as a [`World`] stops a
-    /// diverged robot. Returns each robot's events (none for a retired one).
+    /// Advances one control step: robot `k` drives with `motors[k]`, as [`World::step`] with
+    /// the gripper at rest (there is nothing to grip); a robot given `None` has ended its trial
+    /// and is retired (its body stops, for good). A diverged robot is retired too, as a
+    /// [`World`] stops a diverged robot.
     ///
     /// # Panics
-    /// If `commands` does not have one entry per robot.
-    pub fn step(&mut self, commands: &[Option<(MotorCommand, GripperCommand)>]) -> Vec<StepEvents> {
-        assert_eq!(commands.len(), self.robots.len(), "one command per robot");
-        let mut events = vec![StepEvents::default(); self.robots.len()];
+    /// If `motors` does not have one entry per robot.
+    pub fn step(&mut self, motors: &[Option<MotorCommand>]) {
+        assert_eq!(motors.len(), self.robots.len(), "one command per robot");
         let mut any_moving = false;
-        for (index, (robot, command)) in self.robots.iter_mut().zip(commands).enumerate() {
+        for (index, (robot, command)) in self.robots.iter_mut().zip(motors).enumerate() {
             if self.retired[index] {
                 continue;
             }
             match command {
-                Some((motors, gripper)) if !robot.diverged => {
+                Some(motors) if !robot.diverged => {
                     robot.steps += 1;
-                    events[index] = robot.begin_step(&mut self.arena, *motors, *gripper).0;
+                    robot.begin_step(&mut self.arena, *motors, GripperCommand::default());
                     any_moving = true;
                 }
                 _ => {
@@ -898,17 +897,15 @@ impl WorldBatch {
                 }
             }
         }
-        if any_moving {
-            self.arena.physics.step();
+        if !any_moving {
+            return;
         }
-        for ((robot, &retired), events) in
-            self.robots.iter_mut().zip(&self.retired).zip(&mut events)
-        {
+        self.arena.physics.step();
+        for (robot, &retired) in self.robots.iter_mut().zip(&self.retired) {
             if !retired {
-                *events = robot.end_step(&mut self.arena, *events);
+                robot.end_step(&mut self.arena, StepEvents::default());
             }
         }
-        events
     }
 
     /// Robot `k`'s IR readings at the end of the last step (or at the start).
@@ -919,11 +916,6 @@ impl WorldBatch {
     /// Robot `k`'s pose.
     pub fn pose(&self, k: usize) -> Pose {
         self.robots[k].pose(&self.arena)
-    }
-
-    /// Robot `k`'s gripper.
-    pub fn gripper(&self, k: usize) -> GripperState {
-        self.robots[k].gripper
     }
 
     /// True when robot `k` touches a wall now.
