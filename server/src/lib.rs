@@ -33,7 +33,7 @@ pub mod service;
 pub mod store;
 pub mod wire;
 
-use std::{future::Future, sync::Arc};
+use std::{future::Future, pin::Pin, sync::Arc};
 
 use proto::v1::{
     replay_service_server::ReplayServiceServer, user_service_server::UserServiceServer,
@@ -95,49 +95,64 @@ pub struct Listeners {
     pub health: Option<TcpListener>,
 }
 
+/// The coordinator's future, boxed in this crate: its whole service stack (tonic, hyper, the
+/// store's queries) is compiled once, here. An `async fn`'s body is compiled in the crate that
+/// polls it, so an unboxed future would be compiled again in every crate that starts a
+/// coordinator.
+pub type Serving = Pin<Box<dyn Future<Output = Result<(), ServerError>> + Send>>;
+
 /// Runs the coordinator on `listener` until `shutdown` resolves: opens (and migrates) the
 /// database, re-queues the leases of a previous process, creates the default experiment on an
-/// empty database, starts the reaper and serves.
-pub async fn run(
+/// empty database, starts the reaper and serves. Nothing happens until the future is polled.
+pub fn run(
     config: ServerConfig,
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
-) -> Result<(), ServerError> {
-    run_with_dashboard(config, listener, None, shutdown).await
+) -> Serving {
+    run_with_dashboard(config, listener, None, shutdown)
 }
 
 /// [`run`], and with `dashboard` a listener, the read-only web dashboard on it
 /// ([`dashboard::serve`]) until the same shutdown.
-pub async fn run_with_dashboard(
+pub fn run_with_dashboard(
     config: ServerConfig,
     listener: TcpListener,
     dashboard: Option<TcpListener>,
     shutdown: impl Future<Output = ()> + Send + 'static,
-) -> Result<(), ServerError> {
+) -> Serving {
     let listeners = Listeners {
         grpc: listener,
         dashboard,
         metrics: None,
         health: None,
     };
-    serve(config, listeners, Box::pin(shutdown)).await
+    serving(config, listeners, Box::pin(shutdown))
 }
 
 /// [`run`] on every listener of `listeners`, until the same shutdown.
-pub async fn run_with_listeners(
+pub fn run_with_listeners(
     config: ServerConfig,
     listeners: Listeners,
     shutdown: impl Future<Output = ()> + Send + 'static,
-) -> Result<(), ServerError> {
-    serve(config, listeners, Box::pin(shutdown)).await
+) -> Serving {
+    serving(config, listeners, Box::pin(shutdown))
 }
 
-/// [`run_with_listeners`] for one type of shutdown signal: the coordinator's whole service stack
-/// is compiled once, here, not again in every crate that starts a coordinator.
+/// [`serve`] boxed: the one place its future is made, so the one crate it is compiled in.
+#[inline(never)]
+fn serving(
+    config: ServerConfig,
+    listeners: Listeners,
+    shutdown: Pin<Box<dyn Future<Output = ()> + Send>>,
+) -> Serving {
+    Box::pin(serve(config, listeners, shutdown))
+}
+
+/// The coordinator until `shutdown` resolves (see [`run`]).
 async fn serve(
     config: ServerConfig,
     listeners: Listeners,
-    shutdown: std::pin::Pin<Box<dyn Future<Output = ()> + Send>>,
+    shutdown: Pin<Box<dyn Future<Output = ()> + Send>>,
 ) -> Result<(), ServerError> {
     let Listeners {
         grpc: listener,

@@ -34,4 +34,4 @@ pub use connect::{
 pub use diagnose::ConnectionProblem;
 pub use execute::{ExecuteError, execute, execute_all, fitness_trial};
 pub use pool::{cores, one_at_a_time};
-pub use run::{Executor, WorkerConfig, WorkerError, WorkerSummary, run, run_with};
+pub use run::{Executor, WorkerConfig, WorkerError, WorkerSummary, Working, run, run_with};

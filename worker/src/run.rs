@@ -36,7 +36,7 @@
 //! - Shutdown: jobs not started are released at once; the running ones finish (bounded by
 //!   [`WorkerConfig::drain_timeout`]) and are submitted; then [`run`] returns.
 
-use std::{collections::BTreeSet, future::Future, sync::Arc, time::Duration};
+use std::{collections::BTreeSet, future::Future, pin::Pin, sync::Arc, time::Duration};
 
 use proto::v1::{
     HeartbeatRequest, Job, JobResult, LeaseJobsRequest, RegisterRequest, ReleaseJobsRequest,
@@ -157,29 +157,45 @@ pub enum WorkerError {
     Spawn(#[source] std::io::Error),
 }
 
-/// Runs a worker until `shutdown` completes, executing jobs with [`execute_all`].
-pub async fn run(
+/// The worker's future, boxed in this crate: its loop (the gRPC client, the pool) is compiled
+/// once, here. An `async fn`'s body is compiled in the crate that polls it, so an unboxed future
+/// would be compiled again in every crate that starts a worker.
+pub type Working<'a> =
+    Pin<Box<dyn Future<Output = Result<WorkerSummary, WorkerError>> + Send + 'a>>;
+
+/// Runs a worker until `shutdown` completes, executing jobs with [`execute_all`]. Nothing
+/// happens until the future is polled.
+pub fn run<'a>(
     config: WorkerConfig,
-    shutdown: impl Future<Output = ()> + Send,
-) -> Result<WorkerSummary, WorkerError> {
-    run_with(config, Arc::new(execute_all), shutdown).await
+    shutdown: impl Future<Output = ()> + Send + 'a,
+) -> Working<'a> {
+    run_with(config, Arc::new(execute_all), shutdown)
 }
 
 /// Runs a worker until `shutdown` completes, executing jobs with `executor`.
-pub async fn run_with(
+pub fn run_with<'a>(
     config: WorkerConfig,
     executor: Executor,
-    shutdown: impl Future<Output = ()> + Send,
-) -> Result<WorkerSummary, WorkerError> {
-    run_boxed(config, executor, Box::pin(shutdown)).await
+    shutdown: impl Future<Output = ()> + Send + 'a,
+) -> Working<'a> {
+    working(config, executor, Box::pin(shutdown))
 }
 
-/// [`run_with`] for one type of shutdown signal: the worker's loop is compiled once, here, not
-/// again in every crate that starts a worker.
-async fn run_boxed(
+/// [`work`] boxed: the one place its future is made, so the one crate it is compiled in.
+#[inline(never)]
+fn working<'a>(
     config: WorkerConfig,
     executor: Executor,
-    shutdown: std::pin::Pin<Box<dyn Future<Output = ()> + Send + '_>>,
+    shutdown: Pin<Box<dyn Future<Output = ()> + Send + 'a>>,
+) -> Working<'a> {
+    Box::pin(work(config, executor, shutdown))
+}
+
+/// The worker until `shutdown` completes (see [`run_with`]).
+async fn work(
+    config: WorkerConfig,
+    executor: Executor,
+    shutdown: Pin<Box<dyn Future<Output = ()> + Send + '_>>,
 ) -> Result<WorkerSummary, WorkerError> {
     if config.threads == 0 {
         return Err(WorkerError::NoThreads);
