@@ -1,8 +1,4 @@
-//! The cli crate's integration tests, one module per file, built as one test binary
-//! (one link instead of one per file). `.ci/architecture` checks that every file here is listed.
-
+//! The cli binary's own tests (flags, bad input), built as one test binary. They need only the
+//! binary (`CARGO_BIN_EXE_evolve-cli`); the tests against a coordinator are in
+//! `tests/tests/cli/`. `.ci/architecture` checks that every file here is listed.
 mod cli_flags;
-mod export;
-mod history_pages;
-mod pipeline;
-mod server_commands;

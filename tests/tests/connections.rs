@@ -125,13 +125,15 @@ async fn out_of_file_descriptors_the_server_waits_and_then_serves_again() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn idle_connections_are_closed_while_live_clients_carry_on() {
     const IDLE: usize = 1000;
-    let idle_timeout = Duration::from_secs(2);
+    // Long enough that the thousand connections are all open at once even on a loaded machine,
+    // where accepting them can take a few seconds.
+    let idle_timeout = Duration::from_secs(5);
     let dir = tempfile::tempdir().expect("temp dir");
     let server = ServerProcess::start(
         dir.path(),
         server_with(&[
             "--idle-timeout-seconds",
-            "2",
+            "5",
             "--keepalive-interval-seconds",
             "0.5",
             "--keepalive-timeout-seconds",

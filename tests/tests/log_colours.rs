@@ -1,6 +1,6 @@
 //! Log colours of the real binaries: `evolve-server` and `evolve-worker` colour their log lines
 //! when standard error is a terminal (a pseudo-terminal here), and not when `NO_COLOR` is set.
-//! (Logs written to files carry no colour codes: `security.rs` and `cli/tests/pipeline.rs`.)
+//! (Logs written to files carry no colour codes: `security.rs` and `tests/tests/cli/pipeline.rs`.)
 
 use std::{
     ffi::CStr,

@@ -1,8 +1,8 @@
 //! The tests crate's integration tests, one module per file, built as one test binary
 //! (one link instead of one per file). `.ci/architecture` checks that every file here is listed.
-
 mod automatic_controller;
 mod bad_input_binaries;
+mod cli;
 mod connections;
 mod dashboard;
 mod evolution;
@@ -13,5 +13,7 @@ mod log_colours;
 mod operations;
 mod postgres;
 mod security;
+mod server;
 mod slurm;
 mod webdriver;
+mod worker;

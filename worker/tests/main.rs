@@ -1,5 +1,4 @@
-//! The worker crate's integration tests, one module per file, built as one test binary
-//! (one link instead of one per file). `.ci/architecture` checks that every file here is listed.
-
+//! The worker binary's own tests (flags, bad input), built as one test binary. They need only
+//! the binary (`CARGO_BIN_EXE_evolve-worker`); the worker's loop against a coordinator is tested
+//! in `tests/tests/worker/`. `.ci/architecture` checks that every file here is listed.
 mod cli_flags;
-mod worker_loop;

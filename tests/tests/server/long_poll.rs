@@ -2,7 +2,7 @@
 //! and a submission may lease the next batch in its own transaction, including the jobs of the
 //! generation it completes. A refused submission leases nothing.
 
-use crate::common;
+use super::common;
 
 use std::time::Duration;
 

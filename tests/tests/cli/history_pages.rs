@@ -8,7 +8,7 @@ use std::process::Command;
 use prost::Message;
 use proto::v1::{self as pb, user_service_client::UserServiceClient};
 
-use crate::server_commands::{Server, channel, evolve_with, start_server_with};
+use super::server_commands::{Server, channel, evolve_with, start_server_with};
 
 const POPULATION: u32 = 1000;
 const GENERATIONS: u32 = 15;
@@ -122,7 +122,7 @@ fn a_history_bigger_than_a_message_comes_in_pages_and_fetch_best_reads_it_all() 
 
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path().join("best.json");
-    let output = Command::new(env!("CARGO_BIN_EXE_evolve-cli"))
+    let output = Command::new(evolve_tests::binary("evolve-cli"))
         .args(["fetch-best", "--behaviour", "corner-seek", "--run"])
         .arg(run_id.to_string())
         .args(["--reevaluate", "1", "--candidates", "2", "--out"])

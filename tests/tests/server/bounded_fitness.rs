@@ -1,7 +1,7 @@
 //! A fitness that passes the finiteness check but would overflow a mean (1.7e308 twice for one
 //! genome's trials) is refused at submission with nothing stored, and the run still completes.
 
-use crate::common;
+use super::common;
 
 use common::*;
 use proto::v1 as pb;

@@ -5,7 +5,7 @@
 //! stores nothing, or accepted with a first generation of finite genes in range. Never a panic:
 //! the server answers every case and, at the end, still creates runs.
 
-use crate::common;
+use super::common;
 
 use common::*;
 use evolve_server::{params::MAX_INITIAL_RANGE, wire};

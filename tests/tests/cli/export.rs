@@ -10,7 +10,7 @@ use std::process::{Command, Output};
 use prost::Message;
 use proto::v1::{self as pb, user_service_client::UserServiceClient};
 
-use crate::server_commands::{channel, evolve_with, start_server_with};
+use super::server_commands::{channel, evolve_with, start_server_with};
 
 const POPULATION: u32 = 1000;
 const GENERATIONS: u32 = 12;
@@ -48,7 +48,7 @@ async fn stored_genomes(url: &str, run_id: i64) -> Vec<pb::Genome> {
 }
 
 fn export(url: &str, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_evolve-cli"))
+    Command::new(evolve_tests::binary("evolve-cli"))
         .arg("export")
         .args(args)
         .env("EVOLVE_SERVER", url)

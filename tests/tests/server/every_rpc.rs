@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use crate::common;
+use super::common;
 
 use common::*;
 use proto::v1::{

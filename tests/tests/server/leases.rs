@@ -1,7 +1,7 @@
 //! Leases against the real server: the reaper re-queues what a stalled worker held, a late or
 //! repeated result never counts twice, and a run with several workers completes exactly.
 
-use crate::common;
+use super::common;
 
 use std::time::Duration;
 

@@ -1,6 +1,6 @@
 //! Stock gRPC tools work: reflection (v1 and v1alpha) lists the evolve services and health.
 
-use crate::common;
+use super::common;
 
 use common::*;
 use tonic_reflection::pb::{v1, v1alpha};

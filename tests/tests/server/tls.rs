@@ -1,7 +1,7 @@
 //! TLS: a CA and a server certificate made in the test; a client trusting that CA talks to the
 //! server, a plaintext client or one trusting another CA does not.
 
-use crate::common;
+use super::common;
 
 use common::*;
 use evolve_server::config::TlsPem;

@@ -125,7 +125,7 @@ pub(crate) fn start_server_with(
 }
 
 fn cli(server: &Server, token: Option<&str>, args: &[&str]) -> Output {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_evolve-cli"));
+    let mut command = Command::new(evolve_tests::binary("evolve-cli"));
     command
         .args(args)
         .env("EVOLVE_SERVER", &server.url)
@@ -290,7 +290,7 @@ fn the_server_commands_work_and_fail_clearly() {
     fails_with(&output, "--mutation-rate");
 
     // `watch` prints one line per run (no terminal here) and ends cleanly on Ctrl-C.
-    let mut watch = Command::new(env!("CARGO_BIN_EXE_evolve-cli"))
+    let mut watch = Command::new(evolve_tests::binary("evolve-cli"))
         .arg("watch")
         .env("EVOLVE_SERVER", &server.url)
         .env("EVOLVE_TOKEN", TOKEN)

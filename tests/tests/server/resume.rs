@@ -2,7 +2,7 @@
 //! nothing completed is lost or evaluated twice, and the history is the one an uninterrupted run
 //! with the same seed produces.
 
-use crate::common;
+use super::common;
 
 use std::path::Path;
 

@@ -12,7 +12,9 @@ use std::{
     time::{Duration, Instant},
 };
 
-const CLI: &str = env!("CARGO_BIN_EXE_evolve-cli");
+fn cli() -> std::path::PathBuf {
+    evolve_tests::binary("evolve-cli")
+}
 
 /// A small experiment: a few seconds of evolution in the dev profile.
 const SMALL_EXPERIMENT: &str = "\
@@ -40,7 +42,7 @@ selection_final_trials = 2
 ";
 
 fn pipeline(out: &Path, config: &Path) -> Command {
-    let mut command = Command::new(CLI);
+    let mut command = Command::new(cli());
     command
         .args([
             "pipeline",
@@ -164,7 +166,7 @@ fn the_pipeline_writes_everything_and_a_killed_one_resumes_to_the_same_result() 
         }
     };
     token_file_is_owner_only(&resumed);
-    let status = Command::new(CLI)
+    let status = Command::new(cli())
         .args(printed.split_whitespace())
         .env_remove("EVOLVE_TOKEN")
         .env_remove("EVOLVE_SERVER")

@@ -2,7 +2,7 @@
 //! worker, ends with exactly what the run engine gives when it drives the same plan in-process
 //! with the same scores: the same generations, candidates, finalists and output genome.
 
-use crate::common;
+use super::common;
 
 use common::*;
 use evolve_server::params::RunParams;

@@ -1,7 +1,7 @@
 //! Every kind of bad request gets a precise status and changes nothing (a table of cases against
 //! the real server), and the bearer token is enforced on both services.
 
-use crate::common;
+use super::common;
 
 use common::*;
 use proto::v1::{

@@ -3,7 +3,7 @@
 //! the lease token; a worker's declared threads are bounded; and the worker and admin tokens
 //! each open only their own service.
 
-use crate::common;
+use super::common;
 
 use common::*;
 use proto::v1::{

@@ -1,6 +1,6 @@
 //! A whole small run against the real server: generations, elites, history, fitness means.
 
-use crate::common;
+use super::common;
 
 use common::*;
 use proto::v1 as pb;

@@ -26,7 +26,7 @@ use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 use sqlx::Connection;
 
-use crate::every_rpc::database_fingerprint;
+use super::every_rpc::database_fingerprint;
 
 /// A history's genomes, all on one page.
 const EVERY_GENOME: GenomePage = GenomePage {

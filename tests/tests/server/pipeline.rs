@@ -4,7 +4,7 @@
 //! output; the salience run waits for the three and then hands out foraging jobs that carry
 //! every chosen genome. The progress feed reports each state and generation change.
 
-use crate::common;
+use super::common;
 
 use std::time::Duration;
 

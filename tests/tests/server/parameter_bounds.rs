@@ -2,7 +2,7 @@
 //! NaN, ±infinity, huge) is refused by `CreateRun` with INVALID_ARGUMENT naming the field,
 //! nothing is stored, and the server still answers (a table of cases against the real server).
 
-use crate::common;
+use super::common;
 
 use common::*;
 use proto::v1 as pb;

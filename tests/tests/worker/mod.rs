@@ -1,0 +1,2 @@
+//! The worker's loop against a real coordinator.
+mod worker_loop;
