@@ -268,13 +268,27 @@ async fn a_stalled_worker_loses_its_leases_and_its_late_results_are_refused() {
             .expect("status")
             .into_inner();
         held = status.workers.iter().map(|w| w.jobs_held).sum::<u32>();
-        if held > 0 {
+        // Caught holding jobs with others of its generation still pending (not at the end of a
+        // generation, where the next one waits for the held jobs).
+        let pending = status
+            .runs
+            .iter()
+            .find(|r| r.run_id == run.run_id)
+            .map_or(0, |r| {
+                r.generation_jobs_total
+                    .saturating_sub(r.generation_jobs_done + u64::from(held))
+            });
+        if held > 0 && pending > 0 {
             break;
         }
+        held = 0;
         staller.resume();
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    assert!(held > 0, "the staller was never caught holding a job");
+    assert!(
+        held > 0,
+        "the staller was never caught holding a job with others pending"
+    );
     let done_at_stall = run_status(&config, run.run_id)
         .await
         .expect("status")
