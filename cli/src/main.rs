@@ -6,7 +6,8 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use evolve_cli::Command;
-use evolve_worker::terminal::{colour_logs, parse_command_line};
+use evolve_worker::terminal::{colour_logs, log_levels, parse_command_line};
+use tracing_subscriber::{layer::SubscriberExt as _, util::SubscriberInitExt as _};
 
 /// Evolutionary robotics with a basal ganglia action-selection model: replay evolved genomes,
 /// run foraging trials, explore the basal ganglia, and manage runs on an evolve server.
@@ -55,13 +56,13 @@ fn quiet_on_closed_pipe() {
 
 fn main() -> ExitCode {
     quiet_on_closed_pipe();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+    tracing_subscriber::registry()
+        .with(log_levels(tracing::Level::WARN))
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(std::io::stderr)
+                .with_ansi(colour_logs()),
         )
-        .with_writer(std::io::stderr)
-        .with_ansi(colour_logs())
         .init();
     // Every flag that takes a value takes a negative number (`--first-seed -1`).
     let cli: Cli = parse_command_line();

@@ -252,14 +252,19 @@ fn one_line(error: &anyhow::Error) -> String {
 
 /// Logs to standard error at `RUST_LOG`'s levels (default info), as text or JSON lines.
 fn init_logging(format: LogFormat) {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let logs = tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(filter);
+    use tracing_subscriber::{
+        filter::Targets, layer::SubscriberExt as _, util::SubscriberInitExt as _,
+    };
+    // `info` or `warn,evolve_server=debug`: a default level and `target=level` directives.
+    let levels = std::env::var("RUST_LOG")
+        .ok()
+        .and_then(|levels| levels.parse().ok())
+        .unwrap_or_else(|| Targets::new().with_default(tracing::Level::INFO));
+    let logs = tracing_subscriber::registry().with(levels);
+    let layer = tracing_subscriber::fmt::layer().with_writer(std::io::stderr);
     match format {
-        LogFormat::Text => logs.with_ansi(colour_logs()).init(),
-        LogFormat::Json => logs.json().with_ansi(false).init(),
+        LogFormat::Text => logs.with(layer.with_ansi(colour_logs())).init(),
+        LogFormat::Json => logs.with(layer.json().with_ansi(false)).init(),
     }
 }
 

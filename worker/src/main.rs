@@ -8,9 +8,10 @@ use anyhow::Context;
 use clap::Parser;
 use evolve_worker::{
     ClientArgs, WorkerConfig,
-    terminal::{colour_logs, parse_command_line},
+    terminal::{colour_logs, log_levels, parse_command_line},
 };
-use tracing_subscriber::EnvFilter;
+use tracing_subscriber::layer::SubscriberExt as _;
+use tracing_subscriber::util::SubscriberInitExt as _;
 
 /// Leases trials from an evolve server and runs them on this machine's cores.
 #[derive(Debug, Parser)]
@@ -85,14 +86,11 @@ async fn shutdown_signal() {
 
 fn main() -> ExitCode {
     let cli: Cli = parse_command_line();
-    let logs = tracing_subscriber::fmt()
-        .with_env_filter(
-            EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr);
+    let logs = tracing_subscriber::registry().with(log_levels(tracing::Level::INFO));
+    let layer = tracing_subscriber::fmt::layer().with_writer(std::io::stderr);
     match cli.log_format {
-        LogFormat::Text => logs.with_ansi(colour_logs()).init(),
-        LogFormat::Json => logs.json().with_ansi(false).init(),
+        LogFormat::Text => logs.with(layer.with_ansi(colour_logs())).init(),
+        LogFormat::Json => logs.with(layer.json().with_ansi(false)).init(),
     }
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,

@@ -22,6 +22,16 @@ pub fn parse_command_line<Cli: clap::Parser>() -> Cli {
     Cli::from_arg_matches(&matches).unwrap_or_else(|error| error.exit())
 }
 
+/// The log levels `RUST_LOG` sets: a default level and `target=level` directives, as in
+/// `info` or `warn,evolve_worker=debug`; `default` for every target when it is unset or
+/// malformed.
+pub fn log_levels(default: tracing::Level) -> tracing_subscriber::filter::Targets {
+    std::env::var("RUST_LOG")
+        .ok()
+        .and_then(|levels| levels.parse().ok())
+        .unwrap_or_else(|| tracing_subscriber::filter::Targets::new().with_default(default))
+}
+
 /// Whether log lines on standard error get ANSI colours: only when it is a terminal, and not
 /// when `NO_COLOR` is set to anything but the empty string (no-color.org).
 pub fn colour_logs() -> bool {
