@@ -183,6 +183,82 @@ pub async fn watch_progress(
     Ok((runs, stream))
 }
 
+/// How long a broken progress stream is tried again before its error is reported.
+const REOPEN_PATIENCE: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// The coordinator's progress stream ([`watch_progress`]), opened again when its connection
+/// breaks (a coordinator restarted, a connection reset), for up to 30 s.
+pub struct ProgressFeed {
+    config: ClientConfig,
+    stream: tonic::Streaming<pb::ProgressEvent>,
+}
+
+/// What [`ProgressFeed::next`] gives.
+pub enum Progress {
+    /// The stream's next event.
+    Event(Box<pb::ProgressEvent>),
+    /// The stream broke and was opened again: every run as it is now (the events in between are
+    /// not sent again).
+    Reopened(Vec<pb::Run>),
+    /// The coordinator ended the stream (it is shutting down).
+    Closed,
+}
+
+impl ProgressFeed {
+    /// Every run as it is now, and the stream of what changes.
+    pub async fn open(config: &ClientConfig) -> anyhow::Result<(Vec<pb::Run>, Self)> {
+        let (runs, stream) = watch_progress(config).await?;
+        let feed = Self {
+            config: config.clone(),
+            stream,
+        };
+        Ok((runs, feed))
+    }
+
+    /// The next event; after a broken connection, the runs once the stream is open again. An
+    /// error that is not a broken connection (a token refused) is reported at once.
+    pub async fn next(&mut self) -> anyhow::Result<Progress> {
+        let broken = match self.stream.message().await {
+            Ok(Some(event)) => return Ok(Progress::Event(Box::new(event))),
+            Ok(None) => return Ok(Progress::Closed),
+            Err(status) if broken_connection(&status) => status,
+            Err(status) => return Err(call_error(&self.config, "WatchProgress", status).await),
+        };
+        tracing::warn!(
+            "the progress stream from {} broke ({:?}: {}); opening it again",
+            self.config.server,
+            broken.code(),
+            broken.message()
+        );
+        let deadline = tokio::time::Instant::now() + REOPEN_PATIENCE;
+        loop {
+            tokio::time::sleep(std::time::Duration::from_millis(250)).await;
+            match watch_progress(&self.config).await {
+                Ok((runs, stream)) => {
+                    self.stream = stream;
+                    return Ok(Progress::Reopened(runs));
+                }
+                Err(error) if tokio::time::Instant::now() >= deadline => {
+                    return Err(error.context(format!(
+                        "the progress stream broke ({}) and could not be opened again within {} s",
+                        broken.message(),
+                        REOPEN_PATIENCE.as_secs()
+                    )));
+                }
+                Err(_) => {}
+            }
+        }
+    }
+}
+
+/// Whether a failed stream is a broken connection (worth opening again) rather than a refusal.
+fn broken_connection(status: &tonic::Status) -> bool {
+    matches!(
+        status.code(),
+        Code::Unavailable | Code::Unknown | Code::Internal | Code::Cancelled
+    )
+}
+
 /// Run `run_id`'s history (with every genome it evaluated when `include_genomes`, gathered page
 /// by page so that no reply passes the message limit); an unknown run is a message naming the
 /// server.

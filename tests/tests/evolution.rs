@@ -1,14 +1,15 @@
 //! End to end with the real binaries: a small wall-seek evolution on two worker processes; the
 //! best genome (from the server and from `evolve-cli fetch-best`) replays locally to its stored
 //! fitness bit for bit; a worker killed with SIGKILL mid-generation and a server killed and
-//! restarted do not stop the run, and no job is counted twice.
+//! restarted do not stop the run, and no job is counted twice; `evolve-cli watch` follows the
+//! run through the restart.
 
-use std::time::Duration;
+use std::{process::Stdio, time::Duration};
 
 use brain::mlp::Mlp;
 use evolve_tests::{
-    ServerOptions, ServerProcess, Store, WorkerProcess, check_jobs_and_fitness, cli, create_run,
-    server_with_run, small_run, wait_finished, wait_jobs_done,
+    ServerOptions, ServerProcess, Store, TEST_TOKEN, WorkerProcess, check_jobs_and_fitness, cli,
+    create_run, server_with_run, small_run, wait_finished, wait_jobs_done,
 };
 use proto::v1::{Behaviour, Genome, GetBestGenomeRequest, GetStatusRequest, RunParameters};
 use sim::{TrialBehaviour, TrialOptions};
@@ -271,6 +272,17 @@ async fn a_server_killed_and_restarted_resumes_the_run() {
         .await
         .expect("run created");
     drop(client);
+    // `evolve-cli watch` follows the run through the restart. Not a terminal: one line per event
+    // on standard output.
+    let watch = tokio::process::Command::new(evolve_tests::binary("evolve-cli"))
+        .args(["watch", "--server", &server.url(), "--token", TEST_TOKEN])
+        .env_remove("EVOLVE_SERVER")
+        .env_remove("EVOLVE_TOKEN")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .kill_on_drop(true)
+        .spawn()
+        .expect("evolve-cli watch starts");
     let mut workers: Vec<WorkerProcess> = (0..2)
         .map(|i| {
             WorkerProcess::start(&server, 1, dir.path().join(format!("worker{i}.log")))
@@ -297,6 +309,22 @@ async fn a_server_killed_and_restarted_resumes_the_run() {
         .unwrap_or_else(|e| panic!("{e}\nserver log:\n{}", server.log()));
     assert_eq!(finished.jobs_done, 16 * 4);
     check_store(&server, run.run_id, 1, 16 * 4).await;
+
+    let output = tokio::time::timeout(Duration::from_secs(30), watch.wait_with_output())
+        .await
+        .expect("watch ends once the run has finished")
+        .expect("watch's output");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "watch failed: {stderr}");
+    assert!(
+        stderr.contains("opening it again"),
+        "watch did not see its stream break: {stderr}"
+    );
+    assert!(
+        stdout.trim_end().ends_with("every run has finished"),
+        "watch stopped before the end: {stdout}"
+    );
     for worker in &mut workers {
         worker.stop_cleanly().await;
     }

@@ -38,7 +38,7 @@ use crate::{
     foraging::{self, Controllers},
     plot::{self, GenerationPoint},
     progress::{self, GenerationLines},
-    remote,
+    remote::{self, Progress},
     trials::{draw_trial, fitness_trial},
     wire::{self, behaviour_from_proto},
 };
@@ -216,7 +216,7 @@ async fn follow_until_finished(config: &ClientConfig) -> anyhow::Result<Vec<pb::
             eprintln!("evolve: {line}");
         }
     };
-    let (runs, mut stream) = remote::watch_progress(config).await?;
+    let (runs, mut feed) = remote::ProgressFeed::open(config).await?;
     let mut latest: BTreeMap<i64, pb::Run> = BTreeMap::new();
     for run in runs {
         show(&run, 0.0);
@@ -225,14 +225,20 @@ async fn follow_until_finished(config: &ClientConfig) -> anyhow::Result<Vec<pb::
     // The stream starts with every run and then sends each change of state or generation, and
     // every second the runs whose job counts moved (after a lag, every run that differs).
     while latest.is_empty() || !latest.values().all(finished) {
-        let event = match stream.message().await {
-            Ok(Some(event)) => event,
-            Ok(None) => bail!("the coordinator closed the progress stream"),
-            Err(status) => return Err(remote::call_error(config, "WatchProgress", status).await),
-        };
-        if let Some(run) = event.run {
-            show(&run, event.evaluations_per_second);
-            latest.insert(run.run_id, run);
+        match feed.next().await? {
+            Progress::Event(event) => {
+                if let Some(run) = event.run {
+                    show(&run, event.evaluations_per_second);
+                    latest.insert(run.run_id, run);
+                }
+            }
+            Progress::Reopened(runs) => {
+                for run in runs {
+                    show(&run, 0.0);
+                    latest.insert(run.run_id, run);
+                }
+            }
+            Progress::Closed => bail!("the coordinator closed the progress stream"),
         }
     }
     Ok(latest.into_values().collect())

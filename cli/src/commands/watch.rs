@@ -10,7 +10,7 @@ use proto::v1 as pb;
 
 use crate::{
     progress::{self, progress_line, run_summary},
-    remote::{ConnectionArgs, call_error, client_config, runtime, watch_progress},
+    remote::{ConnectionArgs, Progress, ProgressFeed, client_config, runtime},
 };
 
 fn update_bar(bar: &ProgressBar, run: &pb::Run) {
@@ -36,7 +36,7 @@ pub fn run(args: ConnectionArgs) -> anyhow::Result<()> {
         let mut interrupt =
             tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt())
                 .context("cannot listen for Ctrl-C")?;
-        let (runs, mut stream) = watch_progress(&config).await?;
+        let (runs, mut feed) = ProgressFeed::open(&config).await?;
         // Progress bars on a terminal; one plain line per event otherwise (logs, pipes).
         let plain = progress::as_lines();
         let progress = MultiProgress::new();
@@ -82,27 +82,26 @@ pub fn run(args: ConnectionArgs) -> anyhow::Result<()> {
                     }
                     return Ok(());
                 }
-                event = stream.message() => {
-                    let event = match event {
-                        Ok(event) => event,
-                        Err(status) => {
-                            return Err(call_error(&config, "WatchProgress", status).await);
+                progress = feed.next() => {
+                    let runs: Vec<(pb::Run, f64)> = match progress? {
+                        Progress::Event(event) => {
+                            let evaluations_per_second = event.evaluations_per_second;
+                            rate.set_message(format!("evaluations/s: {evaluations_per_second:.1}"));
+                            event.run.map(|run| (run, evaluations_per_second)).into_iter().collect()
+                        }
+                        // Opened again after a broken connection: every run as it is now.
+                        Progress::Reopened(runs) => runs.into_iter().map(|run| (run, 0.0)).collect(),
+                        Progress::Closed => {
+                            rate.finish_with_message("the server closed the progress stream");
+                            if plain {
+                                println!("the server closed the progress stream");
+                            }
+                            return Ok(());
                         }
                     };
-                    let Some(event) = event else {
-                        rate.finish_with_message("the server closed the progress stream");
+                    for (run, evaluations_per_second) in &runs {
                         if plain {
-                            println!("the server closed the progress stream");
-                        }
-                        return Ok(());
-                    };
-                    rate.set_message(format!(
-                        "evaluations/s: {:.1}",
-                        event.evaluations_per_second
-                    ));
-                    if let Some(run) = &event.run {
-                        if plain {
-                            println!("{}", progress_line(run, event.evaluations_per_second));
+                            println!("{}", progress_line(run, *evaluations_per_second));
                         }
                         add(run, &mut bars);
                     }
