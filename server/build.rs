@@ -59,7 +59,7 @@ fn embed(code: &mut String, name: &str, shown: &str, folder: &Path) {
     writeln!(
         code,
         "/// (version, description, SQL) of every file in {shown}, in order.\n\
-         pub(crate) const {name}: &[(i64, &str, &str)] = &["
+         pub const {name}: &[(i64, &str, &str)] = &["
     )
     .expect("writing to a String");
     for (version, description, path) in &migrations {

@@ -269,7 +269,8 @@ async fn record_gauges(shared: &Shared) -> crate::error::Result<()> {
 /// The service and method of every RPC the protocol defines, by request path
 /// (`/evolve.v1.WorkerService/LeaseJobs`): the only label values the latency histogram takes,
 /// so a client cannot grow the exposition by calling made-up paths.
-fn known_methods() -> &'static BTreeMap<String, (String, String)> {
+#[doc(hidden)]
+pub fn known_methods() -> &'static BTreeMap<String, (String, String)> {
     static METHODS: OnceLock<BTreeMap<String, (String, String)>> = OnceLock::new();
     METHODS.get_or_init(|| {
         let mut methods = BTreeMap::new();
@@ -343,21 +344,5 @@ where
             .record(started.elapsed().as_secs_f64());
             response
         })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn every_rpc_of_the_protocol_has_its_labels() {
-        let methods = known_methods();
-        assert_eq!(
-            methods["/evolve.v1.WorkerService/LeaseJobs"],
-            ("evolve.v1.WorkerService".to_owned(), "LeaseJobs".to_owned())
-        );
-        assert!(methods.contains_key("/evolve.v1.UserService/GetStatus"));
-        assert!(!methods.contains_key("/evolve.v1.WorkerService/MadeUp"));
     }
 }

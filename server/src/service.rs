@@ -35,7 +35,8 @@ const LEASE_WAIT_RECHECK: Duration = Duration::from_millis(250);
 
 /// Accepted evaluations per whole second, for "evaluations per second over the last minute".
 #[derive(Debug)]
-struct RateMeter {
+#[doc(hidden)]
+pub struct RateMeter {
     started_ms: i64,
     seconds: Mutex<VecDeque<(i64, u64)>>,
 }
@@ -43,14 +44,14 @@ struct RateMeter {
 const RATE_WINDOW_SECONDS: i64 = 60;
 
 impl RateMeter {
-    fn new(now_ms: i64) -> RateMeter {
+    pub fn new(now_ms: i64) -> RateMeter {
         RateMeter {
             started_ms: now_ms,
             seconds: Mutex::new(VecDeque::new()),
         }
     }
 
-    fn record(&self, now_ms: i64, count: u64) {
+    pub fn record(&self, now_ms: i64, count: u64) {
         let second = now_ms.div_euclid(1000);
         let mut seconds = self.seconds.lock().unwrap_or_else(|e| e.into_inner());
         match seconds.back_mut() {
@@ -65,7 +66,7 @@ impl RateMeter {
         }
     }
 
-    fn per_second(&self, now_ms: i64) -> f64 {
+    pub fn per_second(&self, now_ms: i64) -> f64 {
         let second = now_ms.div_euclid(1000);
         let seconds = self.seconds.lock().unwrap_or_else(|e| e.into_inner());
         let total: u64 = seconds
@@ -734,25 +735,5 @@ async fn feed_progress(
             _ = stopping.changed() => return Err(FeedEnd::Stopping),
             _ = sender.closed() => return Err(FeedEnd::ClientGone),
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_rate_meter_counts_the_last_minute() {
-        let meter = RateMeter::new(0);
-        meter.record(500, 100);
-        meter.record(1_500, 100);
-        // Two seconds in: 200 evaluations over 2 s.
-        assert_eq!(meter.per_second(2_000), 100.0);
-        // At 60.5 s the first second has left the window, the second not yet.
-        assert_eq!(meter.per_second(60_500), 100.0 / 60.0);
-        meter.record(61_000, 600);
-        // At 61.5 s both early seconds have left it.
-        assert_eq!(meter.per_second(61_500), 600.0 / 60.0);
-        assert_eq!(meter.per_second(200_000), 0.0);
     }
 }

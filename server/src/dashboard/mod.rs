@@ -41,7 +41,7 @@ use self::replays::{ReplayState, Replays};
 use crate::service::{Shared, UserApi};
 
 /// The session cookie's name.
-const SESSION_COOKIE: &str = "evolve_session";
+pub const SESSION_COOKIE: &str = "evolve_session";
 /// How often the live feed sends the workers and the evaluation rate.
 const RATES_INTERVAL: Duration = Duration::from_secs(2);
 /// How long a replay request waits for its trace before answering "pending".
@@ -53,14 +53,17 @@ const STYLE_CSS: &str = include_str!("assets/style.css");
 
 /// Who may read: the token (none = everyone) and the session this process hands out for it.
 #[derive(Clone, Debug)]
-struct Access {
+#[doc(hidden)]
+pub struct Access {
     bearer: Option<String>,
     token: Option<String>,
-    session: String,
+    /// The session cookie's value this process hands out.
+    pub session: String,
 }
 
 impl Access {
-    fn new(token: Option<String>) -> Access {
+    /// Access for `token` (none: everyone), with a fresh session.
+    pub fn new(token: Option<String>) -> Access {
         let mut bytes = [0u8; 32];
         rand::rng().fill(&mut bytes);
         Access {
@@ -71,7 +74,7 @@ impl Access {
     }
 
     /// Whether the request carries the token or this process's session cookie.
-    fn admits(&self, headers: &HeaderMap) -> bool {
+    pub fn admits(&self, headers: &HeaderMap) -> bool {
         let Some(bearer) = &self.bearer else {
             return true;
         };
@@ -448,36 +451,4 @@ async fn events(State(state): State<Dashboard>) -> ApiResult<impl IntoResponse> 
         }
     });
     Ok(Sse::new(ReceiverStream::new(receiver)).keep_alive(KeepAlive::default()))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn headers(name: header::HeaderName, value: &str) -> HeaderMap {
-        let mut headers = HeaderMap::new();
-        headers.insert(name, HeaderValue::from_str(value).expect("header"));
-        headers
-    }
-
-    #[test]
-    fn without_a_token_everyone_reads() {
-        assert!(Access::new(None).admits(&HeaderMap::new()));
-    }
-
-    #[test]
-    fn with_a_token_only_the_token_or_the_session_reads() {
-        let access = Access::new(Some("s3cret".to_owned()));
-        assert!(!access.admits(&HeaderMap::new()));
-        assert!(access.admits(&headers(header::AUTHORIZATION, "Bearer s3cret")));
-        assert!(!access.admits(&headers(header::AUTHORIZATION, "Bearer s3cre")));
-        let cookie = format!("a=b; {SESSION_COOKIE}={}", access.session);
-        assert!(access.admits(&headers(header::COOKIE, &cookie)));
-        assert!(!access.admits(&headers(header::COOKIE, "evolve_session=s3cret")));
-        assert_eq!(access.session.len(), 64);
-        assert_ne!(
-            access.session,
-            Access::new(Some("s3cret".to_owned())).session
-        );
-    }
 }

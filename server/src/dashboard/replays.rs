@@ -141,7 +141,8 @@ impl Replays {
     }
 
     /// The next queued replay, if any, marked leased.
-    fn lease(&self) -> Option<pb::ReplayJob> {
+    #[doc(hidden)]
+    pub fn lease(&self) -> Option<pb::ReplayJob> {
         let mut book = self.book();
         while let Some(id) = book.queue.pop_front() {
             let Some(key) = book.ids.get(&id).copied() else {
@@ -164,7 +165,8 @@ impl Replays {
     }
 
     /// Stores the outcome of replay `replay_id`.
-    fn finish(&self, replay_id: u64, state: ReplayState) -> Result<(), Status> {
+    #[doc(hidden)]
+    pub fn finish(&self, replay_id: u64, state: ReplayState) -> Result<(), Status> {
         let mut book = self.book();
         let key = *book
             .ids
@@ -264,74 +266,5 @@ impl pb::replay_service_server::ReplayService for ReplayApi {
         };
         self.0.finish(request.replay_id, state)?;
         Ok(Response::new(pb::SubmitReplayResponse {}))
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::store::{FitnessTask, TaskSpec};
-    use evo::{Behaviour, JobId};
-
-    fn job() -> LeasedJob {
-        LeasedJob {
-            job_id: JobId(5),
-            lease_token: String::new(),
-            seed: 9,
-            task: TaskSpec::Fitness(FitnessTask {
-                behaviour: Behaviour::WallSeek,
-                weights: vec![0.0; 40],
-                control_steps: 10,
-            }),
-        }
-    }
-
-    const TRACE: &str = r#"{"format":"evolve-replay/1","frames":[{"t":0}]}"#;
-
-    #[test]
-    fn a_replay_is_queued_once_leased_once_and_kept() {
-        let (_stop, stopping) = watch::channel(false);
-        let replays = Replays::new(stopping);
-        let key = (GenomeId(3), 0);
-        assert!(matches!(replays.request(key, job), ReplayState::Pending));
-        assert!(matches!(replays.request(key, job), ReplayState::Pending));
-        let leased = replays.lease().expect("queued");
-        assert_eq!(leased.job.expect("job").seed, 9);
-        assert!(replays.lease().is_none(), "queued twice");
-        replays
-            .finish(
-                leased.replay_id,
-                ReplayState::Ready(Arc::new(TRACE.to_owned())),
-            )
-            .expect("finish");
-        assert!(matches!(replays.request(key, job), ReplayState::Ready(_)));
-        let again = replays.finish(leased.replay_id, ReplayState::Failed("x".to_owned()));
-        assert_eq!(
-            again.expect_err("twice").code(),
-            tonic::Code::FailedPrecondition
-        );
-        assert_eq!(
-            replays
-                .finish(99, ReplayState::Failed("x".to_owned()))
-                .expect_err("unknown")
-                .code(),
-            tonic::Code::NotFound
-        );
-    }
-
-    #[test]
-    fn only_a_replay_document_is_a_trace() {
-        assert_eq!(trace_problem(TRACE), None);
-        assert!(trace_problem("{").expect("bad").contains("not JSON"));
-        assert!(
-            trace_problem(r#"{"format":"x","frames":[1]}"#)
-                .expect("bad")
-                .contains("format")
-        );
-        assert!(
-            trace_problem(r#"{"format":"evolve-replay/1","frames":[]}"#)
-                .expect("bad")
-                .contains("no frames")
-        );
     }
 }

@@ -30,7 +30,8 @@ macro_rules! statements_write_to_the_current_query {
     };
 }
 
-mod migrations;
+#[doc(hidden)]
+pub mod migrations;
 pub mod postgres;
 mod records;
 mod requests;
@@ -243,5 +244,42 @@ pub(crate) fn behaviour_from_text(text: &str) -> Result<Behaviour> {
     Behaviour::from_str(text).map_err(|e| Error::Corrupt(e.to_string()))
 }
 
-#[cfg(test)]
-mod tests;
+/// The connection pools of a store's engine, for the tests that read and write its database
+/// behind its back with their own SQL. The coordinator's own code never uses them.
+#[doc(hidden)]
+pub enum EnginePools<'a> {
+    /// SQLite's writer, reader and checkpointer pools.
+    Sqlite {
+        /// The one writer connection.
+        writer: &'a sqlx::SqlitePool,
+        /// The readers.
+        reader: &'a sqlx::SqlitePool,
+        /// The WAL checkpointer's connection.
+        checkpointer: &'a sqlx::SqlitePool,
+    },
+    /// PostgreSQL's writer and reader pools.
+    Postgres {
+        /// The writer pool.
+        writer: &'a sqlx::PgPool,
+        /// The readers.
+        reader: &'a sqlx::PgPool,
+    },
+}
+
+impl Store {
+    /// The pools of the engine the store runs on (see [`EnginePools`]).
+    #[doc(hidden)]
+    pub fn engine_pools(&self) -> EnginePools<'_> {
+        match &self.engine {
+            Backend::Sqlite(engine) => EnginePools::Sqlite {
+                writer: &engine.writer,
+                reader: &engine.reader,
+                checkpointer: &engine.checkpointer,
+            },
+            Backend::Postgres(engine) => EnginePools::Postgres {
+                writer: &engine.writer,
+                reader: &engine.reader,
+            },
+        }
+    }
+}

@@ -517,7 +517,7 @@ pub fn no_bulk_page_cache() {
 
 /// `sqlite3_db_config(SQLITE_DBCONFIG_ENABLE_QPSG, setting)` on a connection (1 on, 0 off, −1
 /// leave as it is): the result code and the setting now.
-pub(super) async fn query_planner_stability(
+pub async fn query_planner_stability(
     conn: &mut Conn,
     setting: std::ffi::c_int,
 ) -> std::result::Result<(std::ffi::c_int, std::ffi::c_int), sqlx::Error> {

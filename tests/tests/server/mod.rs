@@ -14,4 +14,5 @@ mod resume;
 mod selection;
 mod store_invariants;
 mod tls;
+mod unit;
 mod worker_secrets;

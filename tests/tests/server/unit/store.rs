@@ -1,10 +1,10 @@
-//! Store-level tests with explicit times: leases, the reaper, duplicates, atomic batches.
+//! Unit tests of `evolve_server::store` with explicit times: leases, the reaper, duplicates, atomic batches.
 
 use evo::run::RunState;
 use evo::{Behaviour, JobId, RunId};
 
-use super::{JobCounts, JobResult, LeasedJob, Store, WorkerKey};
-use crate::{error::Error, params::RunParams};
+use evolve_server::store::{EnginePools, JobCounts, JobResult, LeasedJob, Store, WorkerKey};
+use evolve_server::{error::Error, params::RunParams};
 
 const T0: i64 = 1_800_000_000_000;
 
@@ -354,10 +354,9 @@ async fn every_lease_of_a_previous_process_is_requeued_at_start(kind: Kind) {
 #[tokio::test]
 async fn every_connection_plans_its_statements_once() {
     let (_dir, store, _) = store_with_run(Kind::Sqlite, 4, 2, 10).await;
-    let engine = store.sqlite_engine();
-    for pool in [&engine.writer, &engine.reader, &engine.checkpointer] {
+    for pool in store.sqlite_pools() {
         let mut conn = pool.acquire().await.unwrap();
-        let (code, setting) = super::sqlite::query_planner_stability(&mut conn, -1)
+        let (code, setting) = evolve_server::store::sqlite::query_planner_stability(&mut conn, -1)
             .await
             .unwrap();
         assert_eq!((code, setting), (libsqlite3_sys::SQLITE_OK, 1));
@@ -397,7 +396,7 @@ async fn an_unknown_run_state_in_the_store_is_an_error_not_a_running_run() {
     let (_dir, store, run_id) = store_with_run(Kind::Sqlite, 4, 2, 10).await;
     assert_eq!(store.run(run_id).await.unwrap().state, RunState::Running);
     // Only a store written by something else can hold such a text: the schema's CHECK refuses it.
-    let mut conn = store.sqlite_engine().writer.acquire().await.unwrap();
+    let mut conn = store.sqlite_pools()[0].acquire().await.unwrap();
     sqlx::query("PRAGMA ignore_check_constraints = ON")
         .execute(&mut *conn)
         .await
@@ -461,7 +460,7 @@ async fn a_corrupt_page_is_refused_when_the_store_opens() {
 }
 
 async fn idle_registrations_are_retired_and_provenance_is_kept(kind: Kind) {
-    use super::{RetiredWorkers, WORKER_RETENTION_MS};
+    use evolve_server::store::{RetiredWorkers, WORKER_RETENTION_MS};
     let (_dir, store, _) = store_with_run(kind, 4, 2, 10).await;
     let evaluated = store.register_worker("h", 1, "v", T0).await.unwrap();
     let idle = store.register_worker("h", 1, "v", T0).await.unwrap();
@@ -536,18 +535,30 @@ enum Raw {
     Postgres(sqlx::PgPool),
 }
 
-impl Store {
-    fn sqlite_engine(&self) -> &super::sqlite::Engine {
-        match &self.engine {
-            super::Backend::Sqlite(engine) => engine,
-            super::Backend::Postgres(_) => panic!("a SQLite test on a PostgreSQL store"),
+/// The store's pools, as the tests here reach them.
+trait BehindTheStore {
+    /// SQLite's writer, reader and checkpointer pools (panics on PostgreSQL).
+    fn sqlite_pools(&self) -> [&sqlx::SqlitePool; 3];
+    /// The writer's pool, on whichever engine.
+    async fn raw(&self) -> Raw;
+}
+
+impl BehindTheStore for Store {
+    fn sqlite_pools(&self) -> [&sqlx::SqlitePool; 3] {
+        match self.engine_pools() {
+            EnginePools::Sqlite {
+                writer,
+                reader,
+                checkpointer,
+            } => [writer, reader, checkpointer],
+            EnginePools::Postgres { .. } => panic!("a SQLite test on a PostgreSQL store"),
         }
     }
 
     async fn raw(&self) -> Raw {
-        match &self.engine {
-            super::Backend::Sqlite(engine) => Raw::Sqlite(engine.writer.clone()),
-            super::Backend::Postgres(engine) => Raw::Postgres(engine.writer.clone()),
+        match self.engine_pools() {
+            EnginePools::Sqlite { writer, .. } => Raw::Sqlite(writer.clone()),
+            EnginePools::Postgres { writer, .. } => Raw::Postgres(writer.clone()),
         }
     }
 }
