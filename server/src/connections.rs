@@ -47,7 +47,7 @@ pub const DEFAULT_MAX_STREAMS_PER_CONNECTION: u32 = 100;
 pub const DEFAULT_MAX_HEALTH_WATCHES: usize = 64;
 
 /// The first pause after an accept failed for want of resources.
-pub const FIRST_ACCEPT_PAUSE: Duration = Duration::from_millis(5);
+const FIRST_ACCEPT_PAUSE: Duration = Duration::from_millis(5);
 /// The longest pause between two accepts that failed for want of resources.
 pub const LONGEST_ACCEPT_PAUSE: Duration = Duration::from_secs(1);
 
