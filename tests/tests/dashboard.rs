@@ -384,7 +384,7 @@ async fn drive(
 
     // A wrong token: still nothing, and it says so.
     browser.find("#token")?.send_keys("not-the-token")?;
-    browser.find("#login button")?.click()?;
+    browser.click("#login button")?;
     wait_script(
         browser,
         "the wrong-token notice",
@@ -398,7 +398,7 @@ async fn drive(
 
     // The token: the runs table lists the run.
     browser.find("#token")?.send_keys(TEST_TOKEN)?;
-    browser.find("#login button")?.click()?;
+    browser.click("#login button")?;
     let row = format!("#runs tr[data-run-id='{run_id}']");
     let text = wait_script(
         browser,
@@ -471,7 +471,7 @@ async fn drive(
     screenshots(browser, "runs").await?;
 
     // The run's page: the curve gains points on the open page.
-    browser.find(&format!("{row} a"))?.click()?;
+    browser.click(&format!("{row} a"))?;
     let first = wait_script(browser, "the fitness curve", "const c = document.getElementById('curve'); return c && Number(c.dataset.points) >= 1 && Number(c.dataset.points);").await?;
     let first = first.as_u64().unwrap_or_default();
     script(browser, "window.stillTheSamePage = 'run'; return true;").await?;
@@ -507,7 +507,7 @@ async fn drive(
     screenshots(browser, "generation").await?;
 
     // The best genome's page: its weights and its replay, animated.
-    browser.find("#individuals tbody tr a")?.click()?;
+    browser.click("#individuals tbody tr a")?;
     let weights = wait_script(
         browser,
         "the weights",
@@ -686,7 +686,7 @@ async fn foraging_replay(
 
     // Paused and scrubbed to a frame of each of two behaviours: the indicator names each, and
     // the robot is drawn in that behaviour's colour.
-    browser.find("#play")?.click()?;
+    browser.click("#play")?;
     let mut shown = Vec::new();
     for behaviour in &behaviours[..2] {
         let frame = selected
@@ -711,7 +711,7 @@ async fn foraging_replay(
         shown.push(now[1].clone());
     }
     assert_ne!(shown[0], shown[1], "two behaviours, two names");
-    browser.find("#play")?.click()?;
+    browser.click("#play")?;
     screenshots(browser, "foraging").await?;
     Ok(())
 }

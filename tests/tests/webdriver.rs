@@ -120,6 +120,21 @@ impl Browser {
         Ok(Element { browser: self, id })
     }
 
+    /// Clicks the first element matching the CSS `selector`. A live page may render that element
+    /// anew between finding and clicking it (WebDriver's "stale element reference"): it is then
+    /// found again and clicked, up to five times.
+    pub fn click(&self, selector: &str) -> Result<()> {
+        let mut stale = 0;
+        loop {
+            match self.find(selector)?.click() {
+                Err(error) if stale < 5 && format!("{error:#}").contains("stale element") => {
+                    stale += 1;
+                }
+                outcome => return outcome,
+            }
+        }
+    }
+
     /// Waits up to `timeout` for an element matching `selector`.
     pub async fn wait_for(&self, selector: &str, timeout: Duration) -> Result<Element<'_>> {
         let deadline = std::time::Instant::now() + timeout;
