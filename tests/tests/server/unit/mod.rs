@@ -12,6 +12,7 @@ mod monitoring;
 mod oversized;
 mod params;
 mod service;
+mod sqlite;
 mod store;
 mod store_migrations;
 mod wire;
