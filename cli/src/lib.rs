@@ -26,6 +26,30 @@ mod run_table;
 mod trials;
 mod wire;
 
+/// What the library's tests (`cli/tests/unit/`) reach that the library does not export: the
+/// library has no unit-test harness of its own.
+#[doc(hidden)]
+pub mod testing {
+    pub use crate::{
+        arena::{scenario_shapes, wall_polygon},
+        commands::bg::{run_fixed, selection_map},
+        output::write_file,
+        plot::{
+            comparison::mean_and_deviation,
+            style::{CHANNEL_COLOURS, channel_colour, channel_name, padded_range},
+            trajectory::runs as trajectory_runs,
+        },
+        progress::GenerationLines,
+        remote::status_error,
+        robust::{Candidate, rank_on_held_out_seeds, top_candidates},
+        run_table::printable,
+    };
+    /// The figures.
+    pub mod plot {
+        pub use crate::plot::*;
+    }
+}
+
 use clap::Subcommand;
 
 /// The commands of `evolve-cli`.

@@ -354,22 +354,3 @@ pub async fn fitness_history(
         .collect();
     Ok((history.run.unwrap_or_default(), points))
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn unauthenticated_names_the_server_and_the_fix() {
-        let error = status_error(
-            "http://h:1",
-            "GetStatus",
-            tonic::Status::unauthenticated("bad token"),
-        );
-        let text = error.to_string();
-        assert!(
-            text.contains("http://h:1") && text.contains("UNAUTHENTICATED"),
-            "{text}"
-        );
-    }
-}

@@ -40,7 +40,7 @@ pub fn print_runs(runs: &[pb::Run]) {
 
 /// A server-supplied text (a run's name, a worker's host) as it may be printed on a terminal:
 /// control characters (escape sequences among them) are shown escaped (`\u{1b}`), not sent.
-pub(crate) fn printable(text: &str) -> String {
+pub fn printable(text: &str) -> String {
     text.chars()
         .map(|c| {
             if c.is_control() {
@@ -50,16 +50,4 @@ pub(crate) fn printable(text: &str) -> String {
             }
         })
         .collect()
-}
-
-#[cfg(test)]
-mod printable_tests {
-    use super::printable;
-
-    #[test]
-    fn escape_sequences_are_shown_not_sent() {
-        assert_eq!(printable("run \u{1b}[2Jx"), "run \\u{1b}[2Jx");
-        assert_eq!(printable("a\rb\u{7}"), "a\\u{d}b\\u{7}");
-        assert_eq!(printable("plain name é"), "plain name é");
-    }
 }

@@ -18,7 +18,7 @@ pub struct ComparisonMetric {
     pub second: Vec<f64>,
 }
 
-fn mean_and_deviation(values: &[f64]) -> (f64, f64) {
+pub fn mean_and_deviation(values: &[f64]) -> (f64, f64) {
     if values.is_empty() {
         return (0.0, 0.0);
     }
@@ -118,16 +118,4 @@ fn comparison(
     }
     root.present()?;
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn mean_and_sample_deviation() {
-        let (mean, deviation) = mean_and_deviation(&[1.0, 2.0, 3.0]);
-        assert!((mean - 2.0).abs() < 1e-12 && (deviation - 1.0).abs() < 1e-12);
-        assert_eq!(mean_and_deviation(&[]), (0.0, 0.0));
-    }
 }

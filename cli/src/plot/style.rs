@@ -101,7 +101,7 @@ fn write_png(path: &Path, width: u32, height: u32, pixels: &[u8]) -> DrawResult 
 
 /// `(min, max)` of finite values, widened so a flat series still has a visible range, with a
 /// margin of `pad` of the range on each side.
-pub(super) fn padded_range(values: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f64) {
+pub fn padded_range(values: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f64) {
     let (mut low, mut high) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.into_iter().filter(|v| v.is_finite()) {
         low = low.min(v);
@@ -144,25 +144,4 @@ pub(super) fn draw_legend_and_save<'a, CT: CoordTranslate>(
         .draw()?;
     root.present()?;
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn ranges_are_padded_and_never_empty() {
-        assert_eq!(padded_range([], 0.1), (0.0, 1.0));
-        let (low, high) = padded_range([2.0, 2.0], 0.1);
-        assert!(low < 2.0 && high > 2.0);
-        let (low, high) = padded_range([0.0, 10.0, f64::NAN], 0.1);
-        assert!((low + 1.0).abs() < 1e-12 && (high - 11.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn channel_names_and_colours_cover_none() {
-        assert_eq!(channel_name(None), "None");
-        assert_eq!(channel_name(Some(2)), "wall-seek");
-        assert_eq!(channel_colour(Some(9)), CHANNEL_COLOURS[5]);
-    }
 }

@@ -71,7 +71,7 @@ fn circle_points(circle: &CircleShape) -> Vec<(f64, f64)> {
 
 /// Maximal runs of consecutive steps with the same label, each with the index range it covers
 /// (including the first point of the next run, so the drawn path has no gaps).
-fn runs(labels: &[Option<usize>], points: usize) -> Vec<(Option<usize>, usize, usize)> {
+pub fn runs(labels: &[Option<usize>], points: usize) -> Vec<(Option<usize>, usize, usize)> {
     let mut runs = Vec::new();
     let mut start = 0;
     for i in 1..=points {
@@ -233,19 +233,4 @@ fn trajectory(root: Root<'_>, data: &TrajectoryData) -> DrawResult {
     }
 
     draw_legend_and_save(&root, &mut chart, SeriesLabelPosition::UpperRight, 16)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn runs_split_where_the_label_changes_and_overlap_by_one_point() {
-        let labels = [Some(0), Some(0), None, None, Some(2)];
-        assert_eq!(
-            runs(&labels, 5),
-            vec![(Some(0), 0, 3), (None, 2, 5), (Some(2), 4, 5)]
-        );
-        assert_eq!(runs(&[], 0), vec![]);
-    }
 }
