@@ -15,7 +15,9 @@
 //! **One coordinator per database**: the engine holds a session-level advisory lock
 //! ([`COORDINATOR_LOCK`]) on a connection of its own for its whole life. A second coordinator
 //! on the same database is refused at open; the lock goes with the session, so a coordinator
-//! that dies (even by `kill -9`) never blocks its restart.
+//! that dies (even by `kill -9`) never blocks its restart: PostgreSQL ends the session once it
+//! sees the connection closed, and a coordinator started in the meantime waits for that (up to
+//! [`COORDINATOR_LOCK_WAIT`]).
 //!
 //! **One writer**, as on SQLite: the write pool holds exactly one connection.
 
@@ -432,6 +434,16 @@ pub fn broken_references(counts: Vec<(String, i64)>) -> String {
 /// The key of the advisory lock a coordinator holds on its database: "evolve" in ASCII.
 pub const COORDINATOR_LOCK: i64 = 0x65_76_6f_6c_76_65;
 
+/// How long a starting coordinator waits for [`COORDINATOR_LOCK`] before it gives up [choice]: 5 s.
+/// A coordinator killed a moment ago holds the lock until PostgreSQL sees its connection closed
+/// and ends its session, milliseconds on a quiet machine and longer on a loaded one; a restart
+/// right after a crash waits for that instead of failing. A second coordinator beside a live one
+/// is refused after this long.
+pub const COORDINATOR_LOCK_WAIT: Duration = Duration::from_secs(5);
+
+/// How often a starting coordinator asks for the lock again while another session holds it.
+const COORDINATOR_LOCK_RETRY: Duration = Duration::from_millis(100);
+
 /// A store on a PostgreSQL database.
 #[derive(Clone, Debug)]
 pub struct Engine {
@@ -460,10 +472,27 @@ impl Engine {
             .map_err(|error| Error::InvalidArgument(format!("the database URL: {error}")))?
             .application_name("evolve-server");
         let mut lock = PgConnection::connect_with(&options).await?;
-        let held: bool = sqlx::query_scalar("SELECT pg_try_advisory_lock($1)")
-            .bind(COORDINATOR_LOCK)
-            .fetch_one(&mut lock)
-            .await?;
+        let deadline = tokio::time::Instant::now() + COORDINATOR_LOCK_WAIT;
+        let mut said_waiting = false;
+        let held = loop {
+            let held: bool = sqlx::query_scalar("SELECT pg_try_advisory_lock($1)")
+                .bind(COORDINATOR_LOCK)
+                .fetch_one(&mut lock)
+                .await?;
+            if held || tokio::time::Instant::now() >= deadline {
+                break held;
+            }
+            if !said_waiting {
+                tracing::info!(
+                    "another session holds this database's coordinator lock; waiting up to {} s \
+                     for it to end (a coordinator that just died holds it until PostgreSQL \
+                     notices)",
+                    COORDINATOR_LOCK_WAIT.as_secs()
+                );
+                said_waiting = true;
+            }
+            tokio::time::sleep(COORDINATOR_LOCK_RETRY).await;
+        };
         if !held {
             let holder: Option<String> = sqlx::query_scalar(
                 "SELECT a.client_addr::text || ' (pid ' || a.pid || ')' FROM pg_locks l \
@@ -477,11 +506,12 @@ impl Engine {
             .ok()
             .flatten();
             return Err(Error::FailedPrecondition(format!(
-                "another evolve-server holds this database{}: one coordinator per database; \
-                 stop it first",
+                "another evolve-server holds this database{} and kept it for {} s: one \
+                 coordinator per database; stop it first",
                 holder
                     .map(|h| format!(" (session {h})"))
-                    .unwrap_or_default()
+                    .unwrap_or_default(),
+                COORDINATOR_LOCK_WAIT.as_secs()
             )));
         }
         let writer = PgPoolOptions::new()

@@ -12,7 +12,6 @@
 use std::{
     collections::{BTreeMap, BTreeSet},
     path::{Path, PathBuf},
-    time::Duration,
 };
 
 use evo::run::RunState;
@@ -235,26 +234,13 @@ impl Database {
     }
 
     /// Opens the store as a server's start does: every lease of a previous process is re-queued.
-    /// Returns the store and how many leases it re-queued. On PostgreSQL the session of a store
-    /// just dropped holds the one-coordinator lock until the server sees it closed: wait for it.
+    /// Returns the store and how many leases it re-queued. (On PostgreSQL the session of a store
+    /// just dropped holds the one-coordinator lock until the server sees it closed; the store
+    /// waits for that.)
     async fn open(&self) -> (Store, u64) {
         let store = match self {
             Database::Sqlite(path) => Store::open(path, LEASE_SECONDS).await.unwrap(),
-            Database::Postgres(url) => {
-                let mut tries = 0;
-                loop {
-                    match Store::open_postgres(url, LEASE_SECONDS).await {
-                        Ok(store) => break store,
-                        Err(Error::FailedPrecondition(message))
-                            if message.contains("another evolve-server") && tries < 250 =>
-                        {
-                            tries += 1;
-                            tokio::time::sleep(Duration::from_millis(20)).await;
-                        }
-                        Err(error) => panic!("{error}"),
-                    }
-                }
-            }
+            Database::Postgres(url) => Store::open_postgres(url, LEASE_SECONDS).await.unwrap(),
         };
         let requeued = store.requeue_all_leases().await.unwrap();
         (store, requeued)
