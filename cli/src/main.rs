@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use evolve_cli::Command;
-use evolve_worker::terminal::{colour_logs, log_levels, parse_command_line};
+use terminal::{colour_logs, log_levels, parse_command_line};
 use tracing_subscriber::{layer::SubscriberExt as _, util::SubscriberInitExt as _};
 
 /// Evolutionary robotics with a basal ganglia action-selection model: replay evolved genomes,

@@ -1,16 +1,17 @@
 //! `evolve-server`: parses flags, sets up tracing and runs the coordinator, or makes its TLS
 //! files (`tls init`).
 
-use std::{io::IsTerminal, net::SocketAddr, path::PathBuf, time::SystemTime};
+use std::{net::SocketAddr, path::PathBuf, time::SystemTime};
 
 use anyhow::{Context, bail};
-use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use clap::{Parser, Subcommand};
 use evolve_server::{
     FileConfig, Listeners, ServerConfig,
     certificates::{self, TlsInit},
     config::{self, DEFAULT_DB, DEFAULT_LEASE_SECONDS, DEFAULT_LISTEN, TlsPem},
     connections::{self, ConnectionLimits},
 };
+use terminal::{colour_logs, log_levels, parse_command_line};
 
 #[derive(Parser)]
 #[command(
@@ -168,26 +169,10 @@ enum LogFormat {
     Json,
 }
 
-/// Parses the command line; every flag that takes a value takes a negative number too
-/// (`--lease-seconds -1` is an invalid value, not an unknown flag).
-fn parse_command_line() -> Cli {
-    fn negative_numbers(command: clap::Command) -> clap::Command {
-        command
-            .allow_negative_numbers(true)
-            .mut_subcommands(negative_numbers)
-    }
-    let matches = negative_numbers(Cli::command()).get_matches();
-    Cli::from_arg_matches(&matches).unwrap_or_else(|error| error.exit())
-}
-
-/// Whether log lines on standard error get ANSI colours: only on a terminal, and not when
-/// `NO_COLOR` is set to anything but the empty string (no-color.org).
-fn colour_logs() -> bool {
-    std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty())
-}
-
 fn main() -> std::process::ExitCode {
-    let cli = parse_command_line();
+    // Every flag that takes a value takes a negative number too (`--lease-seconds -1` is an
+    // invalid value, not an unknown flag).
+    let cli: Cli = parse_command_line();
     let outcome = match cli.command {
         Command::Start(args) => match tokio::runtime::Runtime::new() {
             Ok(runtime) => runtime.block_on(start(*args)),
@@ -252,15 +237,8 @@ fn one_line(error: &anyhow::Error) -> String {
 
 /// Logs to standard error at `RUST_LOG`'s levels (default info), as text or JSON lines.
 fn init_logging(format: LogFormat) {
-    use tracing_subscriber::{
-        filter::Targets, layer::SubscriberExt as _, util::SubscriberInitExt as _,
-    };
-    // `info` or `warn,evolve_server=debug`: a default level and `target=level` directives.
-    let levels = std::env::var("RUST_LOG")
-        .ok()
-        .and_then(|levels| levels.parse().ok())
-        .unwrap_or_else(|| Targets::new().with_default(tracing::Level::INFO));
-    let logs = tracing_subscriber::registry().with(levels);
+    use tracing_subscriber::{layer::SubscriberExt as _, util::SubscriberInitExt as _};
+    let logs = tracing_subscriber::registry().with(log_levels(tracing::Level::INFO));
     let layer = tracing_subscriber::fmt::layer().with_writer(std::io::stderr);
     match format {
         LogFormat::Text => logs.with(layer.with_ansi(colour_logs())).init(),

@@ -9,8 +9,6 @@
 //!   trial scores a behaviour ([`fitness_trial`]), for every crate that runs trials.
 //! - [`wire`]: the behaviour enum to and from the wire.
 //! - [`cores`]: the number of cores, which sizes every thread pool by default.
-//! - [`terminal`]: negative numbers as flag values and log colours only on a terminal, for this
-//!   crate's binary and the CLI's.
 //! - [`run()`]: the worker loop (register, lease, heartbeat, submit, release at shutdown).
 //! - [`replay`]: the dashboard's traced replays, leased and run beside the jobs.
 //! - [`pool`]: the trial threads and their queue, and how many fitness trials a thread steps
@@ -25,7 +23,6 @@ mod policy;
 pub mod pool;
 pub mod replay;
 pub mod run;
-pub mod terminal;
 pub mod wire;
 
 pub use connect::{

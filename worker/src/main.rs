@@ -6,10 +6,8 @@ use std::{process::ExitCode, time::Duration};
 
 use anyhow::Context;
 use clap::Parser;
-use evolve_worker::{
-    ClientArgs, WorkerConfig,
-    terminal::{colour_logs, log_levels, parse_command_line},
-};
+use evolve_worker::{ClientArgs, WorkerConfig};
+use terminal::{colour_logs, log_levels, parse_command_line};
 use tracing_subscriber::layer::SubscriberExt as _;
 use tracing_subscriber::util::SubscriberInitExt as _;
 

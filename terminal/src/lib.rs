@@ -1,8 +1,7 @@
-//! What the worker and the CLI binaries do alike with their command line and standard error:
-//! every flag that takes a value takes a negative number too, `RUST_LOG` sets the log levels as
-//! `Targets`, and log lines are coloured only on a terminal, never when `NO_COLOR` is set. (The
-//! server's `main.rs` applies the same three rules: it does not depend on this crate.)
-//! Nothing here parses a flag of its own or writes.
+//! What the server, worker and CLI binaries do alike with their command line and standard
+//! error: every flag that takes a value takes a negative number too, `RUST_LOG` sets the log
+//! levels as `Targets`, and log lines are coloured only on a terminal, never when `NO_COLOR` is
+//! set. Nothing here parses a flag of its own or writes.
 
 use std::io::IsTerminal;
 
