@@ -50,8 +50,35 @@ struct SlurmCluster {
     daemons: Vec<(&'static str, Child)>,
 }
 
+/// Start-ups of the cluster tried before the test gives up. A start-up fails when a daemon
+/// cannot take its port (the loopback ports are picked free, but another test's process may
+/// take one before the daemon binds it); each try has fresh ports and a folder of its own.
+const START_TRIES: usize = 3;
+
 impl SlurmCluster {
+    /// A running cluster in a folder under `dir`, after up to [`START_TRIES`] start-ups.
     async fn start(dir: &Path) -> SlurmCluster {
+        let mut failures = Vec::new();
+        for attempt in 1..=START_TRIES {
+            let folder = dir.join(format!("start-{attempt}"));
+            std::fs::create_dir_all(&folder).expect("the start-up's folder");
+            match SlurmCluster::try_start(&folder).await {
+                Ok(cluster) => return cluster,
+                Err(failure) => {
+                    eprintln!("Slurm start-up {attempt} of {START_TRIES} failed: {failure}");
+                    failures.push(failure);
+                }
+            }
+        }
+        panic!(
+            "the Slurm cluster did not start in {START_TRIES} tries:\n{}",
+            failures.join("\n\n")
+        );
+    }
+
+    /// One start-up: munged, slurmctld and slurmd on fresh ports, until the node is idle; why
+    /// not, with the daemons' logs, if it is not (the daemons are stopped then).
+    async fn try_start(dir: &Path) -> Result<SlurmCluster, String> {
         let missing: Vec<&str> = SLURM_PROGRAMS
             .into_iter()
             .filter(|name| program(name).is_none())
@@ -107,7 +134,7 @@ impl SlurmCluster {
             async move { ready.then_some(()) }
         })
         .await
-        .unwrap_or_else(|e| panic!("{e}\n{}", cluster.logs()));
+        .map_err(|e| format!("{e}\n{}", cluster.logs()))?;
 
         let d = dir.display();
         let conf = format!(
@@ -156,13 +183,30 @@ impl SlurmCluster {
                 .args(["-D", "-N", "localhost", "-f"])
                 .arg(&conf_path),
         );
+        // Until the node is idle, or a daemon has exited (one that could not bind its port).
         let idle = wait_for("the Slurm node to be idle", Duration::from_secs(60), || {
+            let exited = cluster.exited_daemon();
             let state = cluster.command("sinfo", &["-h", "-N", "-o", "%t"]);
-            async move { (text(&state.stdout).trim() == "idle").then_some(()) }
+            async move {
+                match exited {
+                    Some(name) => Some(Err(format!("{name} exited"))),
+                    None => (text(&state.stdout).trim() == "idle").then_some(Ok(())),
+                }
+            }
         })
         .await;
-        idle.unwrap_or_else(|e| panic!("{e}\n{}", cluster.logs()));
-        cluster
+        match idle {
+            Ok(Ok(())) => Ok(cluster),
+            Ok(Err(exited)) => Err(format!("{exited}\n{}", cluster.logs())),
+            Err(timeout) => Err(format!("{timeout}\n{}", cluster.logs())),
+        }
+    }
+
+    /// The name of a daemon that has exited, if one has.
+    fn exited_daemon(&mut self) -> Option<&'static str> {
+        self.daemons
+            .iter_mut()
+            .find_map(|(name, child)| (!matches!(child.try_wait(), Ok(None))).then_some(*name))
     }
 
     fn spawn(&mut self, name: &'static str, command: &mut Command) {
