@@ -116,36 +116,49 @@ impl Statements {
 
 statements_write_to_the_current_query!();
 
-/// Rows per multi-row INSERT or UPDATE (at most 6 parameters each, far below SQLite's 32766).
+/// Rows per multi-row INSERT or UPDATE (at most 9 parameters each, 4 500 in all, far below
+/// SQLite's 32 766).
 const INSERT_CHUNK: usize = 500;
 
 /// Inserts a generation's genomes (index = place in `rows`) in multi-row INSERTs; returns each
-/// one's (index, genome id).
+/// one's (index, genome id). The ids are those SQLite would choose for a rowid key without
+/// AUTOINCREMENT (one past the largest), bound explicitly: the one writer is inside its
+/// transaction, so no other insert comes between, and no row has to come back.
 pub(super) async fn insert_genomes(
     conn: &mut Conn,
     run_id: i64,
     generation: i64,
     rows: Vec<GenomeInsert>,
 ) -> Result<Vec<(i64, i64)>> {
-    let mut ids = Vec::with_capacity(rows.len());
+    if rows.is_empty() {
+        return Ok(Vec::new());
+    }
+    let largest: i64 = sqlx::query_scalar("SELECT coalesce(max(genome_id), 0) FROM genomes")
+        .fetch_one(&mut *conn)
+        .await?;
+    let count = rows.len() as i64;
+    let first = largest
+        .checked_add(1)
+        .filter(|first| first.checked_add(count - 1).is_some())
+        .ok_or_else(|| Error::Corrupt(format!("genome ids run out past {largest}")))?;
     for (chunk_index, chunk) in rows.chunks(INSERT_CHUNK).enumerate() {
         let mut insert = QueryBuilder::<Db>::new(
-            "INSERT INTO genomes (run_id, generation, idx, weights, parent_a, parent_b) ",
+            "INSERT INTO genomes (genome_id, run_id, generation, idx, weights, parent_a, \
+             parent_b) ",
         );
         insert.push_values(chunk.iter().enumerate(), |mut row, (i, genome)| {
-            row.push_bind(run_id)
+            let index = (chunk_index * INSERT_CHUNK + i) as i64;
+            row.push_bind(first + index)
+                .push_bind(run_id)
                 .push_bind(generation)
-                .push_bind((chunk_index * INSERT_CHUNK + i) as i64)
-                .push_bind(genome.weights.clone())
+                .push_bind(index)
+                .push_bind(genome.weights.as_slice())
                 .push_bind(genome.parent_a)
                 .push_bind(genome.parent_b);
         });
-        insert.push(" RETURNING idx, genome_id");
-        for row in insert.build().fetch_all(&mut *conn).await? {
-            ids.push((row.try_get("idx")?, row.try_get("genome_id")?));
-        }
+        insert.build().execute(&mut *conn).await?;
     }
-    Ok(ids)
+    Ok((0..count).map(|index| (index, first + index)).collect())
 }
 
 /// Inserts a generation's jobs, pending, in multi-row INSERTs.
