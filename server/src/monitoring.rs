@@ -37,6 +37,9 @@ use crate::service::Shared;
 /// Histogram: seconds from a gRPC request's arrival to its response headers, by `service` and
 /// `method` (a long-polled `LeaseJobs` includes its wait).
 pub const RPC_DURATION_SECONDS: &str = "evolve_rpc_duration_seconds";
+/// Histogram: seconds a state change of the workers' holds the store's one writer, by
+/// `operation` ([`WriterOperation`]): the coordinator's rate is bounded by their sum.
+pub const STORE_WRITER_SECONDS: &str = "evolve_store_writer_seconds";
 /// Counter: results the coordinator stored.
 pub const RESULTS_ACCEPTED: &str = "evolve_results_accepted_total";
 /// Counter: submitted results not stored (a lease that expired or was never this worker's, a
@@ -63,8 +66,9 @@ pub const LIVE_WORKERS: &str = "evolve_live_workers";
 /// Gauge: the trial threads of those workers.
 pub const LIVE_WORKER_THREADS: &str = "evolve_live_worker_threads";
 
-/// The latency histogram's bucket bounds, seconds: a tenth of a millisecond (a lease from an
-/// open generation) to ten seconds (past the longest long poll, 5 s).
+/// The histograms' bucket bounds, seconds: a tenth of a millisecond (a lease from an open
+/// generation) to ten seconds (past the longest long poll, 5 s, and a boundary of the largest
+/// generation).
 const RPC_BUCKETS: &[f64] = &[
     0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5,
     5.0, 10.0,
@@ -106,14 +110,70 @@ pub fn count_results(accepted: u64, refused: u64) {
     metrics::counter!(RESULTS_REFUSED).increment(refused);
 }
 
+/// What holds the store's writer, as [`STORE_WRITER_SECONDS`] labels it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WriterOperation {
+    /// A lease (`LeaseJobs`, one look of a long poll).
+    Lease,
+    /// A submission and the lease in its transaction.
+    Submit,
+    /// A submission that completed a generation: also its statistics and the next generation's
+    /// genomes and jobs.
+    Generation,
+}
+
+impl WriterOperation {
+    fn label(self) -> &'static str {
+        match self {
+            WriterOperation::Lease => "lease",
+            WriterOperation::Submit => "submit",
+            WriterOperation::Generation => "generation",
+        }
+    }
+}
+
+/// The store's writer held since this was made: recorded in [`STORE_WRITER_SECONDS`] when it is
+/// dropped (a no-op without `--metrics-listen`, but for the clock's two reads).
+pub struct WriterHeld {
+    operation: WriterOperation,
+    since: Instant,
+}
+
+impl WriterHeld {
+    /// The writer held from now on, for `operation`.
+    pub fn start(operation: WriterOperation) -> WriterHeld {
+        WriterHeld {
+            operation,
+            since: Instant::now(),
+        }
+    }
+
+    /// The operation turned out to be `operation` (a submission that completed a generation).
+    pub fn became(&mut self, operation: WriterOperation) {
+        self.operation = operation;
+    }
+}
+
+impl Drop for WriterHeld {
+    fn drop(&mut self) {
+        metrics::histogram!(STORE_WRITER_SECONDS, "operation" => self.operation.label())
+            .record(self.since.elapsed().as_secs_f64());
+    }
+}
+
 /// The process's recorder, installed as the facade's global recorder on the first call.
 pub fn install() -> PrometheusHandle {
     static HANDLE: OnceLock<PrometheusHandle> = OnceLock::new();
     HANDLE
         .get_or_init(|| {
-            let builder = PrometheusBuilder::new();
-            let builder = builder
+            let builder = PrometheusBuilder::new()
                 .set_buckets_for_metric(Matcher::Full(RPC_DURATION_SECONDS.to_owned()), RPC_BUCKETS)
+                .and_then(|builder| {
+                    builder.set_buckets_for_metric(
+                        Matcher::Full(STORE_WRITER_SECONDS.to_owned()),
+                        RPC_BUCKETS,
+                    )
+                })
                 .unwrap_or_else(|_| PrometheusBuilder::new());
             let recorder = builder.build_recorder();
             let handle = recorder.handle();
@@ -135,6 +195,12 @@ fn describe() {
         RPC_DURATION_SECONDS,
         metrics::Unit::Seconds,
         "Seconds from a gRPC request to its response headers, by service and method"
+    );
+    describe_histogram!(
+        STORE_WRITER_SECONDS,
+        metrics::Unit::Seconds,
+        "Seconds a lease or a submission holds the store's one writer, by operation \
+         (lease, submit, generation)"
     );
     describe_counter!(RESULTS_ACCEPTED, "Results stored");
     describe_counter!(RESULTS_REFUSED, "Submitted results not stored");

@@ -608,6 +608,28 @@ async fn the_metrics_endpoint_agrees_with_the_store_during_and_after_a_load() {
         })
         .count();
     assert!(lease_buckets > 1, "a histogram with buckets");
+    // Every submission and every look of a lease held the store's writer, and was timed.
+    let held = |operation: &str| {
+        value(
+            &after,
+            "evolve_store_writer_seconds_count",
+            &[("operation", operation)],
+        )
+        .unwrap_or(0.0)
+    };
+    assert_eq!(
+        held("submit") + held("generation"),
+        calls("SubmitResults"),
+        "one writer hold per submission"
+    );
+    assert!(
+        held("generation") >= 1.0,
+        "a submission completed a generation"
+    );
+    assert!(
+        held("lease") >= calls("LeaseJobs"),
+        "a long poll looks at least once"
+    );
 
     // The leases the stopped workers still held expire and are re-queued, and counted.
     let requeued_before = value(

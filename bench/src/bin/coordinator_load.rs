@@ -661,8 +661,37 @@ async fn benchmark(args: &Args, engine: Engine) -> Result<f64> {
             .filter(|line| line.starts_with("evolve_rpc_duration_seconds_count"))
             .collect();
         println!("metrics: RPC calls timed: {}", timed.join("; "));
+        println!(
+            "metrics: the store's writer held, of the load's {:.2} s: {}",
+            report.elapsed.as_secs_f64(),
+            writer_held(&exposition)
+        );
     }
     Ok(report.evaluations_per_second())
+}
+
+/// Each operation's count, mean and total of `evolve_store_writer_seconds` in an exposition, in
+/// a line (`lease 1792 x 0.91 ms = 1.63 s; ...`).
+fn writer_held(exposition: &str) -> String {
+    let series = |suffix: &str, operation: &str| {
+        let prefix = format!("evolve_store_writer_seconds_{suffix}{{operation=\"{operation}\"}} ");
+        exposition
+            .lines()
+            .find_map(|line| line.strip_prefix(prefix.as_str()))
+            .and_then(|value| value.trim().parse::<f64>().ok())
+    };
+    ["lease", "submit", "generation"]
+        .into_iter()
+        .filter_map(|operation| {
+            let count = series("count", operation)?;
+            let sum = series("sum", operation)?;
+            Some(format!(
+                "{operation} {count} x {:.2} ms = {sum:.2} s",
+                1000.0 * sum / count.max(1.0)
+            ))
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 /// The body of `GET /metrics` at `address`.

@@ -20,6 +20,7 @@ use super::{
 };
 use crate::error::{Error, Result};
 use crate::experiment::hand_picked_salience;
+use crate::monitoring::{WriterHeld, WriterOperation};
 
 use crate::store::requests::*;
 
@@ -108,6 +109,7 @@ impl Engine {
         check_worker_id(worker)?;
         let worker_id = worker.id.as_str();
         let mut conn = self.writer.acquire().await?;
+        let _held = WriterHeld::start(WriterOperation::Lease);
         let share = self
             .read_share(&mut conn, worker, max_jobs, now)
             .await?
@@ -501,6 +503,7 @@ impl Engine {
             return Err(batch_error(problems));
         }
         let mut tx = self.writer.begin().await?;
+        let mut held = WriterHeld::start(WriterOperation::Submit);
         let token = random_token();
         let round_trip = self
             .submission_round_trip(&mut tx, worker, results, lease_max_jobs, now)
@@ -520,6 +523,9 @@ impl Engine {
                 ));
             }
             return Err(batch_error(problems));
+        }
+        if !round_trip.completed.is_empty() {
+            held.became(WriterOperation::Generation);
         }
         // A lease rolled back leaves its jobs pending below the floor it raised: put it back.
         let floor = self.pending_floor.load(Ordering::Relaxed);
