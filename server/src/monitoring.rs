@@ -123,7 +123,15 @@ pub enum WriterOperation {
 }
 
 impl WriterOperation {
-    fn label(self) -> &'static str {
+    /// Every operation, in the order a report lists them.
+    pub const ALL: [WriterOperation; 3] = [
+        WriterOperation::Lease,
+        WriterOperation::Submit,
+        WriterOperation::Generation,
+    ];
+
+    /// The value of the `operation` label.
+    pub fn label(self) -> &'static str {
         match self {
             WriterOperation::Lease => "lease",
             WriterOperation::Submit => "submit",

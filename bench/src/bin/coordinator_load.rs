@@ -673,15 +673,17 @@ async fn benchmark(args: &Args, engine: Engine) -> Result<f64> {
 /// Each operation's count, mean and total of `evolve_store_writer_seconds` in an exposition, in
 /// a line (`lease 1792 x 0.91 ms = 1.63 s; ...`).
 fn writer_held(exposition: &str) -> String {
+    use evolve_server::monitoring::{STORE_WRITER_SECONDS, WriterOperation};
     let series = |suffix: &str, operation: &str| {
-        let prefix = format!("evolve_store_writer_seconds_{suffix}{{operation=\"{operation}\"}} ");
+        let prefix = format!("{STORE_WRITER_SECONDS}_{suffix}{{operation=\"{operation}\"}} ");
         exposition
             .lines()
             .find_map(|line| line.strip_prefix(prefix.as_str()))
             .and_then(|value| value.trim().parse::<f64>().ok())
     };
-    ["lease", "submit", "generation"]
+    WriterOperation::ALL
         .into_iter()
+        .map(WriterOperation::label)
         .filter_map(|operation| {
             let count = series("count", operation)?;
             let sum = series("sum", operation)?;
