@@ -105,7 +105,14 @@ impl HealthPort {
                 .set_service_status(name, ServingStatus::NotServing)
                 .await;
         }
-        self.flip.abort();
+        // The flip has begun or is about to (shutdown set `stopping`, or dropped its sender):
+        // let it say so in the log rather than cut it short.
+        if tokio::time::timeout(CLOSE_TIMEOUT, &mut self.flip)
+            .await
+            .is_err()
+        {
+            self.flip.abort();
+        }
         // Dropping a status's sender ends the Watch streams that follow it.
         for name in SERVICES {
             self.reporter.clear_service_status(name).await;

@@ -161,7 +161,7 @@ async fn serve(
         health,
     } = listeners;
     config.validate()?;
-    // Installed before the store opens, so the leases re-queued at start are counted.
+    // Installed before the store opens, so the rows re-queued at start are counted.
     let exporter = metrics.as_ref().map(|_| monitoring::install());
     let db = config.db.to_string();
     let store_error = |source| ServerError::Store {
@@ -180,7 +180,7 @@ async fn serve(
     let requeued = store.requeue_all_leases().await.map_err(store_error)?;
     if requeued > 0 {
         monitoring::count_requeued(monitoring::Requeue::Restart, requeued);
-        tracing::info!("re-queued {requeued} jobs leased before the restart");
+        tracing::info!("re-queued {requeued} jobs an earlier version left leased in the database");
     }
     let (stop_sender, stopping) = tokio::sync::watch::channel(false);
     let stop_watch = stopping.clone();

@@ -45,7 +45,8 @@ pub const RESULTS_ACCEPTED: &str = "evolve_results_accepted_total";
 /// Counter: submitted results not stored (a lease that expired or was never this worker's, a
 /// job already done, a batch refused whole).
 pub const RESULTS_REFUSED: &str = "evolve_results_refused_total";
-/// Counter: leased jobs put back to pending, by `reason` (`expired`, `released`, `restart`).
+/// Counter: leased jobs put back to pending, by `reason` (`expired`, `released`, `restart`: rows
+/// an earlier version of the server left leased in the database).
 pub const LEASES_REQUEUED: &str = "evolve_leases_requeued_total";
 /// Gauge: a run's jobs by `state` (`pending`, `leased`, `done`), label `run_id`.
 pub const RUN_JOBS: &str = "evolve_run_jobs";
@@ -85,7 +86,7 @@ pub enum Requeue {
     Expired,
     /// The worker handed the jobs back (`ReleaseJobs`).
     Released,
-    /// A previous server process leased them.
+    /// An earlier version of the server left them leased in the database's rows.
     Restart,
 }
 
@@ -113,9 +114,7 @@ pub fn count_results(accepted: u64, refused: u64) {
 /// What holds the store's writer, as [`STORE_WRITER_SECONDS`] labels it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WriterOperation {
-    /// A lease (`LeaseJobs`, one look of a long poll).
-    Lease,
-    /// A submission and the lease in its transaction.
+    /// A submission (the lease that follows it takes the lease book alone).
     Submit,
     /// A submission that completed a generation: also its statistics and the next generation's
     /// genomes and jobs.
@@ -124,16 +123,11 @@ pub enum WriterOperation {
 
 impl WriterOperation {
     /// Every operation, in the order a report lists them.
-    pub const ALL: [WriterOperation; 3] = [
-        WriterOperation::Lease,
-        WriterOperation::Submit,
-        WriterOperation::Generation,
-    ];
+    pub const ALL: [WriterOperation; 2] = [WriterOperation::Submit, WriterOperation::Generation];
 
     /// The value of the `operation` label.
     pub fn label(self) -> &'static str {
         match self {
-            WriterOperation::Lease => "lease",
             WriterOperation::Submit => "submit",
             WriterOperation::Generation => "generation",
         }

@@ -532,37 +532,22 @@ async fn the_metrics_endpoint_agrees_with_the_store_during_and_after_a_load() {
     let live_for_run = value(&during, "evolve_run_live_workers", &run_label).expect("run workers");
     assert!(live_for_run >= 1.0 && live_for_run <= WORKERS as f64);
 
-    // After: the gauges are the store's, the counters what the workers were told.
+    // After: the gauges are the store's, the counters what the workers were told. Leases live
+    // in the coordinator's memory: a leased job's row stays pending until its result is stored.
     let after = parse_exposition(&scrape(metrics_port).await);
     let store = Store::open(&server.db_path).await.expect("store");
     let jobs = store.jobs(run.run_id).await.expect("jobs");
     let count = |state: &str| jobs.iter().filter(|job| job.state == state).count() as f64;
-    let (done, leased, pending) = (count("done"), count("leased"), count("pending"));
+    let (done, open) = (count("done"), count("pending"));
+    assert_eq!(count("leased"), 0.0, "no row is ever leased");
     assert!(done >= done_during);
-    assert_eq!(
-        value(
-            &after,
-            "evolve_run_jobs",
-            &[run_label[0], ("state", "done")]
-        ),
-        Some(done)
-    );
-    assert_eq!(
-        value(
-            &after,
-            "evolve_run_jobs",
-            &[run_label[0], ("state", "leased")]
-        ),
-        Some(leased)
-    );
-    assert_eq!(
-        value(
-            &after,
-            "evolve_run_jobs",
-            &[run_label[0], ("state", "pending")]
-        ),
-        Some(pending)
-    );
+    let gauge = |state: &str| {
+        value(&after, "evolve_run_jobs", &[run_label[0], ("state", state)])
+            .unwrap_or_else(|| panic!("no {state} gauge"))
+    };
+    assert_eq!(gauge("done"), done);
+    let (leased, pending) = (gauge("leased"), gauge("pending"));
+    assert_eq!(leased + pending, open);
     assert_eq!(
         value(&after, "evolve_results_accepted_total", &[]),
         Some(done),
@@ -608,7 +593,7 @@ async fn the_metrics_endpoint_agrees_with_the_store_during_and_after_a_load() {
         })
         .count();
     assert!(lease_buckets > 1, "a histogram with buckets");
-    // Every submission and every look of a lease held the store's writer, and was timed.
+    // Every submission held the store's writer, and was timed.
     let held = |operation: &str| {
         value(
             &after,
@@ -626,10 +611,6 @@ async fn the_metrics_endpoint_agrees_with_the_store_during_and_after_a_load() {
         held("generation") >= 1.0,
         "a submission completed a generation"
     );
-    assert!(
-        held("lease") >= calls("LeaseJobs"),
-        "a long poll looks at least once"
-    );
 
     // The leases the stopped workers still held expire and are re-queued, and counted.
     let requeued_before = value(
@@ -642,8 +623,13 @@ async fn the_metrics_endpoint_agrees_with_the_store_during_and_after_a_load() {
         "the held leases to expire",
         Duration::from_secs(30),
         || async {
-            let jobs = store.jobs(run.run_id).await.ok()?;
-            jobs.iter().all(|job| job.state != "leased").then_some(())
+            let now = parse_exposition(&scrape(metrics_port).await);
+            let leased = value(
+                &now,
+                "evolve_run_jobs",
+                &[run_label[0], ("state", "leased")],
+            );
+            (leased == Some(0.0)).then_some(())
         },
     )
     .await

@@ -1,6 +1,6 @@
 //! What the per-run activity of the status reads: which run each of a few accepted jobs belongs
-//! to, and which workers hold a lease of which run now. Both read only open or named rows (the
-//! leased jobs are in a small partial index, jobs are found by primary key): never the history.
+//! to (jobs found by primary key, never the history), and which workers hold a lease of which
+//! run now (the lease book's).
 
 use std::collections::BTreeMap;
 
@@ -34,18 +34,9 @@ impl Engine {
         Ok(runs)
     }
 
-    /// The workers holding an unexpired lease (deadline at or after `now`) on a job of each run.
+    /// The workers holding an unexpired lease (deadline at or after `now`) on a job of each run,
+    /// from the lease book.
     pub async fn lease_holders(&self, now: i64) -> Result<Vec<(RunId, String)>> {
-        let rows = sqlx::query(
-            "SELECT DISTINCT run_id, worker_id FROM jobs \
-             WHERE state = 'leased' AND deadline_unix_ms >= $1 AND worker_id IS NOT NULL \
-             ORDER BY run_id, worker_id",
-        )
-        .bind(now)
-        .fetch_all(&self.reader)
-        .await?;
-        rows.iter()
-            .map(|row| Ok((RunId(row.try_get(0)?), row.try_get(1)?)))
-            .collect()
+        Ok(self.book.lock().lease_holders(now))
     }
 }

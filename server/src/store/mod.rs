@@ -10,7 +10,9 @@
 //! migrations (`migrations/` and `migrations/postgres/`) and the one-coordinator rule.
 //!
 //! **One writer**: the write pool holds exactly one connection, so transactions never contend
-//! for a write lock and a lease is never handed out twice, on either engine.
+//! for a write lock, on either engine. **Leases in memory**: the open jobs and their leases are
+//! the engine's lease book ([`book`]), which hands each job to one lease at a time; a lease reads
+//! the workers' rows and writes nothing.
 
 /// An engine's `Statements` is pushed to as the query of the statement being written.
 macro_rules! statements_write_to_the_current_query {
@@ -30,6 +32,7 @@ macro_rules! statements_write_to_the_current_query {
     };
 }
 
+mod book;
 #[doc(hidden)]
 pub mod migrations;
 pub mod postgres;

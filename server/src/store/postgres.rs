@@ -5,10 +5,10 @@
 //! **Durability** [choice], the same promise as the SQLite engine's: what a person is told
 //! succeeded (a run created, the default experiment) is committed with `synchronous_commit = on`
 //! ([`Engine::durable_write`]): flushed to the server's disk before the commit returns. The
-//! workers' writes (leases, heartbeats, results) are committed with `synchronous_commit = off`:
-//! a crash of the PostgreSQL server or its machine can roll back the last of them (PostgreSQL
-//! bounds it at three times `wal_writer_delay`, 600 ms by default), never corrupt the database
-//! and never half-write a generation. A `kill -9` of the coordinator loses nothing committed.
+//! workers' writes (results, heartbeats' last-seen times) are committed with
+//! `synchronous_commit = off`: a crash of the PostgreSQL server or its machine can roll back the
+//! last of them (PostgreSQL bounds it at three times `wal_writer_delay`, 600 ms by default), never
+//! corrupt the database and never half-write a generation. A `kill -9` of the coordinator loses nothing committed.
 //! What rolls back is results, whose jobs are then evaluated again with the same seed and so give
 //! the same fitness.
 //!
@@ -46,7 +46,10 @@ mod worker_cleanup;
 use std::{
     collections::BTreeMap,
     str::FromStr,
-    sync::{Arc, Mutex, atomic::AtomicI64},
+    sync::{
+        Arc, Mutex,
+        atomic::{AtomicU64, Ordering},
+    },
     time::Duration,
 };
 
@@ -56,6 +59,7 @@ use sqlx::{
     postgres::{PgConnectOptions, PgPoolOptions},
 };
 
+use super::book::SharedBook;
 #[allow(unused_imports)]
 use super::*;
 
@@ -85,14 +89,9 @@ pub(super) fn in_json_ids(param: &str) -> String {
     format!("{IN_JSON_IDS_OPEN}{param}{IN_JSON_IDS_CLOSE}")
 }
 
-/// Rows `(job_id, token)` zipping the JSON arrays bound at `ids` and `tokens`, element by element.
-pub(super) fn json_id_token_pairs(ids: &str, tokens: &str) -> String {
-    format!(
-        "(SELECT CAST(i.value AS BIGINT) AS job_id, t.value AS token \
-         FROM json_array_elements_text(CAST({ids} AS JSON)) WITH ORDINALITY AS i(value, n) \
-         JOIN json_array_elements_text(CAST({tokens} AS JSON)) WITH ORDINALITY AS t(value, n) \
-         ON t.n = i.n)"
-    )
+/// "Is one of the strings in the JSON array text bound at `param`", after a column.
+pub(super) fn in_json_texts(param: &str) -> String {
+    format!("IN (SELECT json_array_elements_text(CAST({param} AS JSON)))")
 }
 
 /// Several statements, each sent on its own: PostgreSQL prepares one statement per query, so
@@ -126,14 +125,6 @@ impl Statements {
             rows.extend(statement.build().fetch_all(&mut *conn).await?);
         }
         Ok(rows)
-    }
-
-    pub(super) async fn fetch_one(self, conn: &mut Conn) -> Result<DbRow> {
-        self.fetch_all(conn)
-            .await?
-            .into_iter()
-            .next()
-            .ok_or_else(|| Error::Corrupt("a statement returned no row".into()))
     }
 }
 
@@ -201,12 +192,24 @@ impl BinaryCopy {
 /// The bytes of one CopyData message of a bulk insert.
 const COPY_CHUNK_BYTES: usize = 1 << 20;
 
+/// `count` ids for new rows of `table` (identity column `column`), taken from its sequence as one
+/// block, in order: the ids an `INSERT` would have given them. The store's one writer is the only
+/// session that inserts rows, so nothing draws from the sequence between the two calls of the
+/// statement.
+async fn reserve_ids(conn: &mut Conn, table: &str, column: &str, count: i64) -> Result<Vec<i64>> {
+    let last: i64 = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
+        "SELECT setval(pg_get_serial_sequence('{table}', '{column}'), \
+         nextval(pg_get_serial_sequence('{table}', '{column}')) + $1 - 1)"
+    )))
+    .bind(count)
+    .fetch_one(&mut *conn)
+    .await?;
+    Ok((last - count + 1..=last).collect())
+}
+
 /// Inserts a generation's genomes (index = place in `rows`) by `COPY`, PostgreSQL's bulk load,
-/// which writes thousands of rows in about half the time of an `INSERT` of column arrays. Their
-/// ids are taken from the table's identity sequence first as one block, in index order, the ids an
-/// `INSERT` would have given them: the store's one writer is the only session that inserts
-/// genomes, so nothing draws from the sequence between the two calls of the statement. Returns
-/// each one's (index, genome id).
+/// which writes thousands of rows in about half the time of an `INSERT` of column arrays, with
+/// ids from [`reserve_ids`]. Returns each one's (index, genome id).
 pub(super) async fn insert_genomes(
     conn: &mut Conn,
     run_id: i64,
@@ -217,14 +220,7 @@ pub(super) async fn insert_genomes(
         return Ok(Vec::new());
     }
     let count = rows.len() as i64;
-    let last: i64 = sqlx::query_scalar(
-        "SELECT setval(pg_get_serial_sequence('genomes', 'genome_id'), \
-         nextval(pg_get_serial_sequence('genomes', 'genome_id')) + $1 - 1)",
-    )
-    .bind(count)
-    .fetch_one(&mut *conn)
-    .await?;
-    let ids: Vec<i64> = (last - count + 1..=last).collect();
+    let ids = reserve_ids(conn, "genomes", "genome_id", count).await?;
     let weights_bytes: usize = rows.iter().map(|row| row.weights.len()).sum();
     let mut copy = BinaryCopy::new(weights_bytes + rows.len() * 80);
     for ((index, row), &id) in rows.iter().enumerate().zip(&ids) {
@@ -246,17 +242,23 @@ pub(super) async fn insert_genomes(
     Ok((0..count).zip(ids).collect())
 }
 
-/// Inserts a generation's jobs, pending, in order, by `COPY` (see [`insert_genomes`]).
+/// Inserts a generation's jobs, pending, in order, by `COPY`, with ids from [`reserve_ids`];
+/// returns them in order.
 pub(super) async fn insert_pending_jobs(
     conn: &mut Conn,
     run_id: i64,
     generation: i64,
     rows: &[JobInsert],
-) -> Result<()> {
+) -> Result<Vec<i64>> {
+    if rows.is_empty() {
+        return Ok(Vec::new());
+    }
+    let ids = reserve_ids(conn, "jobs", "job_id", rows.len() as i64).await?;
     let pending = evo::run::JobState::Pending.as_str().as_bytes();
-    let mut copy = BinaryCopy::new(rows.len() * 80);
-    for job in rows {
-        copy.row(6)
+    let mut copy = BinaryCopy::new(rows.len() * 88);
+    for (job, &id) in rows.iter().zip(&ids) {
+        copy.row(7)
+            .bigint(id)
             .bigint(job.genome_id)
             .bigint(run_id)
             .bigint(generation)
@@ -266,11 +268,11 @@ pub(super) async fn insert_pending_jobs(
     }
     copy.send(
         conn,
-        "COPY jobs (genome_id, run_id, generation, trial, seed, state) \
+        "COPY jobs (job_id, genome_id, run_id, generation, trial, seed, state) \
          FROM STDIN (FORMAT binary)",
     )
     .await?;
-    Ok(())
+    Ok(ids)
 }
 
 /// Sets genomes' fitness, (genome id, fitness) each, in one statement of column arrays.
@@ -294,19 +296,15 @@ pub(super) async fn set_genome_fitness(conn: &mut Conn, fitness: &[(i64, f64)]) 
 /// update the worker's counters, the jobs (the results bound as column arrays, so the
 /// statement's text is the same for every batch and every float is stored exactly), and the
 /// counters of the generations and runs of the jobs stored. The statement returns one row: the
-/// worker known, the results stored, the generations whose last job this was, and the counts the
-/// worker's share of a lease is computed from (workers seen within `share_lease_ms` are live).
-/// The caller rolls it all back unless every result was stored.
-///
-/// Every part of a statement reads the database as it was before the statement, so the share's
-/// counts are corrected by the results stored: every stored job was leased to this worker in an
-/// open generation, and is neither held nor open any more.
+/// worker known, the results stored, the generations whose last job this was, and the worker's
+/// and the live workers' threads a share of a lease is computed from (workers seen within
+/// `lease_ms` are live). The caller rolls it all back unless every result was stored.
 async fn store_results(
     conn: &mut Conn,
     worker: &WorkerKey,
     results: &[JobResult],
     now: i64,
-    share_lease_ms: Option<i64>,
+    lease_ms: i64,
 ) -> Result<work::StoredBatch> {
     let mut ids = Vec::with_capacity(results.len());
     let mut tokens = Vec::with_capacity(results.len());
@@ -339,9 +337,9 @@ async fn store_results(
          stored AS (UPDATE jobs SET state = 'done', fitness = r.fitness, steps = r.steps, \
          termination = r.termination, cylinders_deposited = r.cylinders, \
          last_deposit_seconds = r.last_deposit, behaviour_switches = r.switches, \
-         none_fraction = r.none_fraction, deadline_unix_ms = NULL, done_unix_ms = $1 \
-         FROM r WHERE jobs.job_id = r.id AND jobs.state = 'leased' AND jobs.lease_token = r.token \
-         AND jobs.worker_id = $3 AND jobs.deadline_unix_ms >= $1 AND {foraging} \
+         none_fraction = r.none_fraction, lease_token = r.token, worker_id = $3, \
+         done_unix_ms = $1 FROM r WHERE jobs.job_id = r.id AND jobs.state = 'pending' \
+         AND {foraging} \
          RETURNING jobs.run_id, jobs.generation), \
          counts AS (SELECT run_id, generation, COUNT(*) AS n FROM stored \
          GROUP BY run_id, generation), \
@@ -358,10 +356,7 @@ async fn store_results(
          ARRAY(SELECT generation FROM g WHERE complete ORDER BY run_id, generation), \
          (SELECT threads FROM w), \
          coalesce((SELECT CAST(sum(threads) AS BIGINT) FROM workers WHERE worker_id = $3 \
-         OR last_seen_unix_ms >= $14), 0), \
-         (SELECT CAST(coalesce(sum(jobs_total - jobs_done), 0) AS BIGINT) FROM generations \
-         WHERE completed_unix_ms IS NULL) - n.n, \
-         (SELECT COUNT(*) FROM jobs WHERE state = 'leased' AND worker_id = $3) - n.n \
+         OR last_seen_unix_ms >= $14), 0) \
          FROM n",
         foraging = work::FORAGING_SUMMARY_WHERE_NEEDED,
     );
@@ -379,7 +374,7 @@ async fn store_results(
         .bind(last_deposits)
         .bind(switches)
         .bind(none_fractions)
-        .bind(now - share_lease_ms.unwrap_or(0))
+        .bind(now - lease_ms)
         .fetch_one(&mut *conn)
         .await?;
     let stored: i64 = row.try_get(1)?;
@@ -393,9 +388,7 @@ async fn store_results(
             .zip(generations)
             .map(|(run, generation)| (RunId(run), generation as u32))
             .collect(),
-        share_counts: share_lease_ms
-            .map(|_| work::ShareCounts::from_row(&row, 4))
-            .transpose()?,
+        counts: work::WorkerCounts::from_row(&row, 4)?,
     })
 }
 
@@ -454,14 +447,11 @@ pub struct Engine {
     pub(super) lease_ms: i64,
     /// Each running run's job task without the genome (see `Engine::task_template`).
     templates: Arc<Mutex<BTreeMap<(RunId, bool), work::TaskTemplate>>>,
-    /// No job below this id is pending, but for one made pending behind the store's back: a
-    /// lease scans the pending jobs from here, past the index entries of the jobs leased
-    /// before it (PostgreSQL keeps those until they are vacuumed), and below it only when it
-    /// found too few. Raised by leases, lowered when jobs are re-queued or a lease is rolled
-    /// back; 0 at start.
-    pub(super) pending_floor: Arc<AtomicI64>,
-    /// When a lease last looked below the pending floor (see `Engine::may_look_below_floor`).
-    pub(super) looked_below_floor_ms: Arc<AtomicI64>,
+    /// The open jobs and their leases (see [`super::book`]).
+    pub(super) book: Arc<SharedBook>,
+    /// Rows a previous version left leased, re-queued when the store was opened (reported once
+    /// by `requeue_all_leases`).
+    pub(super) requeued_at_open: Arc<AtomicU64>,
 }
 
 impl Engine {
@@ -538,15 +528,18 @@ impl Engine {
             .test_before_acquire(false)
             .connect_with(options)
             .await?;
-        Ok(Engine {
+        let engine = Engine {
             writer,
             reader,
             lock: Arc::new(tokio::sync::Mutex::new(Some(lock))),
             lease_ms: i64::from(lease_seconds) * 1000,
             templates: Arc::default(),
-            pending_floor: Arc::default(),
-            looked_below_floor_ms: Arc::new(AtomicI64::new(i64::MIN)),
-        })
+            book: Arc::default(),
+            requeued_at_open: Arc::default(),
+        };
+        let requeued = engine.open_book().await?;
+        engine.requeued_at_open.store(requeued, Ordering::Relaxed);
+        Ok(engine)
     }
 
     /// Runs `write` in one transaction on the writer committed with `synchronous_commit = on`

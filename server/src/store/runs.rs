@@ -2,14 +2,18 @@
 //! jobs, completing a generation (statistics, the GA's next generation, or the end of the run),
 //! and the read side (runs, best genomes, histories).
 
+use std::sync::Arc;
+
 use evo::run::{AfterGeneration, AfterSelection, RunState, Scored};
 use evo::{Behaviour, GenomeId, Parentage, RunId};
 use sqlx::Row;
 
 use super::{
     Changes, Conn, DbRow, Engine, GenerationRecord, GenomeInsert, GenomePage, GenomeRecord,
-    JobInsert, RunHistory, RunSummary, behaviour_from_text, insert_genomes, insert_pending_jobs,
-    set_genome_fitness, weights_from_blob, weights_to_blob,
+    JobInsert, RunHistory, RunSummary, behaviour_from_text,
+    book::{NewJobs, OpenJob},
+    insert_genomes, insert_pending_jobs, set_genome_fitness, weights_from_blob, weights_to_blob,
+    work::to_the_end,
 };
 use crate::{
     error::{Error, Result},
@@ -103,8 +107,19 @@ impl Engine {
         depends_on: &[RunId],
         now: i64,
     ) -> Result<(RunId, Changes)> {
-        self.durable_write(async |conn: &mut Conn| {
-            create_run_in(conn, name, params, depends_on, now).await
+        let engine = self.clone();
+        let (name, params, depends_on) = (name.to_owned(), params.clone(), depends_on.to_vec());
+        to_the_end(async move {
+            let (created, fresh) = engine
+                .durable_write(async |conn: &mut Conn| {
+                    let mut fresh = NewJobs::default();
+                    let created =
+                        create_run_in(conn, &name, &params, &depends_on, now, &mut fresh).await?;
+                    Ok((created, fresh))
+                })
+                .await?;
+            engine.add_to_book(fresh);
+            Ok(created)
         })
         .await
     }
@@ -118,8 +133,20 @@ impl Engine {
         weights: &[f64],
         now: i64,
     ) -> Result<(RunId, Changes)> {
-        self.durable_write(async |conn: &mut Conn| {
-            create_trained_run_in(conn, name, params, weights, now).await
+        let engine = self.clone();
+        let (name, params, weights) = (name.to_owned(), params.clone(), weights.to_vec());
+        to_the_end(async move {
+            let (created, fresh) = engine
+                .durable_write(async |conn: &mut Conn| {
+                    let mut fresh = NewJobs::default();
+                    let created =
+                        create_trained_run_in(conn, &name, &params, &weights, now, &mut fresh)
+                            .await?;
+                    Ok((created, fresh))
+                })
+                .await?;
+            engine.add_to_book(fresh);
+            Ok(created)
         })
         .await
     }
@@ -131,13 +158,33 @@ impl Engine {
     /// cylinder-seek, salience (the ids themselves are in creation order).
     pub async fn create_experiment(
         &self,
+        runs: &[RunParams; 4],
+        cylinder_weights: Option<&[f64]>,
+        now: i64,
+    ) -> Result<(Vec<RunId>, Changes)> {
+        let engine = self.clone();
+        let runs = runs.clone();
+        let cylinder_weights = cylinder_weights.map(<[f64]>::to_vec);
+        to_the_end(async move {
+            engine
+                .create_experiment_in(&runs, cylinder_weights.as_deref(), now)
+                .await
+        })
+        .await
+    }
+
+    /// [`Engine::create_experiment`]'s write, with the book told of its jobs.
+    async fn create_experiment_in(
+        &self,
         [wall, corner, cylinder, salience]: &[RunParams; 4],
         cylinder_weights: Option<&[f64]>,
         now: i64,
     ) -> Result<(Vec<RunId>, Changes)> {
-        let (ids, mut changes) = self
+        let (ids, mut changes, fresh) = self
             .durable_write(async |tx: &mut Conn| {
-                let mut created = vec![create_run_in(&mut *tx, "wall-seek", wall, &[], now).await?];
+                let mut fresh = NewJobs::default();
+                let mut created =
+                    vec![create_run_in(&mut *tx, "wall-seek", wall, &[], now, &mut fresh).await?];
                 match cylinder_weights {
                     Some(weights) => {
                         let trained = create_trained_run_in(
@@ -146,6 +193,7 @@ impl Engine {
                             cylinder,
                             weights,
                             now,
+                            &mut fresh,
                         )
                         .await?;
                         // A corner-seek run that selects in foraging trials needs wall-seek's output
@@ -156,13 +204,21 @@ impl Engine {
                             Vec::new()
                         };
                         created.push(
-                            create_run_in(&mut *tx, "corner-seek", corner, &corner_inputs, now)
-                                .await?,
+                            create_run_in(
+                                &mut *tx,
+                                "corner-seek",
+                                corner,
+                                &corner_inputs,
+                                now,
+                                &mut fresh,
+                            )
+                            .await?,
                         );
                         created.push(trained);
                         let inputs = [created[0].0, created[1].0, created[2].0];
                         created.push(
-                            create_run_in(&mut *tx, "salience", salience, &inputs, now).await?,
+                            create_run_in(&mut *tx, "salience", salience, &inputs, now, &mut fresh)
+                                .await?,
                         );
                     }
                     None => {
@@ -170,17 +226,20 @@ impl Engine {
                             selection_in_foraging: false,
                             ..corner.clone()
                         };
-                        created
-                            .push(create_run_in(&mut *tx, "corner-seek", &corner, &[], now).await?);
+                        created.push(
+                            create_run_in(&mut *tx, "corner-seek", &corner, &[], now, &mut fresh)
+                                .await?,
+                        );
                     }
                 }
                 let ids: Vec<RunId> = created.iter().map(|(id, _)| *id).collect();
                 let changes = Changes {
                     runs: created.into_iter().flat_map(|(_, c)| c.runs).collect(),
                 };
-                Ok((ids, changes))
+                Ok((ids, changes, fresh))
             })
             .await?;
+        self.add_to_book(fresh);
         changes.runs.sort_unstable();
         changes.runs.dedup();
         Ok((ids, changes))
@@ -493,7 +552,11 @@ async fn dependencies_finished(conn: &mut Conn, depends_on: &[RunId]) -> Result<
 }
 
 /// Starts every waiting run whose dependencies have all finished; returns their ids.
-pub(crate) async fn start_waiting_runs(conn: &mut Conn, now: i64) -> Result<Vec<RunId>> {
+pub(crate) async fn start_waiting_runs(
+    conn: &mut Conn,
+    now: i64,
+    fresh: &mut NewJobs,
+) -> Result<Vec<RunId>> {
     let waiting =
         sqlx::query("SELECT run_id, depends_on FROM runs WHERE state = 'waiting' ORDER BY run_id")
             .fetch_all(&mut *conn)
@@ -507,7 +570,7 @@ pub(crate) async fn start_waiting_runs(conn: &mut Conn, now: i64) -> Result<Vec<
             // A run that cannot start (its dependencies lack a genome it needs) stays waiting;
             // it must not make the write that finished its dependencies fail. start_run checks
             // this before it writes anything.
-            match start_run(conn, run_id, now).await {
+            match start_run(conn, run_id, now, fresh).await {
                 Ok(()) => started.push(run_id),
                 Err(Error::FailedPrecondition(reason)) => {
                     tracing::warn!("run {run_id} stays waiting: {reason}")
@@ -535,7 +598,7 @@ fn parse_depends(text: &str) -> Result<Vec<RunId>> {
 
 /// Moves a run to RUNNING and writes its first generation (a salience run first fixes the
 /// behaviour genomes its jobs carry: the best of its dependencies of each behaviour).
-async fn start_run(conn: &mut Conn, run_id: RunId, now: i64) -> Result<()> {
+async fn start_run(conn: &mut Conn, run_id: RunId, now: i64, fresh: &mut NewJobs) -> Result<()> {
     let params = load_params(conn, run_id).await?;
     if params.behaviour == Behaviour::Salience || params.selection_in_foraging {
         let depends: String = sqlx::query_scalar("SELECT depends_on FROM runs WHERE run_id = $1")
@@ -596,7 +659,7 @@ async fn start_run(conn: &mut Conn, run_id: RunId, now: i64) -> Result<()> {
         .into_iter()
         .map(|genes| NewGenome::new(genes, None, None))
         .collect::<Vec<_>>();
-    insert_generation(conn, run_id, &params, 0, &genomes, now).await
+    insert_generation(conn, run_id, &params, 0, &genomes, now, fresh).await
 }
 
 /// The output genome of each behaviour among `depends_on` (wall-seek, corner-seek,
@@ -643,19 +706,18 @@ async fn insert_generation(
     generation: u32,
     genomes: &[NewGenome],
     now: i64,
+    fresh: &mut NewJobs,
 ) -> Result<()> {
     let plan = params.plan();
     let trial_jobs = evo::run::generation_jobs(&plan, generation, genomes.len());
-    insert_round(
-        conn,
+    let round = Round {
         run_id,
         generation,
-        GenerationKind::Evolution,
+        kind: GenerationKind::Evolution,
         genomes,
-        &trial_jobs,
-        now,
-    )
-    .await
+        trial_jobs: &trial_jobs,
+    };
+    insert_round(conn, round, now, fresh).await
 }
 
 /// What a generation row holds.
@@ -684,16 +746,30 @@ impl GenerationKind {
     }
 }
 
-/// Writes one generation row, its genomes and the jobs the engine gave for them.
-async fn insert_round(
-    conn: &mut Conn,
+/// A generation about to be written: its row, its genomes and the jobs the engine gave for them.
+struct Round<'a> {
     run_id: RunId,
     generation: u32,
     kind: GenerationKind,
-    genomes: &[NewGenome],
-    trial_jobs: &[evo::run::TrialJob],
+    genomes: &'a [NewGenome],
+    trial_jobs: &'a [evo::run::TrialJob],
+}
+
+/// Writes one generation row, its genomes and its jobs, which it adds to `fresh` for the lease
+/// book.
+async fn insert_round(
+    conn: &mut Conn,
+    round: Round<'_>,
     now: i64,
+    fresh: &mut NewJobs,
 ) -> Result<()> {
+    let Round {
+        run_id,
+        generation,
+        kind,
+        genomes,
+        trial_jobs,
+    } = round;
     let jobs = trial_jobs.len() as i64;
     sqlx::query(
         "INSERT INTO generations (run_id, generation, jobs_total, created_unix_ms, kind) \
@@ -735,7 +811,22 @@ async fn insert_round(
             seed: job.seed as i64,
         })
         .collect();
-    insert_pending_jobs(conn, run_id.0, i64::from(generation), &jobs_rows).await?;
+    let job_ids = insert_pending_jobs(conn, run_id.0, i64::from(generation), &jobs_rows).await?;
+    let genes: Vec<Arc<Vec<f64>>> = genomes
+        .iter()
+        .map(|genome| Arc::new(genome.genes.clone()))
+        .collect();
+    for (job, job_id) in trial_jobs.iter().zip(job_ids) {
+        fresh.push(
+            job_id,
+            OpenJob {
+                run_id,
+                seed: job.seed,
+                selection_round: kind == GenerationKind::Selection,
+                genes: genes[job.genome_index as usize].clone(),
+            },
+        );
+    }
     sqlx::query("UPDATE runs SET generation = $1, jobs_total = jobs_total + $2 WHERE run_id = $3")
         .bind(i64::from(generation))
         .bind(jobs)
@@ -764,6 +855,7 @@ pub(crate) async fn complete_generation(
     run_id: RunId,
     generation: u32,
     now: i64,
+    fresh: &mut NewJobs,
 ) -> Result<Vec<RunId>> {
     let params = load_params(conn, run_id).await?;
     let plan = params.plan();
@@ -869,7 +961,7 @@ pub(crate) async fn complete_generation(
                     .bind(run_id.0)
                     .execute(&mut *conn)
                     .await?;
-                changed.extend(finish_run(conn, run_id, now).await?);
+                changed.extend(finish_run(conn, run_id, now, fresh).await?);
             }
             AfterSelection::Final(finalists) => {
                 let copies = finalists
@@ -883,16 +975,14 @@ pub(crate) async fn complete_generation(
                     })
                     .collect::<Result<Vec<_>>>()?;
                 let jobs = evo::run::final_jobs(&plan, &finalists);
-                insert_round(
-                    conn,
+                let round = Round {
                     run_id,
-                    generation + 1,
-                    GenerationKind::Selection,
-                    &copies,
-                    &jobs,
-                    now,
-                )
-                .await?;
+                    generation: generation + 1,
+                    kind: GenerationKind::Selection,
+                    genomes: &copies,
+                    trial_jobs: &jobs,
+                };
+                insert_round(conn, round, now, fresh).await?;
             }
         }
         return Ok(changed);
@@ -904,9 +994,9 @@ pub(crate) async fn complete_generation(
         .collect();
     let outcome = evo::run::complete_generation(&plan, generation, &scored).map_err(corrupt)?;
     match outcome.after {
-        AfterGeneration::Finished => changed.extend(finish_run(conn, run_id, now).await?),
+        AfterGeneration::Finished => changed.extend(finish_run(conn, run_id, now, fresh).await?),
         AfterGeneration::Select => {
-            start_selection_round(conn, run_id, &plan, generation + 1, now).await?;
+            start_selection_round(conn, run_id, &plan, generation + 1, now, fresh).await?;
         }
         AfterGeneration::Next(offspring) => {
             let next: Vec<NewGenome> = offspring
@@ -918,7 +1008,7 @@ pub(crate) async fn complete_generation(
                     }
                 })
                 .collect();
-            insert_generation(conn, run_id, &params, generation + 1, &next, now).await?;
+            insert_generation(conn, run_id, &params, generation + 1, &next, now, fresh).await?;
         }
     }
     Ok(changed)
@@ -926,14 +1016,19 @@ pub(crate) async fn complete_generation(
 
 /// Marks a run finished and starts the waiting runs that were waiting only for it; returns their
 /// ids.
-async fn finish_run(conn: &mut Conn, run_id: RunId, now: i64) -> Result<Vec<RunId>> {
+async fn finish_run(
+    conn: &mut Conn,
+    run_id: RunId,
+    now: i64,
+    fresh: &mut NewJobs,
+) -> Result<Vec<RunId>> {
     sqlx::query("UPDATE runs SET state = $1, finished_unix_ms = $2 WHERE run_id = $3")
         .bind(RunState::Finished.as_str())
         .bind(now)
         .bind(run_id.0)
         .execute(&mut *conn)
         .await?;
-    start_waiting_runs(conn, now).await
+    start_waiting_runs(conn, now, fresh).await
 }
 
 /// An evolved genome of the run as the selection round reads it.
@@ -951,6 +1046,7 @@ async fn start_selection_round(
     plan: &evo::run::RunPlan,
     round: u32,
     now: i64,
+    fresh: &mut NewJobs,
 ) -> Result<()> {
     let rows = sqlx::query(
         "SELECT g.genome_id, g.weights, g.fitness FROM genomes g JOIN generations n \
@@ -991,16 +1087,14 @@ async fn start_selection_round(
         })
         .collect();
     let jobs = evo::run::selection_jobs(plan, candidates.len());
-    insert_round(
-        conn,
+    let round = Round {
         run_id,
-        round,
-        GenerationKind::Selection,
-        &candidates,
-        &jobs,
-        now,
-    )
-    .await
+        generation: round,
+        kind: GenerationKind::Selection,
+        genomes: &candidates,
+        trial_jobs: &jobs,
+    };
+    insert_round(conn, round, now, fresh).await
 }
 
 /// The weights of one genome.
@@ -1039,6 +1133,7 @@ async fn create_run_in(
     params: &RunParams,
     depends_on: &[RunId],
     now: i64,
+    fresh: &mut NewJobs,
 ) -> Result<(RunId, Changes)> {
     params.validate()?;
     if params.behaviour == Behaviour::CylinderSeek {
@@ -1064,7 +1159,7 @@ async fn create_run_in(
     let run_id = insert_run(&mut *conn, name, params, depends_on, RunState::Waiting, now).await?;
     let mut changes = Changes { runs: vec![run_id] };
     if dependencies_finished(&mut *conn, depends_on).await? {
-        start_run(&mut *conn, run_id, now).await?;
+        start_run(&mut *conn, run_id, now, fresh).await?;
     }
     changes.runs.sort_unstable();
     Ok((run_id, changes))
@@ -1076,6 +1171,7 @@ async fn create_trained_run_in(
     params: &RunParams,
     weights: &[f64],
     now: i64,
+    fresh: &mut NewJobs,
 ) -> Result<(RunId, Changes)> {
     if weights.len() != params.behaviour.genome_length() || weights.iter().any(|w| !w.is_finite()) {
         return Err(Error::InvalidArgument(format!(
@@ -1108,7 +1204,7 @@ async fn create_trained_run_in(
     let mut changes = Changes { runs: vec![run_id] };
     changes
         .runs
-        .extend(start_waiting_runs(&mut *conn, now).await?);
+        .extend(start_waiting_runs(&mut *conn, now, fresh).await?);
     Ok((run_id, changes))
 }
 

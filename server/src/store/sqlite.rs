@@ -4,7 +4,7 @@
 //! timeout. A crash of the process (`kill -9`) loses nothing that was committed. What a person
 //! is told succeeded (a run created, the default experiment) is committed with `synchronous =
 //! FULL` ([`Engine::durable_write`]), so a power loss or an OS crash cannot take it back either.
-//! The workers' writes (leases, heartbeats, results) are not: a power loss can roll back the
+//! The workers' writes (results, heartbeats' last-seen times) are not: a power loss can roll back the
 //! last of them (those not yet synced with the WAL at a checkpoint, about
 //! [`CHECKPOINT_INTERVAL`]'s worth), never corrupt the file and never half-write a generation: a
 //! generation's last result, its statistics and its successor commit together. What rolls back
@@ -16,7 +16,7 @@
 //! whichever request later reads the bad page.
 //!
 //! **One writer**: the write pool holds exactly one connection, so transactions never contend
-//! for SQLite's write lock and a lease is never handed out twice. WAL checkpoints run on a
+//! for SQLite's write lock (leases are the lease book's, in memory). WAL checkpoints run on a
 //! connection of their own in the background ([`Engine::checkpoint`]), not inside the writer's
 //! commits.
 
@@ -45,7 +45,10 @@ mod worker_cleanup;
 use std::{
     collections::BTreeMap,
     path::Path,
-    sync::{Arc, Mutex, atomic::AtomicI64},
+    sync::{
+        Arc, Mutex,
+        atomic::{AtomicU64, Ordering},
+    },
     time::Duration,
 };
 
@@ -55,6 +58,7 @@ use sqlx::{
     sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous},
 };
 
+use super::book::SharedBook;
 #[allow(unused_imports)]
 use super::*;
 
@@ -78,12 +82,9 @@ pub(super) fn in_json_ids(param: &str) -> String {
     format!("{IN_JSON_IDS_OPEN}{param}{IN_JSON_IDS_CLOSE}")
 }
 
-/// Rows `(job_id, token)` zipping the JSON arrays bound at `ids` and `tokens`, element by element.
-pub(super) fn json_id_token_pairs(ids: &str, tokens: &str) -> String {
-    format!(
-        "(SELECT i.value AS job_id, t.value AS token FROM json_each({ids}) i \
-         JOIN json_each({tokens}) t ON t.key = i.key)"
-    )
+/// "Is one of the strings in the JSON array text bound at `param`", after a column.
+pub(super) fn in_json_texts(param: &str) -> String {
+    format!("IN (SELECT value FROM json_each({param}))")
 }
 
 /// Several statements sent as one query: sqlx's SQLite driver runs the statements of one query
@@ -108,10 +109,6 @@ impl Statements {
     pub(super) async fn fetch_all(mut self, conn: &mut Conn) -> Result<Vec<DbRow>> {
         Ok(self.query.build().fetch_all(&mut *conn).await?)
     }
-
-    pub(super) async fn fetch_one(mut self, conn: &mut Conn) -> Result<DbRow> {
-        Ok(self.query.build().fetch_one(&mut *conn).await?)
-    }
 }
 
 statements_write_to_the_current_query!();
@@ -120,10 +117,23 @@ statements_write_to_the_current_query!();
 /// SQLite's 32 766).
 const INSERT_CHUNK: usize = 500;
 
+/// The first of `count` ids for new rows of `table` (key `column`): one past the largest, the ids
+/// SQLite itself would choose for a rowid key without AUTOINCREMENT. The caller binds them
+/// explicitly: the one writer is inside its transaction, so no other insert comes between.
+async fn first_free_id(conn: &mut Conn, table: &str, column: &str, count: i64) -> Result<i64> {
+    let largest: i64 = sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
+        "SELECT coalesce(max({column}), 0) FROM {table}"
+    )))
+    .fetch_one(&mut *conn)
+    .await?;
+    largest
+        .checked_add(1)
+        .filter(|first| first.checked_add(count - 1).is_some())
+        .ok_or_else(|| Error::Corrupt(format!("{table} ids run out past {largest}")))
+}
+
 /// Inserts a generation's genomes (index = place in `rows`) in multi-row INSERTs; returns each
-/// one's (index, genome id). The ids are those SQLite would choose for a rowid key without
-/// AUTOINCREMENT (one past the largest), bound explicitly: the one writer is inside its
-/// transaction, so no other insert comes between, and no row has to come back.
+/// one's (index, genome id), from [`first_free_id`] (so no row has to come back).
 pub(super) async fn insert_genomes(
     conn: &mut Conn,
     run_id: i64,
@@ -133,14 +143,8 @@ pub(super) async fn insert_genomes(
     if rows.is_empty() {
         return Ok(Vec::new());
     }
-    let largest: i64 = sqlx::query_scalar("SELECT coalesce(max(genome_id), 0) FROM genomes")
-        .fetch_one(&mut *conn)
-        .await?;
     let count = rows.len() as i64;
-    let first = largest
-        .checked_add(1)
-        .filter(|first| first.checked_add(count - 1).is_some())
-        .ok_or_else(|| Error::Corrupt(format!("genome ids run out past {largest}")))?;
+    let first = first_free_id(conn, "genomes", "genome_id", count).await?;
     for (chunk_index, chunk) in rows.chunks(INSERT_CHUNK).enumerate() {
         let mut insert = QueryBuilder::<Db>::new(
             "INSERT INTO genomes (genome_id, run_id, generation, idx, weights, parent_a, \
@@ -161,19 +165,27 @@ pub(super) async fn insert_genomes(
     Ok((0..count).map(|index| (index, first + index)).collect())
 }
 
-/// Inserts a generation's jobs, pending, in multi-row INSERTs.
+/// Inserts a generation's jobs, pending, in multi-row INSERTs; returns their ids in order, from
+/// [`first_free_id`].
 pub(super) async fn insert_pending_jobs(
     conn: &mut Conn,
     run_id: i64,
     generation: i64,
     rows: &[JobInsert],
-) -> Result<()> {
-    for chunk in rows.chunks(INSERT_CHUNK) {
+) -> Result<Vec<i64>> {
+    if rows.is_empty() {
+        return Ok(Vec::new());
+    }
+    let count = rows.len() as i64;
+    let first = first_free_id(conn, "jobs", "job_id", count).await?;
+    for (chunk_index, chunk) in rows.chunks(INSERT_CHUNK).enumerate() {
         let mut insert = QueryBuilder::<Db>::new(
-            "INSERT INTO jobs (genome_id, run_id, generation, trial, seed, state) ",
+            "INSERT INTO jobs (job_id, genome_id, run_id, generation, trial, seed, state) ",
         );
-        insert.push_values(chunk, |mut row, job| {
-            row.push_bind(job.genome_id)
+        let chunk_first = first + (chunk_index * INSERT_CHUNK) as i64;
+        insert.push_values(chunk.iter().enumerate(), |mut row, (i, job)| {
+            row.push_bind(chunk_first + i as i64)
+                .push_bind(job.genome_id)
                 .push_bind(run_id)
                 .push_bind(generation)
                 .push_bind(job.trial)
@@ -182,7 +194,7 @@ pub(super) async fn insert_pending_jobs(
         });
         insert.build().execute(&mut *conn).await?;
     }
-    Ok(())
+    Ok((first..first + count).collect())
 }
 
 /// Sets genomes' fitness, (genome id, fitness) each, in multi-row UPDATEs.
@@ -202,9 +214,10 @@ pub(super) async fn set_genome_fitness(conn: &mut Conn, fitness: &[(i64, f64)]) 
 /// Stores a batch of results, the common case of a submission but its lease, in one call to
 /// SQLite's thread (each call is two thread wake-ups, which cost more than the statements): the
 /// worker's counters, the results (one multi-row UPDATE per chunk, every value bound so floats
-/// are stored exactly), the counters of their generations and runs, and, with `share_lease_ms`,
-/// the counts the worker's share of a lease is computed from (workers seen within that many ms
-/// are live). The caller rolls it all back unless every result was stored.
+/// are stored exactly, each on a job that is pending, with the token and worker of its lease),
+/// the counters of their generations and runs, and the worker's and the live workers' threads a
+/// share of a lease is computed from (workers seen within `lease_ms` are live). The caller rolls
+/// it all back unless every result was stored.
 ///
 /// The statements go as one query string whose rows are told apart by a tag in their first
 /// column; sqlx's SQLite driver runs the statements of one query in order, binding the
@@ -216,7 +229,7 @@ async fn store_results(
     worker: &WorkerKey,
     results: &[JobResult],
     now: i64,
-    share_lease_ms: Option<i64>,
+    lease_ms: i64,
 ) -> Result<work::StoredBatch> {
     let worker_id = worker.id.as_str();
     let mut query = Statements::new("UPDATE workers SET last_seen_unix_ms = ");
@@ -250,17 +263,12 @@ async fn store_results(
             ") UPDATE jobs SET state = 'done', fitness = r.fitness, steps = r.steps, \
              termination = r.termination, cylinders_deposited = r.cylinders, \
              last_deposit_seconds = r.last_deposit, behaviour_switches = r.switches, \
-             none_fraction = r.none_fraction, deadline_unix_ms = NULL, done_unix_ms = ",
-        );
-        query.push_bind(now);
-        query.push(
-            " FROM r WHERE jobs.job_id = r.id AND jobs.state = 'leased' \
-             AND jobs.lease_token = r.token AND jobs.worker_id = ",
+             none_fraction = r.none_fraction, lease_token = r.token, worker_id = ",
         );
         query.push_bind(worker_id);
-        query.push(" AND jobs.deadline_unix_ms >= ");
+        query.push(", done_unix_ms = ");
         query.push_bind(now);
-        query.push(" AND ");
+        query.push(" FROM r WHERE jobs.job_id = r.id AND jobs.state = 'pending' AND ");
         query.push(work::FORAGING_SUMMARY_WHERE_NEEDED);
         query.push(" RETURNING 'stored'");
         query.end_statement();
@@ -293,9 +301,7 @@ async fn store_results(
         query.push(" GROUP BY run_id) AS b WHERE runs.run_id = b.run_id");
         query.end_statement();
     }
-    if let Some(lease_ms) = share_lease_ms {
-        work::push_share_counts(&mut query, worker, now, lease_ms);
-    }
+    work::push_worker_counts(&mut query, worker, now, lease_ms);
     let mut batch = work::StoredBatch::default();
     for row in query.fetch_all(&mut *conn).await? {
         let part: &str = row.try_get(0)?;
@@ -308,7 +314,7 @@ async fn store_results(
                     batch.completed.push((RunId(row.try_get(1)?), generation));
                 }
             }
-            "share" => batch.share_counts = Some(work::ShareCounts::from_row(&row, 1)?),
+            "share" => batch.counts = work::WorkerCounts::from_row(&row, 1)?,
             other => return Err(Error::Corrupt(format!("unexpected row {other:?}"))),
         }
     }
@@ -342,14 +348,11 @@ pub struct Engine {
     pub(super) lease_ms: i64,
     /// Each running run's job task without the genome (see `Engine::task_template`).
     templates: Arc<Mutex<BTreeMap<(RunId, bool), work::TaskTemplate>>>,
-    /// No job below this id is pending, but for one made pending behind the store's back: a
-    /// lease scans the pending jobs from here, past the index entries of the jobs leased
-    /// before it (PostgreSQL keeps those until they are vacuumed), and below it only when it
-    /// found too few. Raised by leases, lowered when jobs are re-queued or a lease is rolled
-    /// back; 0 at start.
-    pub(super) pending_floor: Arc<AtomicI64>,
-    /// When a lease last looked below the pending floor (see `Engine::may_look_below_floor`).
-    pub(super) looked_below_floor_ms: Arc<AtomicI64>,
+    /// The open jobs and their leases (see [`super::book`]).
+    pub(super) book: Arc<SharedBook>,
+    /// Rows a previous version left leased, re-queued when the store was opened (reported once
+    /// by `requeue_all_leases`).
+    pub(super) requeued_at_open: Arc<AtomicU64>,
 }
 
 impl Engine {
@@ -392,15 +395,18 @@ impl Engine {
             .after_connect(|conn, _| Box::pin(stable_query_plans(conn)))
             .connect_with(options.read_only(true))
             .await?;
-        Ok(Engine {
+        let engine = Engine {
             writer,
             reader,
             checkpointer,
             lease_ms: i64::from(lease_seconds) * 1000,
             templates: Arc::default(),
-            pending_floor: Arc::default(),
-            looked_below_floor_ms: Arc::new(AtomicI64::new(i64::MIN)),
-        })
+            book: Arc::default(),
+            requeued_at_open: Arc::default(),
+        };
+        let requeued = engine.open_book().await?;
+        engine.requeued_at_open.store(requeued, Ordering::Relaxed);
+        Ok(engine)
     }
 
     /// Runs `write` in one transaction on the writer committed with `synchronous = FULL` (the

@@ -1,10 +1,12 @@
 //! The job queue: workers and their registrations' secrets, leases (a random token and a deadline
-//! per leased job), heartbeats that extend only the leases they name, atomic result batches,
-//! hand-backs under their lease tokens and the reaper's re-queueing of expired leases.
+//! per leased job, kept in the engine's [`LeaseBook`]), heartbeats that extend only the leases
+//! they name, atomic result batches, hand-backs under their lease tokens and the reaper's
+//! re-queueing of expired leases. Only results (and workers' rows) are written to the database:
+//! a lease, a heartbeat's extension, a hand-back and a lease running out change the book alone.
 
 use std::{
-    collections::{BTreeMap, BTreeSet},
-    sync::{PoisonError, atomic::Ordering},
+    collections::{BTreeMap, BTreeSet, HashMap},
+    sync::{Arc, PoisonError, atomic::Ordering},
 };
 
 use evo::lease::LeaseDemand;
@@ -14,7 +16,9 @@ use sqlx::Row;
 
 use super::{
     Changes, Conn, DbRow, Engine, FitnessTask, ForagingTask, JobCounts, JobResult, LeasedJob,
-    Statements, TaskSpec, WorkerSeen, in_json_ids, json_id_token_pairs,
+    Statements, TaskSpec, WorkerSeen,
+    book::{LeaseBook, NewJobs, OpenJob, Standing},
+    in_json_ids,
     runs::{complete_generation, foraging_inputs_of, genome_weights, load_params},
     weights_from_blob,
 };
@@ -24,11 +28,65 @@ use crate::monitoring::{WriterHeld, WriterOperation};
 
 use crate::store::requests::*;
 
-/// The least time between two looks below the pending floor (see
-/// [`Engine::may_look_below_floor`]).
-const LOOK_BELOW_FLOOR_EVERY_MS: i64 = 1000;
+/// Every pending job, oldest first, with what a lease hands out: seed, run, genome and its
+/// weights, and whether the job is its run's selection round's.
+const PENDING_JOBS: &str = "SELECT j.job_id, j.run_id, j.seed, j.genome_id, g.weights, \
+    n.kind FROM jobs j JOIN genomes g ON g.genome_id = j.genome_id \
+    JOIN generations n ON n.run_id = j.run_id AND n.generation = j.generation \
+    WHERE j.state = 'pending' ORDER BY j.job_id";
 
 impl Engine {
+    /// Fills the lease book as a process's start finds the database: jobs a previous version of
+    /// the coordinator left leased in their rows are pending again (their leases are void), then
+    /// every pending job is read in. Returns how many rows were re-queued.
+    pub(super) async fn open_book(&self) -> Result<u64> {
+        let mut conn = self.writer.acquire().await?;
+        let requeued = sqlx::query(
+            "UPDATE jobs SET state = 'pending', lease_token = NULL, worker_id = NULL, \
+             deadline_unix_ms = NULL WHERE state = 'leased'",
+        )
+        .execute(&mut *conn)
+        .await?
+        .rows_affected();
+        let fresh = Self::pending_jobs(&mut conn).await?;
+        self.add_to_book(fresh);
+        Ok(requeued)
+    }
+
+    /// Every pending job, on `conn` (the writer, as the store opens).
+    async fn pending_jobs(conn: &mut Conn) -> Result<NewJobs> {
+        let rows = sqlx::query(PENDING_JOBS).fetch_all(&mut *conn).await?;
+        let mut genes: HashMap<i64, Arc<Vec<f64>>> = HashMap::new();
+        let mut fresh = NewJobs::default();
+        for row in &rows {
+            let genome_id: i64 = row.try_get(3)?;
+            let weights = match genes.get(&genome_id) {
+                Some(weights) => weights.clone(),
+                None => {
+                    let blob: Vec<u8> = row.try_get(4)?;
+                    let weights = Arc::new(weights_from_blob(&blob)?);
+                    genes.insert(genome_id, weights.clone());
+                    weights
+                }
+            };
+            fresh.push(
+                row.try_get(0)?,
+                OpenJob {
+                    run_id: RunId(row.try_get(1)?),
+                    seed: row.try_get::<i64, _>(2)? as u64,
+                    selection_round: row.try_get::<String, _>(5)? == "selection",
+                    genes: weights,
+                },
+            );
+        }
+        Ok(fresh)
+    }
+
+    /// Adds the jobs a transaction wrote to the book, once it has committed.
+    pub(super) fn add_to_book(&self, fresh: NewJobs) {
+        self.book.lock().add_pending(fresh);
+    }
+
     /// Records a new worker and returns its id with the registration's secret (of which only
     /// the hash is stored).
     pub async fn register_worker(
@@ -92,11 +150,11 @@ impl Engine {
 
     /// Leases up to `max_jobs` pending jobs, oldest first, to a worker (within its share, see
     /// [`evo::lease`]). The jobs of one lease share its random token; a result is accepted only
-    /// with the token and worker of the job's current lease. Two calls to SQLite's thread on the
-    /// one writer connection, held throughout so that no other write comes between them (a long
-    /// poll makes them once per wake-up): the counts the share is computed from (which also say
-    /// whether the worker is known), then, only if the share is not zero, the lease and the
-    /// worker's last-seen time, refreshed only if it got jobs (so an empty lease writes nothing).
+    /// with the token and worker of the job's current lease. The worker's registration and the
+    /// live workers' threads are read on a reader connection and the jobs come from the lease
+    /// book: a lease writes nothing and never waits for the writer. (A worker is seen when it
+    /// registers, heartbeats, submits or hands back: one holding jobs heartbeats well within a
+    /// lease time, so it stays live.)
     pub async fn lease_jobs(
         &self,
         worker: &WorkerKey,
@@ -107,221 +165,109 @@ impl Engine {
             return Err(Error::InvalidArgument("max_jobs must be at least 1".into()));
         }
         check_worker_id(worker)?;
-        let worker_id = worker.id.as_str();
-        let mut conn = self.writer.acquire().await?;
-        let _held = WriterHeld::start(WriterOperation::Lease);
-        let share = self
-            .read_share(&mut conn, worker, max_jobs, now)
-            .await?
-            .ok_or_else(|| unknown_worker(worker))?;
+        let mut reader = self.reader.acquire().await?;
+        let mut query = Statements::new("");
+        push_worker_counts(&mut query, worker, now, self.lease_ms);
+        // Every row read to the end, so that SQLite resets the statement at once and the
+        // reader does not keep its snapshot for the next caller.
+        let rows = query.fetch_all(&mut reader).await?;
+        let row = rows
+            .first()
+            .ok_or_else(|| Error::Corrupt("the worker counts read no row".into()))?;
+        let counts = WorkerCounts::from_row(row, 1)?;
+        if counts.threads.is_none() {
+            return Err(unknown_worker(worker));
+        }
+        let token = random_token();
+        let leased = self.lease_share(worker, counts, max_jobs, &token, now)?;
+        if leased.is_empty() {
+            return Ok(Vec::new());
+        }
+        let handed_out = self.jobs_of_lease(Some(&mut reader), &leased, &token).await;
+        if handed_out.is_err() {
+            self.hand_back_unsent(worker, &leased, &token);
+        }
+        handed_out
+    }
+
+    /// Leases the worker's share of the pending jobs (see [`evo::lease`]) from the book, from
+    /// `counts` read from its registration and the book's own counts; `max_jobs` is capped at
+    /// [`MAX_JOBS_PER_LEASE`].
+    fn lease_share(
+        &self,
+        worker: &WorkerKey,
+        counts: WorkerCounts,
+        max_jobs: u32,
+        token: &str,
+        now: i64,
+    ) -> Result<Vec<(JobId, OpenJob)>> {
+        let mut book = self.book.lock();
+        let Some(demand) = counts.demand(&book, &worker.id, max_jobs)? else {
+            return Ok(Vec::new());
+        };
+        let share = evo::lease::lease_share(&demand);
         if share == 0 {
             return Ok(Vec::new());
         }
-        let token = random_token();
-        let floor = self.pending_floor.load(Ordering::Relaxed);
-        let mut query = Statements::new("");
-        push_lease(
-            &mut query,
-            worker_id,
-            share,
-            &token,
-            now,
-            self.lease_ms,
-            floor,
-        );
-        query.push("UPDATE workers SET last_seen_unix_ms = ");
-        query.push_bind(now);
-        query.push(" WHERE worker_id = ");
-        query.push_bind(worker_id.to_owned());
-        query.push(
-            " AND EXISTS (SELECT 1 FROM jobs WHERE state = 'leased' AND worker_id = \
-             workers.worker_id AND lease_token = ",
-        );
-        query.push_bind(token.clone());
-        query.push(")");
-        query.end_statement();
-        let rows = query.fetch_all(&mut conn).await?;
-        let mut leased = rows.iter().map(leased_row).collect::<Result<Vec<_>>>()?;
-        let found_above = !leased.is_empty();
-        let found_below = self
-            .top_up_lease(&mut conn, &mut leased, share, floor, worker_id, &token, now)
-            .await?;
-        if found_below && !found_above {
-            sqlx::query("UPDATE workers SET last_seen_unix_ms = $1 WHERE worker_id = $2")
-                .bind(now)
-                .bind(worker_id)
-                .execute(&mut *conn)
-                .await?;
-        }
-        self.jobs_of_lease(&mut conn, leased, &token).await
+        Ok(book.lease(&worker.id, share, token, now + self.lease_ms))
     }
 
-    /// After a lease's scan from `floor` found `leased`: raises the pending floor past them and,
-    /// when they are fewer than `share` and it may look (see [`Engine::may_look_below_floor`]),
-    /// adds the pending jobs found below the floor. Returns whether it added any.
-    #[allow(clippy::too_many_arguments)] // the lease's own arguments, passed on
-    async fn top_up_lease(
-        &self,
-        conn: &mut Conn,
-        leased: &mut Vec<LeasedRow>,
-        share: u64,
-        floor: i64,
-        worker_id: &str,
-        token: &str,
-        now: i64,
-    ) -> Result<bool> {
-        self.raise_pending_floor(leased);
-        if (leased.len() as u64) >= share || !self.may_look_below_floor(floor, now) {
-            return Ok(false);
-        }
-        let more = share - leased.len() as u64;
-        let below = self
-            .lease_from(conn, worker_id, more, token, now, 0)
-            .await?;
-        let found = !below.is_empty();
-        leased.extend(below);
-        Ok(found)
+    /// Puts back the jobs of a lease whose reply is not sent (an error came after the book
+    /// leased them).
+    fn hand_back_unsent(&self, worker: &WorkerKey, leased: &[(JobId, OpenJob)], token: &str) {
+        let leases: Vec<(JobId, String)> = leased
+            .iter()
+            .map(|(job_id, _)| (*job_id, token.to_owned()))
+            .collect();
+        self.book.lock().release(&worker.id, &leases);
     }
 
-    /// Raises the pending floor past a lease's jobs found at or above it: every pending job
-    /// between the floor and the highest of them was leased (a lease takes the lowest ids).
-    fn raise_pending_floor(&self, leased: &[LeasedRow]) {
-        if let Some(highest) = leased.iter().map(|job| job.job_id.0).max() {
-            self.pending_floor
-                .fetch_max(highest.saturating_add(1), Ordering::Relaxed);
-        }
-    }
-
-    /// Whether a lease that found too few jobs at or above `floor` looks below it now: at most
-    /// once a second, so the leases at a generation's end, which find nothing anywhere, do not
-    /// each scan the pending jobs from the start. The floor is exact unless a job was made
-    /// pending behind the store's back (a hand edit, or an id SQLite handed out again after rows
-    /// were deleted), and such a job waits at most that second once the jobs above it are gone.
-    fn may_look_below_floor(&self, floor: i64, now: i64) -> bool {
-        if floor <= 0 {
-            return false;
-        }
-        let last = self.looked_below_floor_ms.load(Ordering::Relaxed);
-        if now.saturating_sub(last) < LOOK_BELOW_FLOOR_EVERY_MS {
-            return false;
-        }
-        self.looked_below_floor_ms.store(now, Ordering::Relaxed);
-        true
-    }
-
-    /// Lowers the pending floor to the lowest of jobs made pending again.
-    fn lower_pending_floor(&self, requeued: impl IntoIterator<Item = i64>) {
-        if let Some(lowest) = requeued.into_iter().min() {
-            self.pending_floor.fetch_min(lowest, Ordering::Relaxed);
-        }
-    }
-
-    /// Leases up to `share` pending jobs from id `floor` up (see [`push_lease`]): below the
-    /// pending floor when `floor` is 0 (see [`Engine::may_look_below_floor`]).
-    async fn lease_from(
-        &self,
-        conn: &mut Conn,
-        worker_id: &str,
-        share: u64,
-        token: &str,
-        now: i64,
-        floor: i64,
-    ) -> Result<Vec<LeasedRow>> {
-        let mut query = Statements::new("");
-        push_lease(
-            &mut query,
-            worker_id,
-            share,
-            token,
-            now,
-            self.lease_ms,
-            floor,
-        );
-        let rows = query.fetch_all(&mut *conn).await?;
-        rows.iter().map(leased_row).collect()
-    }
-
-    /// A worker's share of the pending jobs for a lease of up to `max_jobs` (see
-    /// [`evo::lease`]), from the counts as they are now on `conn`; `None` for an unknown worker.
-    async fn read_share(
-        &self,
-        conn: &mut Conn,
-        worker: &WorkerKey,
-        max_jobs: u32,
-        now: i64,
-    ) -> Result<Option<u64>> {
-        let mut query = Statements::new("");
-        push_share_counts(&mut query, worker, now, self.lease_ms);
-        let row = query.fetch_one(&mut *conn).await?;
-        Ok(ShareCounts::from_row(&row, 1)?
-            .demand(max_jobs)?
-            .map(|demand| evo::lease::lease_share(&demand)))
-    }
-
-    /// Leases up to `max_jobs` pending jobs inside a transaction (the caller has checked the
-    /// worker): the share's counts, then one UPDATE that marks the jobs and returns them with
-    /// their genomes' weights; the rest of each job comes from its run's cached task template.
-    async fn lease_in(
-        &self,
-        conn: &mut Conn,
-        worker: &WorkerKey,
-        max_jobs: u32,
-        now: i64,
-    ) -> Result<Vec<LeasedJob>> {
-        let share = self
-            .read_share(conn, worker, max_jobs, now)
-            .await?
-            .unwrap_or(0);
-        let token = random_token();
-        let leased = self
-            .lease_rows(conn, &worker.id, share, &token, now)
-            .await?;
-        self.jobs_of_lease(conn, leased, &token).await
-    }
-
-    /// Marks `share` pending jobs, oldest first (fewer if fewer are pending), as leased to a
-    /// worker under `token`; returns their rows.
-    async fn lease_rows(
-        &self,
-        conn: &mut Conn,
-        worker_id: &str,
-        share: u64,
-        token: &str,
-        now: i64,
-    ) -> Result<Vec<LeasedRow>> {
-        if share == 0 {
-            return Ok(Vec::new());
-        }
-        let floor = self.pending_floor.load(Ordering::Relaxed);
-        let mut leased = self
-            .lease_from(conn, worker_id, share, token, now, floor)
-            .await?;
-        self.top_up_lease(conn, &mut leased, share, floor, worker_id, token, now)
-            .await?;
-        Ok(leased)
-    }
-
-    /// The jobs of a lease from its rows: each run's cached task with the job's genome.
+    /// The jobs of a lease: each run's cached task with the job's seed and genome. A task not
+    /// cached yet is read on `reader` (or a reader connection of its own when `None`).
     async fn jobs_of_lease(
         &self,
-        conn: &mut Conn,
-        mut leased: Vec<LeasedRow>,
+        reader: Option<&mut Conn>,
+        leased: &[(JobId, OpenJob)],
         token: &str,
     ) -> Result<Vec<LeasedJob>> {
-        leased.sort_unstable_by_key(|l| l.job_id);
-        let mut jobs = Vec::with_capacity(leased.len());
-        for job in leased {
-            let template = self
-                .task_template(conn, job.run_id, job.selection_round)
-                .await?;
-            jobs.push(LeasedJob {
-                job_id: job.job_id,
-                lease_token: token.to_owned(),
-                seed: job.seed,
-                task: template.with_genome(job.genes),
-            });
+        let keys: BTreeSet<(RunId, bool)> = leased
+            .iter()
+            .map(|(_, job)| (job.run_id, job.selection_round))
+            .collect();
+        let mut templates: BTreeMap<(RunId, bool), TaskTemplate> = BTreeMap::new();
+        let missing: Vec<(RunId, bool)> = keys
+            .into_iter()
+            .filter(|key| match self.cached_template(*key) {
+                Some(template) => {
+                    templates.insert(*key, template);
+                    false
+                }
+                None => true,
+            })
+            .collect();
+        if !missing.is_empty() {
+            let mut own = None;
+            let conn: &mut Conn = match reader {
+                Some(conn) => conn,
+                None => &mut *own.insert(self.reader.acquire().await?),
+            };
+            for (run_id, selection_round) in missing {
+                let template = self.task_template(conn, run_id, selection_round).await?;
+                templates.insert((run_id, selection_round), template);
+            }
         }
-        Ok(jobs)
+        leased
+            .iter()
+            .map(|(job_id, job)| {
+                let template = templates[&(job.run_id, job.selection_round)].clone();
+                Ok(LeasedJob {
+                    job_id: *job_id,
+                    lease_token: token.to_owned(),
+                    seed: job.seed,
+                    task: template.with_genome(job.genes.as_ref().clone()),
+                })
+            })
+            .collect()
     }
 
     /// The task of a run's jobs (of its evolved generations, or of its selection round) with
@@ -364,31 +310,16 @@ impl Engine {
         now: i64,
     ) -> Result<Vec<JobId>> {
         check_job_count("a heartbeat", job_ids.len())?;
-        let mut tx = self.writer.begin().await?;
-        Self::touch_worker(&mut tx, worker, now).await?;
-        let mut held: Vec<i64> = if job_ids.is_empty() {
-            Vec::new()
-        } else {
-            sqlx::query_scalar(sqlx::AssertSqlSafe(format!(
-                "UPDATE jobs SET deadline_unix_ms = $1 WHERE job_id {} AND worker_id = $3 \
-                 AND state = 'leased' AND deadline_unix_ms >= $4 RETURNING job_id",
-                in_json_ids("$2")
-            )))
-            .bind(now + self.lease_ms)
-            .bind(json_of_ids(job_ids))
-            .bind(&worker.id)
-            .bind(now)
-            .fetch_all(&mut *tx)
-            .await?
-        };
-        tx.commit().await?;
-        held.sort_unstable();
-        Ok(held.into_iter().map(JobId).collect())
+        let mut conn = self.writer.acquire().await?;
+        Self::touch_worker(&mut conn, worker, now).await?;
+        Ok(self
+            .book
+            .lock()
+            .extend(&worker.id, job_ids, now, now + self.lease_ms))
     }
 
     /// Hands jobs back to the queue, each under the token of its current lease (`leases`: job
-    /// and token); returns how many this worker held under those tokens. One UPDATE for the
-    /// whole batch.
+    /// and token); returns how many this worker held under those tokens.
     pub async fn release_jobs(
         &self,
         worker: &WorkerKey,
@@ -401,51 +332,21 @@ impl Engine {
                 return Err(Error::InvalidArgument(problem));
             }
         }
-        let mut tx = self.writer.begin().await?;
-        Self::touch_worker(&mut tx, worker, now).await?;
-        let released = if leases.is_empty() {
-            Vec::new()
-        } else {
-            let ids: Vec<JobId> = leases.iter().map(|(id, _)| *id).collect();
-            let tokens: Vec<&str> = leases.iter().map(|(_, token)| token.as_str()).collect();
-            sqlx::query(sqlx::AssertSqlSafe(format!(
-                "UPDATE jobs SET state = 'pending', lease_token = NULL, worker_id = NULL, \
-                 deadline_unix_ms = NULL FROM {} AS handed \
-                 WHERE jobs.job_id = handed.job_id AND jobs.lease_token = handed.token \
-                 AND jobs.worker_id = $3 AND jobs.state = 'leased' RETURNING jobs.job_id",
-                json_id_token_pairs("$1", "$2")
-            )))
-            .bind(json_of_ids(&ids))
-            .bind(json_of_tokens(&tokens))
-            .bind(&worker.id)
-            .fetch_all(&mut *tx)
-            .await?
-            .iter()
-            .map(|row| row.try_get::<i64, _>(0))
-            .collect::<std::result::Result<Vec<_>, _>>()?
-        };
-        tx.commit().await?;
-        self.lower_pending_floor(released.iter().copied());
-        Ok(released.len() as u32)
+        let mut conn = self.writer.acquire().await?;
+        Self::touch_worker(&mut conn, worker, now).await?;
+        Ok(self.book.lock().release(&worker.id, leases))
     }
 
     /// Re-queues every lease whose deadline has passed; returns how many.
     pub async fn requeue_expired(&self, now: i64) -> Result<u64> {
-        let requeued: Vec<i64> = sqlx::query_scalar(
-            "UPDATE jobs SET state = 'pending', lease_token = NULL, worker_id = NULL, \
-             deadline_unix_ms = NULL WHERE state = 'leased' AND deadline_unix_ms < $1 \
-             RETURNING job_id",
-        )
-        .bind(now)
-        .fetch_all(&self.writer)
-        .await?;
-        self.lower_pending_floor(requeued.iter().copied());
-        Ok(requeued.len() as u64)
+        Ok(self.book.lock().requeue_expired(now))
     }
 
-    /// Re-queues every lease (at start: the previous server's leases are void).
+    /// Re-queues every lease (at start: the previous server's leases are void), with the jobs a
+    /// previous version left leased in their rows when the store was opened.
     pub async fn requeue_all_leases(&self) -> Result<u64> {
-        self.requeue_expired(i64::MAX).await
+        let in_rows = self.requeued_at_open.swap(0, Ordering::Relaxed);
+        Ok(in_rows + self.requeue_expired(i64::MAX).await?)
     }
 
     /// Stores a batch of results atomically (see [`crate::Store::submit_and_lease`]) without leasing.
@@ -460,13 +361,15 @@ impl Engine {
 
     /// Stores a batch of results atomically: nothing is stored when any result is at fault, and
     /// the error names every fault. Completes the generations whose last job this was, and then
-    /// leases up to `lease_max_jobs` pending jobs to the worker, all in one transaction (so the
-    /// jobs of a generation the batch completed are already offered).
+    /// leases up to `lease_max_jobs` pending jobs to the worker (the jobs of a generation the
+    /// batch completed among them).
     ///
-    /// The common case costs one call to SQLite's thread for the results and one for the lease:
-    /// one UPDATE per chunk of results stores exactly the results that are valid (current lease
-    /// of this worker, not expired, a foraging summary for a foraging trial). When it stores
-    /// fewer than the batch, the transaction is rolled back, nothing is leased and the batch is
+    /// The results are checked against the lease book first (each under this worker's current
+    /// lease with its token, not expired) and set aside there while they are stored. The common
+    /// case is then one call to SQLite's thread for the results and one for the commit: one
+    /// UPDATE per chunk of results stores exactly the results whose jobs are pending (a foraging
+    /// trial's with a foraging summary). When it stores fewer than the batch, the transaction is
+    /// rolled back, the leases are put back as they were, nothing is leased and the batch is
     /// checked result by result to say what is wrong.
     pub async fn submit_and_lease(
         &self,
@@ -475,7 +378,6 @@ impl Engine {
         lease_max_jobs: u32,
         now: i64,
     ) -> Result<SubmitOutcome> {
-        let worker_id = worker.id.as_str();
         if results.len() > MAX_RESULTS_PER_SUBMISSION {
             return Err(Error::InvalidArgument(format!(
                 "a submission carries at most {MAX_RESULTS_PER_SUBMISSION} results, got {}",
@@ -502,40 +404,18 @@ impl Engine {
             Self::check_worker_known(&mut conn, worker).await?;
             return Err(batch_error(problems));
         }
-        let mut tx = self.writer.begin().await?;
-        let mut held = WriterHeld::start(WriterOperation::Submit);
-        let token = random_token();
-        let round_trip = self
-            .submission_round_trip(&mut tx, worker, results, lease_max_jobs, now)
-            .await?;
-        if !round_trip.worker_known {
-            return Err(unknown_worker(worker));
-        }
-        if round_trip.stored != results.len() {
-            tx.rollback().await?;
-            let mut conn = self.writer.acquire().await?;
-            let problems = diagnose_batch(&mut conn, worker_id, results, now).await?;
-            if problems.is_empty() {
-                return Err(Error::FailedPrecondition(
-                    "batch rejected, nothing stored: its jobs' leases changed while it was being \
-                     stored"
-                        .into(),
-                ));
-            }
-            return Err(batch_error(problems));
-        }
-        if !round_trip.completed.is_empty() {
-            held.became(WriterOperation::Generation);
-        }
-        // A lease rolled back leaves its jobs pending below the floor it raised: put it back.
-        let floor = self.pending_floor.load(Ordering::Relaxed);
-        let outcome = self
-            .lease_and_commit(tx, worker, &round_trip, lease_max_jobs, &token, now)
-            .await;
-        if outcome.is_err() {
-            self.pending_floor.fetch_min(floor, Ordering::Relaxed);
-        }
-        let (changes, jobs) = outcome?;
+        let (changes, counts) = to_the_end(self.clone().store_batch(
+            worker.clone(),
+            results.to_vec(),
+            now,
+        ))
+        .await?;
+        let jobs = if lease_max_jobs == 0 {
+            Vec::new()
+        } else {
+            self.lease_after_submission(worker, counts, lease_max_jobs, now)
+                .await
+        };
         Ok(SubmitOutcome {
             accepted: results.len() as u32,
             changes,
@@ -543,38 +423,122 @@ impl Engine {
         })
     }
 
-    /// The rest of a submission whose results are stored in `tx`: leases the worker's share,
-    /// writes the successors of the generations the batch completed (leasing their jobs too
-    /// when the share came up short) and commits.
-    async fn lease_and_commit(
-        &self,
-        mut tx: sqlx::Transaction<'static, super::Db>,
-        worker: &WorkerKey,
-        round_trip: &RoundTrip,
-        lease_max_jobs: u32,
-        token: &str,
+    /// The part of a submission that writes (see [`Engine::submit_and_lease`]), on a task of its
+    /// own ([`to_the_end`]): the results checked against the book and set aside there, stored,
+    /// the generations they completed written, and the book told the outcome. Returns the runs
+    /// changed and the counts of the worker's share of the lease that follows.
+    async fn store_batch(
+        self,
+        worker: WorkerKey,
+        results: Vec<JobResult>,
         now: i64,
-    ) -> Result<(Changes, Vec<LeasedJob>)> {
-        let leased = self
-            .lease_rows(&mut tx, &worker.id, round_trip.share, token, now)
-            .await?;
-        let mut changes = Changes::default();
-        for &(run_id, generation) in &round_trip.completed {
-            changes
-                .runs
-                .extend(complete_generation(&mut tx, run_id, generation, now).await?);
+    ) -> Result<(Changes, WorkerCounts)> {
+        let job_ids: Vec<JobId> = results.iter().map(|result| result.job_id).collect();
+        // The book's steps for the batch are taken while the writer is held, so they follow
+        // the database's commits in order.
+        let mut writer = self.writer.acquire().await?;
+        let mut tx = sqlx::Connection::begin(&mut *writer).await?;
+        let mut held = WriterHeld::start(WriterOperation::Submit);
+        let current = {
+            let mut book = self.book.lock();
+            let current = results.iter().all(|result| {
+                book.standing(result.job_id, &worker.id, &result.lease_token, now)
+                    == Standing::Current
+            });
+            if current {
+                book.hold_for_storing(&job_ids);
+            }
+            current
+        };
+        if !current {
+            Self::check_worker_known(&mut tx, &worker).await?;
+            let problems = diagnose_batch(&mut tx, &self.book, &worker.id, &results, now).await?;
+            tx.rollback().await?;
+            return Err(batch_error_or_changed(problems));
         }
-        let mut jobs = self.jobs_of_lease(&mut tx, leased, token).await?;
-        let wanted = lease_max_jobs.min(MAX_JOBS_PER_LEASE) as usize;
-        if !round_trip.completed.is_empty() && jobs.len() < wanted {
-            // The generations this batch completed have new jobs now.
-            let more = (wanted - jobs.len()) as u32;
-            jobs.extend(self.lease_in(&mut tx, worker, more, now).await?);
+        let stored = async {
+            let batch =
+                super::store_results(&mut tx, &worker, &results, now, self.lease_ms).await?;
+            if !batch.worker_known {
+                return Err(unknown_worker(&worker));
+            }
+            if batch.stored != results.len() {
+                return Ok(Err(()));
+            }
+            let mut completed = batch.completed;
+            completed.sort_unstable();
+            let mut changes = Changes::default();
+            let mut fresh = NewJobs::default();
+            for &(run_id, generation) in &completed {
+                changes.runs.extend(
+                    complete_generation(&mut tx, run_id, generation, now, &mut fresh).await?,
+                );
+            }
+            if !completed.is_empty() {
+                held.became(WriterOperation::Generation);
+            }
+            Ok(Ok((changes, batch.counts, fresh)))
         }
-        tx.commit().await?;
+        .await;
+        let (mut changes, counts, fresh) = match stored {
+            Ok(Ok(stored)) => stored,
+            Ok(Err(())) => {
+                let rolled_back = tx.rollback().await;
+                self.book.lock().not_stored(&job_ids);
+                rolled_back?;
+                let problems =
+                    diagnose_batch(&mut writer, &self.book, &worker.id, &results, now).await?;
+                return Err(batch_error_or_changed(problems));
+            }
+            Err(error) => {
+                self.book.lock().not_stored(&job_ids);
+                return Err(error);
+            }
+        };
+        if let Err(error) = tx.commit().await {
+            self.book.lock().not_stored(&job_ids);
+            return Err(error.into());
+        }
+        {
+            let mut book = self.book.lock();
+            book.stored(&job_ids);
+            book.add_pending(fresh);
+        }
+        drop(writer);
+        drop(held);
         changes.runs.sort_unstable();
         changes.runs.dedup();
-        Ok((changes, jobs))
+        Ok((changes, counts))
+    }
+
+    /// The lease that follows an accepted submission: the worker's share from the book. The
+    /// results are stored whatever happens here; a failure is logged and nothing is leased.
+    async fn lease_after_submission(
+        &self,
+        worker: &WorkerKey,
+        counts: WorkerCounts,
+        lease_max_jobs: u32,
+        now: i64,
+    ) -> Vec<LeasedJob> {
+        let token = random_token();
+        let leased = match self.lease_share(worker, counts, lease_max_jobs, &token, now) {
+            Ok(leased) => leased,
+            Err(error) => {
+                tracing::warn!("no lease with the submission of {}: {error}", worker.id);
+                return Vec::new();
+            }
+        };
+        if leased.is_empty() {
+            return Vec::new();
+        }
+        match self.jobs_of_lease(None, &leased, &token).await {
+            Ok(jobs) => jobs,
+            Err(error) => {
+                tracing::warn!("no lease with the submission of {}: {error}", worker.id);
+                self.hand_back_unsent(worker, &leased, &token);
+                Vec::new()
+            }
+        }
     }
 
     /// NOT_FOUND unless the worker is registered with this secret.
@@ -592,92 +556,80 @@ impl Engine {
         }
     }
 
-    /// The whole common case of a submission but its lease, in one round trip where the engine
-    /// allows (see the engines' `store_results`): the worker's counters, the results, the
-    /// counters of their generations and runs, and, when `lease_max_jobs` is not zero, the
-    /// worker's share of a lease once the results are stored. The caller rolls it all back
-    /// unless every result was stored, and otherwise leases the share.
-    async fn submission_round_trip(
-        &self,
-        conn: &mut Conn,
-        worker: &WorkerKey,
-        results: &[JobResult],
-        lease_max_jobs: u32,
-        now: i64,
-    ) -> Result<RoundTrip> {
-        let share_lease_ms = (lease_max_jobs > 0).then_some(self.lease_ms);
-        let batch = super::store_results(conn, worker, results, now, share_lease_ms).await?;
-        let share = match batch.share_counts {
-            Some(counts) => counts
-                .demand(lease_max_jobs)?
-                .map_or(0, |demand| evo::lease::lease_share(&demand)),
-            None => 0,
-        };
-        let mut completed = batch.completed;
-        completed.sort_unstable();
-        Ok(RoundTrip {
-            worker_known: batch.worker_known,
-            stored: batch.stored,
-            completed,
-            share,
-        })
-    }
-
     /// Workers seen since `since` (Unix ms), with the jobs they hold now.
     pub async fn workers_seen_since(&self, since: i64, now: i64) -> Result<Vec<WorkerSeen>> {
         let rows = sqlx::query(
-            "SELECT w.worker_id, w.hostname, w.threads, w.last_seen_unix_ms, w.jobs_done, \
-             (SELECT COUNT(*) FROM jobs j WHERE j.worker_id = w.worker_id AND j.state = 'leased' \
-              AND j.deadline_unix_ms >= $1) AS held \
-             FROM workers w WHERE w.last_seen_unix_ms >= $2 ORDER BY w.worker_id",
+            "SELECT worker_id, hostname, threads, last_seen_unix_ms, jobs_done \
+             FROM workers WHERE last_seen_unix_ms >= $1 ORDER BY worker_id",
         )
-        .bind(now)
         .bind(since)
         .fetch_all(&self.reader)
         .await?;
+        let book = self.book.lock();
         rows.iter()
             .map(|row| {
+                let worker_id: String = row.try_get("worker_id")?;
                 Ok(WorkerSeen {
-                    worker_id: row.try_get("worker_id")?,
+                    jobs_held: book.held_unexpired(&worker_id, now) as u32,
+                    worker_id,
                     hostname: row.try_get("hostname")?,
                     threads: row.try_get::<i64, _>("threads")? as u32,
                     last_seen_unix_ms: row.try_get("last_seen_unix_ms")?,
-                    jobs_held: row.try_get::<i64, _>("held")? as u32,
                     jobs_done: row.try_get::<i64, _>("jobs_done")? as u64,
                 })
             })
             .collect()
     }
 
-    /// Counts of jobs by state.
+    /// Counts of jobs by state: the open ones from the book, the done ones from the database.
     pub async fn job_counts(&self) -> Result<JobCounts> {
-        let rows = sqlx::query("SELECT state, COUNT(*) AS n FROM jobs GROUP BY state")
+        let done: Vec<i64> = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state = 'done'")
             .fetch_all(&self.reader)
             .await?;
-        let mut counts = JobCounts::default();
-        for row in rows {
-            let state: String = row.try_get("state")?;
-            let n = row.try_get::<i64, _>("n")? as u64;
-            match parse_job_state(&state)? {
-                JobState::Pending => counts.pending = n,
-                JobState::Leased => counts.leased = n,
-                JobState::Done => counts.done = n,
-            }
-        }
-        Ok(counts)
+        let done = done.first().copied().unwrap_or(0);
+        let (pending, leased) = self.book.lock().counts();
+        Ok(JobCounts {
+            pending,
+            leased,
+            done: done as u64,
+        })
+    }
+
+    /// Every worker holding a lease (expired or not), as a JSON array of strings.
+    pub(super) fn holders_json(&self) -> String {
+        let holders = self.book.lock().holders();
+        let quoted: Vec<&str> = holders.iter().map(String::as_str).collect();
+        json_of_tokens(&quoted)
     }
 }
 
-/// What [`crate::Store::submission_round_trip`] found.
-#[derive(Default)]
-struct RoundTrip {
-    worker_known: bool,
-    /// Results stored.
-    stored: usize,
-    /// (run, generation) whose last job the batch was, in order.
-    completed: Vec<(RunId, u32)>,
-    /// The worker's share of the pending jobs once the results are stored (0 without a lease).
-    share: u64,
+/// Runs a write that the lease book follows (jobs set aside while results are stored, or new jobs
+/// to add once they are committed) on a task of its own, so that it runs to its end even when
+/// the caller's future is dropped halfway (a client gone mid-call): cut short, it could leave
+/// jobs set aside for good, or a committed generation's jobs out of the book. A panic in it is
+/// the caller's panic.
+pub(super) async fn to_the_end<T: Send + 'static>(
+    write: impl Future<Output = Result<T>> + Send + 'static,
+) -> Result<T> {
+    match tokio::spawn(write).await {
+        Ok(outcome) => outcome,
+        Err(error) if error.is_panic() => std::panic::resume_unwind(error.into_panic()),
+        Err(_) => Err(Error::FailedPrecondition(
+            "the coordinator is shutting down".into(),
+        )),
+    }
+}
+
+/// The error for a batch checked result by result: its faults, or, when none is found, that its
+/// jobs' leases changed while it was being stored.
+fn batch_error_or_changed(problems: Vec<Problem>) -> Error {
+    if problems.is_empty() {
+        return Error::FailedPrecondition(
+            "batch rejected, nothing stored: its jobs' leases changed while it was being stored"
+                .into(),
+        );
+    }
+    batch_error(problems)
 }
 
 /// The condition, on a `jobs` row being stored from a result row `r` (column `cylinders`), that
@@ -697,63 +649,48 @@ pub(super) struct StoredBatch {
     pub(super) stored: usize,
     /// (run, generation) whose last job the batch was.
     pub(super) completed: Vec<(RunId, u32)>,
-    /// The counts of the worker's share of a lease once the results are stored, when asked for.
-    pub(super) share_counts: Option<ShareCounts>,
+    /// The worker's own threads and the live workers' (see [`push_worker_counts`]).
+    pub(super) counts: WorkerCounts,
 }
 
-/// The counts a worker's share of a lease is computed from (see [`push_share_counts`]).
-#[derive(Clone, Copy, Debug)]
-pub(super) struct ShareCounts {
+/// What a worker's share of a lease is computed from in the database ([`push_worker_counts`]);
+/// the open jobs and the jobs it holds are the book's.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct WorkerCounts {
     /// The worker's threads; `None` for an unknown worker.
     pub(super) threads: Option<i64>,
     /// Threads of the live workers and the worker's own.
     pub(super) live_threads: i64,
-    /// Jobs not yet done in the open generations.
-    pub(super) open_jobs: i64,
-    /// Jobs the worker holds.
-    pub(super) held: i64,
 }
 
-impl ShareCounts {
-    /// The four counts in columns `first..first + 4` of `row`.
-    pub(super) fn from_row(row: &DbRow, first: usize) -> Result<ShareCounts> {
-        Ok(ShareCounts {
+impl WorkerCounts {
+    /// The two counts in columns `first` and `first + 1` of `row`.
+    pub(super) fn from_row(row: &DbRow, first: usize) -> Result<WorkerCounts> {
+        Ok(WorkerCounts {
             threads: row.try_get(first)?,
             live_threads: row.try_get(first + 1)?,
-            open_jobs: row.try_get(first + 2)?,
-            held: row.try_get(first + 3)?,
         })
     }
 
-    /// The demand of a lease of up to `max_jobs` (capped at [`MAX_JOBS_PER_LEASE`]); `None` for
-    /// an unknown worker.
-    fn demand(&self, max_jobs: u32) -> Result<Option<LeaseDemand>> {
+    /// The demand of a lease of up to `max_jobs` (capped at [`MAX_JOBS_PER_LEASE`]) by `worker`,
+    /// with the open jobs and the worker's leases as `book` has them; `None` for an unknown
+    /// worker.
+    fn demand(&self, book: &LeaseBook, worker: &str, max_jobs: u32) -> Result<Option<LeaseDemand>> {
         let Some(threads) = self.threads else {
             return Ok(None);
         };
-        let count = |value: i64| -> Result<u64> {
-            u64::try_from(value)
-                .map_err(|_| Error::Corrupt(format!("a negative job count {value}")))
-        };
+        let live_threads = u64::try_from(self.live_threads).map_err(|_| {
+            Error::Corrupt(format!("a negative thread count {}", self.live_threads))
+        })?;
         Ok(Some(LeaseDemand {
             asked: u64::from(max_jobs.min(MAX_JOBS_PER_LEASE)),
             threads: u64::try_from(threads)
                 .map_err(|_| Error::Corrupt(format!("a worker with {threads} threads")))?,
-            live_threads: count(self.live_threads)?,
-            open_jobs: count(self.open_jobs)?,
-            held: count(self.held)?,
+            live_threads,
+            open_jobs: book.open_jobs(),
+            held: book.held(worker),
         }))
     }
-}
-
-/// One job a lease marked, as its UPDATE returned it.
-struct LeasedRow {
-    job_id: JobId,
-    seed: u64,
-    run_id: RunId,
-    genes: Vec<f64>,
-    /// The job belongs to its run's selection round.
-    selection_round: bool,
 }
 
 /// Which part of a job's task its genome fills.
@@ -818,12 +755,6 @@ fn check_job_count(what: &str, count: usize) -> Result<()> {
     Ok(())
 }
 
-/// Job ids as a JSON array (for `json_each`).
-fn json_of_ids(ids: &[JobId]) -> String {
-    let ids: Vec<String> = ids.iter().map(|id| id.0.to_string()).collect();
-    format!("[{}]", ids.join(","))
-}
-
 /// Lease tokens as a JSON array of strings (for `json_each`), escaped as JSON wants.
 fn json_of_tokens(tokens: &[&str]) -> String {
     let mut json = String::from("[");
@@ -847,10 +778,9 @@ fn json_of_tokens(tokens: &[&str]) -> String {
 }
 
 /// Appends the statement that reads, tagged `'share'`, the counts a worker's share of a lease
-/// is computed from ([`ShareCounts`]): its threads (NULL for an unknown worker), the threads of
-/// the live workers (seen within `lease_ms` of `now`) and its own, the jobs not yet done in the
-/// open generations, and the jobs it holds.
-pub(super) fn push_share_counts(
+/// is computed from in the database ([`WorkerCounts`]): its threads (NULL for an unknown worker)
+/// and the threads of the live workers (seen within `lease_ms` of `now`) and its own.
+pub(super) fn push_worker_counts(
     query: &mut Statements,
     worker: &WorkerKey,
     now: i64,
@@ -865,66 +795,16 @@ pub(super) fn push_share_counts(
     query.push_bind(worker_id.to_owned());
     query.push(" OR last_seen_unix_ms >= ");
     query.push_bind(now - lease_ms);
-    query.push(
-        "), 0), (SELECT CAST(coalesce(sum(jobs_total - jobs_done), 0) AS BIGINT) FROM generations \
-         WHERE completed_unix_ms IS NULL), (SELECT count(*) FROM jobs \
-         WHERE state = 'leased' AND worker_id = ",
-    );
-    query.push_bind(worker_id.to_owned());
-    query.push(")");
+    query.push("), 0)");
     query.end_statement();
-}
-
-/// Appends the statement that leases `share` pending jobs at or above `floor` (oldest first;
-/// fewer if fewer are pending) to a worker under `token` for `lease_ms` from `now`, returning them tagged `'job'`
-/// with their genomes' weights.
-fn push_lease(
-    query: &mut Statements,
-    worker_id: &str,
-    share: u64,
-    token: &str,
-    now: i64,
-    lease_ms: i64,
-    floor: i64,
-) {
-    query.push("UPDATE jobs SET state = 'leased', lease_token = ");
-    query.push_bind(token.to_owned());
-    query.push(", worker_id = ");
-    query.push_bind(worker_id.to_owned());
-    query.push(", deadline_unix_ms = ");
-    query.push_bind(now + lease_ms);
-    query.push(" WHERE job_id IN (SELECT job_id FROM jobs WHERE state = 'pending' AND job_id >= ");
-    query.push_bind(floor);
-    query.push(" ORDER BY job_id LIMIT ");
-    query.push_bind(i64::try_from(share).unwrap_or(i64::MAX));
-    query.push(
-        ") RETURNING 'job', job_id, seed, run_id, \
-         (SELECT weights FROM genomes g WHERE g.genome_id = jobs.genome_id), \
-         (SELECT kind FROM generations n WHERE n.run_id = jobs.run_id \
-         AND n.generation = jobs.generation)",
-    );
-    query.end_statement();
-}
-
-/// A leased job from its `'job'` row.
-fn leased_row(row: &DbRow) -> Result<LeasedRow> {
-    let job_id = JobId(row.try_get(1)?);
-    let weights: Option<Vec<u8>> = row.try_get(4)?;
-    let weights = weights.ok_or_else(|| Error::Corrupt(format!("job {job_id} has no genome")))?;
-    Ok(LeasedRow {
-        job_id,
-        seed: row.try_get::<i64, _>(2)? as u64,
-        run_id: RunId(row.try_get(3)?),
-        genes: weights_from_blob(&weights)?,
-        selection_round: row.try_get::<Option<String>, _>(5)?.as_deref() == Some("selection"),
-    })
 }
 
 /// Why a batch that was not stored in full is at fault: each result checked against its job
-/// (no such job, not this worker's current lease or expired, already stored, a foraging trial
-/// without a summary).
+/// and the lease book (no such job, not this worker's current lease or expired, already stored,
+/// a foraging trial without a summary).
 async fn diagnose_batch(
     conn: &mut Conn,
+    book: &super::book::SharedBook,
     worker_id: &str,
     results: &[JobResult],
     now: i64,
@@ -940,7 +820,7 @@ async fn diagnose_batch(
     );
     let mut found: BTreeMap<JobId, DbRow> = BTreeMap::new();
     for row in sqlx::query(sqlx::AssertSqlSafe(format!(
-        "SELECT j.job_id, j.state, j.lease_token, j.worker_id, j.deadline_unix_ms, \
+        "SELECT j.job_id, j.state, j.lease_token, j.worker_id, \
          (r.behaviour = 'salience' OR (r.selection_in_foraging = 1 AND n.kind = 'selection')) \
          AS foraging FROM jobs j JOIN runs r ON r.run_id = j.run_id \
          JOIN generations n ON n.run_id = j.run_id AND n.generation = j.generation \
@@ -964,19 +844,25 @@ async fn diagnose_batch(
         let state: String = row.try_get("state")?;
         let token: Option<String> = row.try_get("lease_token")?;
         let holder: Option<String> = row.try_get("worker_id")?;
-        let deadline: Option<i64> = row.try_get("deadline_unix_ms")?;
         let foraging: bool = row.try_get("foraging")?;
-        let same_lease = token.as_deref() == Some(result.lease_token.as_str())
-            && holder.as_deref() == Some(worker_id);
         let id = result.job_id;
+        let current = || {
+            book.lock()
+                .standing(id, worker_id, &result.lease_token, now)
+                == Standing::Current
+        };
         match parse_job_state(&state)? {
-            JobState::Done if same_lease => {
+            // A done job keeps the token and worker of the lease its result came under.
+            JobState::Done
+                if token.as_deref() == Some(result.lease_token.as_str())
+                    && holder.as_deref() == Some(worker_id) =>
+            {
                 problems.push(Problem::Duplicate(format!(
                     "job {id}: duplicate submission"
                 )));
                 continue;
             }
-            JobState::Leased if same_lease && deadline.is_some_and(|d| d >= now) => {}
+            JobState::Pending if current() => {}
             _ => {
                 problems.push(Problem::Expired(format!(
                     "job {id}: lease expired (the job was re-queued or handed to another worker)"

@@ -3,7 +3,7 @@
 //! unknown and registers again), and its row goes too unless a job names it as the worker that
 //! evaluated it (that provenance is kept).
 
-use super::Engine;
+use super::{Engine, in_json_texts};
 use crate::error::Result;
 use crate::store::{RetiredWorkers, WORKER_RETENTION_MS};
 
@@ -12,14 +12,17 @@ impl Engine {
     pub async fn retire_idle_workers(&self, now: i64) -> Result<RetiredWorkers> {
         let since = now.saturating_sub(WORKER_RETENTION_MS);
         let mut tx = self.writer.begin().await?;
-        let idle = "last_seen_unix_ms < $1 AND NOT EXISTS (SELECT 1 FROM jobs j \
-                    WHERE j.worker_id = workers.worker_id AND j.state = 'leased')";
-        // A job names its worker only while leased (then `idle` excludes it) or once done (then
-        // the worker's `jobs_done` counts it).
+        let idle = format!(
+            "last_seen_unix_ms < $1 AND NOT (worker_id {})",
+            in_json_texts("$2")
+        );
+        let holders = self.holders_json();
+        // A job names its worker only once done (then the worker's `jobs_done` counts it).
         let deleted = sqlx::query(sqlx::AssertSqlSafe(format!(
             "DELETE FROM workers WHERE {idle} AND jobs_done = 0"
         )))
         .bind(since)
+        .bind(&holders)
         .execute(&mut *tx)
         .await?
         .rows_affected();
@@ -27,6 +30,7 @@ impl Engine {
             "UPDATE workers SET secret_sha256 = NULL WHERE secret_sha256 IS NOT NULL AND {idle}"
         )))
         .bind(since)
+        .bind(&holders)
         .execute(&mut *tx)
         .await?
         .rows_affected();

@@ -2,7 +2,8 @@
 //! PostgreSQL database: random sequences of leases
 //! (some whose reply is lost), heartbeats, submissions (some with a stale lease), hand-backs
 //! (some under a forged token), lease timeouts with the reaper, and crashes (the store dropped
-//! and opened again on the same database, its leases re-queued as at a server's start). The
+//! and opened again on the same database, as at a server's start: its leases, which live in
+//! memory, are gone). The
 //! store's every answer is checked against a model of the leases; after every step no job is lost
 //! (every job is pending, leased or done), none is counted twice, a refused call changed nothing
 //! in the database, and the completed part of the history is unchanged. At the end the run is
@@ -233,8 +234,8 @@ impl Database {
         }
     }
 
-    /// Opens the store as a server's start does: every lease of a previous process is re-queued.
-    /// Returns the store and how many leases it re-queued. (On PostgreSQL the session of a store
+    /// Opens the store as a server's start does (leases live in a process's memory: every open
+    /// job is pending again). Returns the store and how many rows left leased it re-queued. (On PostgreSQL the session of a store
     /// just dropped holds the one-coordinator lock until the server sees it closed; the store
     /// waits for that.)
     async fn open(&self) -> (Store, u64) {
@@ -533,13 +534,11 @@ async fn play(steps: &[Step], database: &Database, reference: &RunHistory) {
             Step::Crash => {
                 // No graceful close: the pools are dropped with whatever they hold.
                 drop(store);
+                // Leases live in the process's memory: the new one starts with every open job
+                // pending, and finds no row left leased.
                 let (reopened, requeued) = database.open().await;
                 store = reopened;
-                assert_eq!(
-                    requeued,
-                    model.leases.len() as u64,
-                    "leases void after a crash"
-                );
+                assert_eq!(requeued, 0, "rows left leased after a crash");
                 let ids: Vec<JobId> = model.leases.keys().copied().collect();
                 for id in ids {
                     model.lose(id);

@@ -91,10 +91,11 @@ on_both_engines!(
     leases_deal_a_generation_in_guided_shares_while_other_workers_are_live,
     a_guided_share_is_at_least_a_job_per_thread,
     every_lease_of_a_previous_process_is_requeued_at_start,
-    an_empty_lease_writes_nothing,
+    a_lease_writes_nothing,
     a_run_id_is_never_handed_out_twice,
     idle_registrations_are_retired_and_provenance_is_kept,
     leases_take_the_oldest_pending_jobs_wherever_they_lie,
+    a_submission_whose_caller_goes_away_still_ends,
 );
 
 /// On PostgreSQL the references written on the hot path are not declared
@@ -135,6 +136,59 @@ fn result(job: &LeasedJob, fitness: f64) -> JobResult {
         termination: "completed".into(),
         foraging: None,
     }
+}
+
+/// A submission whose future is dropped partway (its client gone, its RPC cancelled) still runs
+/// to its end: its results are stored (or, refused, its leases stand as they were), and no job
+/// is lost from the lease book, wherever the drop falls. Each batch completes a generation, so
+/// a drop can also fall in the write of the next one.
+async fn a_submission_whose_caller_goes_away_still_ends(kind: Kind) {
+    let (_dir, store, run_id) = store_with_run(kind, 4, 6, 3600).await;
+    let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
+    let total = |counts: JobCounts| counts.pending + counts.leased + counts.done;
+    for polls in 0..5u64 {
+        let jobs = store.lease_jobs(&worker, 4, T0).await.unwrap();
+        assert_eq!(jobs.len(), 4, "a generation's jobs at drop {polls}");
+        let results: Vec<JobResult> = jobs.iter().map(|job| result(job, 1.0)).collect();
+        let done_before = store.job_counts().await.unwrap().done;
+        {
+            let mut submission = std::pin::pin!(store.submit_results(&worker, &results, T0));
+            for _ in 0..1 + polls * 4 {
+                if futures_poll_once(submission.as_mut()).await {
+                    break;
+                }
+            }
+        }
+        let mut stored = false;
+        for _ in 0..500 {
+            let counts = store.job_counts().await.unwrap();
+            if counts.done == done_before + 4 && counts.leased == 0 {
+                stored = true;
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+        }
+        assert!(stored, "the dropped submission {polls} was not stored");
+        let counts = store.job_counts().await.unwrap();
+        assert_eq!(
+            total(counts),
+            4 * (polls + 2),
+            "jobs lost or doubled at drop {polls}: {counts:?}"
+        );
+    }
+    assert_eq!(store.run(run_id).await.unwrap().jobs_done, 20);
+}
+
+/// Polls `future` once; true if it finished.
+async fn futures_poll_once<F: std::future::Future>(future: std::pin::Pin<&mut F>) -> bool {
+    let mut future = Some(future);
+    std::future::poll_fn(|context| {
+        let ready = future
+            .take()
+            .is_some_and(|future| future.poll(context).is_ready());
+        std::task::Poll::Ready(ready)
+    })
+    .await
 }
 
 async fn the_reaper_requeues_only_expired_leases(kind: Kind) {
@@ -261,7 +315,7 @@ async fn leases_never_hand_a_job_out_twice(kind: Kind) {
 }
 
 async fn leases_take_the_oldest_pending_jobs_wherever_they_lie(kind: Kind) {
-    let (_dir, store, _) = store_with_run(kind, 6, 1, 10).await;
+    let (dir, store, _) = store_with_run(kind, 6, 1, 10).await;
     let a = store.register_worker("a", 1, "v", T0).await.unwrap();
     let ids = |jobs: &[LeasedJob]| jobs.iter().map(|j| j.job_id.0).collect::<Vec<_>>();
     let first = store.lease_jobs(&a, 2, T0).await.unwrap();
@@ -272,29 +326,33 @@ async fn leases_take_the_oldest_pending_jobs_wherever_they_lie(kind: Kind) {
     assert_eq!(store.release_jobs(&a, &[released], T0).await.unwrap(), 1);
     let third = store.lease_jobs(&a, 1, T0).await.unwrap();
     assert_eq!(ids(&third), vec![ids(&first)[0]]);
-    // The oldest job made pending again behind the leases' backs (a hand edit) is still
-    // leased once the newer pending jobs are gone.
+    // A job an earlier version of the store left leased in its row (a hand edit here) is
+    // pending again when the store is opened, as is every job leased in memory by the process
+    // before, and the oldest is leased first.
     let oldest = ids(&third)[0];
     store
         .raw()
         .await
         .execute_with_i64(
-            "UPDATE jobs SET state = 'pending', lease_token = NULL, worker_id = NULL, \
-             deadline_unix_ms = NULL WHERE job_id = $1",
+            "UPDATE jobs SET state = 'leased', lease_token = 'old', deadline_unix_ms = 0 \
+             WHERE job_id = $1",
             oldest,
         )
         .await;
-    let mut rest = Vec::new();
-    for _ in 0..6 {
-        rest.extend(ids(&store.lease_jobs(&a, 6, T0).await.unwrap()));
-    }
-    rest.sort_unstable();
+    store.close().await;
+    let store = dir.open(10).await;
     assert_eq!(
-        rest.len(),
-        3,
-        "the two never leased and the one made pending: {rest:?}"
+        store.requeue_all_leases().await.unwrap(),
+        1,
+        "the row left leased"
     );
-    assert!(rest.contains(&oldest), "{rest:?}");
+    assert_eq!(store.job_counts().await.unwrap(), counts(6, 0, 0));
+    let mut again = Vec::new();
+    for _ in 0..6 {
+        again.extend(ids(&store.lease_jobs(&a, 6, T0).await.unwrap()));
+    }
+    assert_eq!(again.len(), 6, "every job once: {again:?}");
+    assert_eq!(again[0], oldest, "{again:?}");
     assert_eq!(store.job_counts().await.unwrap(), counts(0, 6, 0));
 }
 
@@ -363,13 +421,9 @@ async fn every_connection_plans_its_statements_once() {
     }
 }
 
-async fn an_empty_lease_writes_nothing(kind: Kind) {
+async fn a_lease_writes_nothing(kind: Kind) {
     let (_dir, store, _) = store_with_run(kind, 2, 2, 10).await;
     let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
-    assert_eq!(
-        store.lease_jobs(&worker, 10, T0 + 1).await.unwrap().len(),
-        2
-    );
     let seen = |store: Store, worker: WorkerKey| async move {
         store
             .raw()
@@ -380,7 +434,8 @@ async fn an_empty_lease_writes_nothing(kind: Kind) {
             )
             .await
     };
-    assert_eq!(seen(store.clone(), worker.clone()).await, T0 + 1);
+    let leased = store.lease_jobs(&worker, 10, T0 + 1).await.unwrap();
+    assert_eq!(leased.len(), 2);
     assert!(
         store
             .lease_jobs(&worker, 10, T0 + 2)
@@ -388,7 +443,15 @@ async fn an_empty_lease_writes_nothing(kind: Kind) {
             .unwrap()
             .is_empty()
     );
-    assert_eq!(seen(store.clone(), worker.clone()).await, T0 + 1);
+    // The leases are in the lease book; the worker's row is as it registered.
+    assert_eq!(store.job_counts().await.unwrap(), counts(0, 2, 0));
+    assert_eq!(seen(store.clone(), worker.clone()).await, T0);
+    // A submission marks it seen.
+    store
+        .submit_results(&worker, &[result(&leased[0], 1.0)], T0 + 3)
+        .await
+        .unwrap();
+    assert_eq!(seen(store.clone(), worker.clone()).await, T0 + 3);
 }
 
 #[tokio::test]
