@@ -26,6 +26,7 @@ use evo::{JobId, RunId};
 #[derive(Clone, Debug)]
 pub(crate) struct OpenJob {
     pub run_id: RunId,
+    pub generation: u32,
     pub seed: u64,
     /// The job belongs to its run's selection round.
     pub selection_round: bool,
@@ -204,14 +205,18 @@ impl LeaseBook {
         }
     }
 
-    /// Sets the jobs aside while their results are stored (each must be [`Standing::Current`]).
-    pub fn hold_for_storing(&mut self, jobs: &[JobId]) {
+    /// Sets the jobs aside while their results are stored (each must be [`Standing::Current`]);
+    /// returns them, in order.
+    pub fn hold_for_storing(&mut self, jobs: &[JobId]) -> Vec<OpenJob> {
+        let mut held = Vec::with_capacity(jobs.len());
         for job in jobs {
             if let Some(lease) = self.leased.remove(&job.0) {
                 self.release_hold(&lease.worker);
+                held.push(lease.job.clone());
                 self.storing.insert(job.0, lease);
             }
         }
+        held
     }
 
     /// The jobs' results are stored: they leave the book.

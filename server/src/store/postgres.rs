@@ -298,11 +298,14 @@ pub(super) async fn set_genome_fitness(conn: &mut Conn, fitness: &[(i64, f64)]) 
 /// counters of the generations and runs of the jobs stored. The statement returns one row: the
 /// worker known, the results stored, the generations whose last job this was, and the worker's
 /// and the live workers' threads a share of a lease is computed from (workers seen within
-/// `lease_ms` are live). The caller rolls it all back unless every result was stored.
+/// `lease_ms` are live). The caller rolls it all back unless every result was stored. (The
+/// statement counts the jobs stored per generation itself, so the book's count of them, which
+/// SQLite's statements bind, goes unused.)
 async fn store_results(
     conn: &mut Conn,
     worker: &WorkerKey,
     results: &[JobResult],
+    _per_generation: &BTreeMap<(RunId, u32), i64>,
     now: i64,
     lease_ms: i64,
 ) -> Result<work::StoredBatch> {
@@ -327,8 +330,7 @@ async fn store_results(
         switches.push(summary.map(|s| i64::from(s.behaviour_switches)));
         none_fractions.push(summary.map(|s| s.none_fraction));
     }
-    let sql = format!(
-        "WITH w AS (UPDATE workers SET last_seen_unix_ms = $1, jobs_done = jobs_done + $2 \
+    let sql = "WITH w AS (UPDATE workers SET last_seen_unix_ms = $1, jobs_done = jobs_done + $2 \
          WHERE worker_id = $3 AND secret_sha256 = $4 RETURNING threads), \
          r AS (SELECT * FROM unnest($5::BIGINT[], $6::TEXT[], $7::DOUBLE PRECISION[], \
          $8::BIGINT[], $9::TEXT[], $10::BIGINT[], $11::DOUBLE PRECISION[], $12::BIGINT[], \
@@ -339,7 +341,6 @@ async fn store_results(
          last_deposit_seconds = r.last_deposit, behaviour_switches = r.switches, \
          none_fraction = r.none_fraction, lease_token = r.token, worker_id = $3, \
          done_unix_ms = $1 FROM r WHERE jobs.job_id = r.id AND jobs.state = 'pending' \
-         AND {foraging} \
          RETURNING jobs.run_id, jobs.generation), \
          counts AS (SELECT run_id, generation, COUNT(*) AS n FROM stored \
          GROUP BY run_id, generation), \
@@ -357,10 +358,8 @@ async fn store_results(
          (SELECT threads FROM w), \
          coalesce((SELECT CAST(sum(threads) AS BIGINT) FROM workers WHERE worker_id = $3 \
          OR last_seen_unix_ms >= $14), 0) \
-         FROM n",
-        foraging = work::FORAGING_SUMMARY_WHERE_NEEDED,
-    );
-    let row = sqlx::query(sqlx::AssertSqlSafe(sql))
+         FROM n";
+    let row = sqlx::query(sql)
         .bind(now)
         .bind(results.len() as i64)
         .bind(worker.id.as_str())

@@ -821,6 +821,7 @@ async fn insert_round(
             job_id,
             OpenJob {
                 run_id,
+                generation,
                 seed: job.seed,
                 selection_round: kind == GenerationKind::Selection,
                 genes: genes[job.genome_index as usize].clone(),

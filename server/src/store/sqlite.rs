@@ -214,10 +214,12 @@ pub(super) async fn set_genome_fitness(conn: &mut Conn, fitness: &[(i64, f64)]) 
 /// Stores a batch of results, the common case of a submission but its lease, in one call to
 /// SQLite's thread (each call is two thread wake-ups, which cost more than the statements): the
 /// worker's counters, the results (one multi-row UPDATE per chunk, every value bound so floats
-/// are stored exactly, each on a job that is pending, with the token and worker of its lease),
-/// the counters of their generations and runs, and the worker's and the live workers' threads a
-/// share of a lease is computed from (workers seen within `lease_ms` are live). The caller rolls
-/// it all back unless every result was stored.
+/// are stored exactly, each on a job that is pending, with the token and worker of its lease;
+/// `changes()` counts them, with no row back per job), the counters of their generations and
+/// runs (`per_generation`: the batch's jobs per generation, from the lease book, so that no job
+/// is looked up again), and the worker's and the live workers' threads a share of a lease is
+/// computed from (workers seen within `lease_ms` are live). The caller rolls it all back unless
+/// every result was stored.
 ///
 /// The statements go as one query string whose rows are told apart by a tag in their first
 /// column; sqlx's SQLite driver runs the statements of one query in order, binding the
@@ -228,6 +230,7 @@ async fn store_results(
     conn: &mut Conn,
     worker: &WorkerKey,
     results: &[JobResult],
+    per_generation: &BTreeMap<(RunId, u32), i64>,
     now: i64,
     lease_ms: i64,
 ) -> Result<work::StoredBatch> {
@@ -268,37 +271,31 @@ async fn store_results(
         query.push_bind(worker_id);
         query.push(", done_unix_ms = ");
         query.push_bind(now);
-        query.push(" FROM r WHERE jobs.job_id = r.id AND jobs.state = 'pending' AND ");
-        query.push(work::FORAGING_SUMMARY_WHERE_NEEDED);
-        query.push(" RETURNING 'stored'");
+        query.push(" FROM r WHERE jobs.job_id = r.id AND jobs.state = 'pending'");
+        query.end_statement();
+        // How many rows the UPDATE stored, without a row back per job.
+        query.push("SELECT 'stored', changes()");
         query.end_statement();
     }
-    if !results.is_empty() {
-        // The counters count the batch's jobs; were any of them not stored, the caller rolls
-        // everything back.
-        let ids = json_of_results(results);
-        query.push(
-            "UPDATE generations SET jobs_done = jobs_done + b.n FROM (SELECT run_id, \
-             generation, COUNT(*) AS n FROM jobs WHERE job_id ",
-        );
-        query.push(IN_JSON_IDS_OPEN);
-        query.push_bind(ids.clone());
-        query.push(IN_JSON_IDS_CLOSE);
-        query.push(
-            " GROUP BY run_id, generation) AS b WHERE generations.run_id = b.run_id \
-             AND generations.generation = b.generation RETURNING 'generation', \
-             generations.run_id, generations.generation, \
-             generations.jobs_done = generations.jobs_total",
-        );
+    // The counters count the batch's jobs (their generations are the lease book's); were any
+    // of them not stored, the caller rolls everything back.
+    let mut per_run: BTreeMap<RunId, i64> = BTreeMap::new();
+    for (&(run_id, generation), &jobs) in per_generation {
+        *per_run.entry(run_id).or_default() += jobs;
+        query.push("UPDATE generations SET jobs_done = jobs_done + ");
+        query.push_bind(jobs);
+        query.push(" WHERE run_id = ");
+        query.push_bind(run_id.0);
+        query.push(" AND generation = ");
+        query.push_bind(i64::from(generation));
+        query.push(" RETURNING 'generation', run_id, generation, jobs_done = jobs_total");
         query.end_statement();
-        query.push(
-            "UPDATE runs SET jobs_done = jobs_done + b.n FROM (SELECT run_id, COUNT(*) AS n \
-             FROM jobs WHERE job_id ",
-        );
-        query.push(IN_JSON_IDS_OPEN);
-        query.push_bind(ids);
-        query.push(IN_JSON_IDS_CLOSE);
-        query.push(" GROUP BY run_id) AS b WHERE runs.run_id = b.run_id");
+    }
+    for (run_id, jobs) in per_run {
+        query.push("UPDATE runs SET jobs_done = jobs_done + ");
+        query.push_bind(jobs);
+        query.push(" WHERE run_id = ");
+        query.push_bind(run_id.0);
         query.end_statement();
     }
     work::push_worker_counts(&mut query, worker, now, lease_ms);
@@ -307,7 +304,7 @@ async fn store_results(
         let part: &str = row.try_get(0)?;
         match part {
             "worker" => batch.worker_known = true,
-            "stored" => batch.stored += 1,
+            "stored" => batch.stored += row.try_get::<i64, _>(1)? as usize,
             "generation" => {
                 if row.try_get::<bool, _>(3)? {
                     let generation = row.try_get::<i64, _>(2)? as u32;
@@ -319,12 +316,6 @@ async fn store_results(
         }
     }
     Ok(batch)
-}
-
-/// The batch's job ids as a JSON array (for `json_each`).
-fn json_of_results(results: &[JobResult]) -> String {
-    let ids: Vec<String> = results.iter().map(|r| r.job_id.to_string()).collect();
-    format!("[{}]", ids.join(","))
 }
 
 /// The writer's own automatic checkpoint starts at this many WAL pages (about 40 MB), a backstop:

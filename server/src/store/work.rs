@@ -31,7 +31,7 @@ use crate::store::requests::*;
 /// Every pending job, oldest first, with what a lease hands out: seed, run, genome and its
 /// weights, and whether the job is its run's selection round's.
 const PENDING_JOBS: &str = "SELECT j.job_id, j.run_id, j.seed, j.genome_id, g.weights, \
-    n.kind FROM jobs j JOIN genomes g ON g.genome_id = j.genome_id \
+    n.kind, j.generation FROM jobs j JOIN genomes g ON g.genome_id = j.genome_id \
     JOIN generations n ON n.run_id = j.run_id AND n.generation = j.generation \
     WHERE j.state = 'pending' ORDER BY j.job_id";
 
@@ -73,6 +73,7 @@ impl Engine {
                 row.try_get(0)?,
                 OpenJob {
                     run_id: RunId(row.try_get(1)?),
+                    generation: row.try_get::<i64, _>(6)? as u32,
                     seed: row.try_get::<i64, _>(2)? as u64,
                     selection_round: row.try_get::<String, _>(5)? == "selection",
                     genes: weights,
@@ -439,26 +440,42 @@ impl Engine {
         let mut writer = self.writer.acquire().await?;
         let mut tx = sqlx::Connection::begin(&mut *writer).await?;
         let mut held = WriterHeld::start(WriterOperation::Submit);
-        let current = {
+        let held_jobs = {
             let mut book = self.book.lock();
             let current = results.iter().all(|result| {
                 book.standing(result.job_id, &worker.id, &result.lease_token, now)
                     == Standing::Current
             });
-            if current {
-                book.hold_for_storing(&job_ids);
-            }
-            current
+            current.then(|| book.hold_for_storing(&job_ids))
         };
-        if !current {
+        let Some(held_jobs) = held_jobs else {
             Self::check_worker_known(&mut tx, &worker).await?;
             let problems = diagnose_batch(&mut tx, &self.book, &worker.id, &results, now).await?;
             tx.rollback().await?;
             return Err(batch_error_or_changed(problems));
-        }
+        };
         let stored = async {
-            let batch =
-                super::store_results(&mut tx, &worker, &results, now, self.lease_ms).await?;
+            if !self
+                .summaries_where_needed(&mut tx, &results, &held_jobs)
+                .await?
+            {
+                return Ok(Err(()));
+            }
+            let mut per_generation: BTreeMap<(RunId, u32), i64> = BTreeMap::new();
+            for job in &held_jobs {
+                *per_generation
+                    .entry((job.run_id, job.generation))
+                    .or_default() += 1;
+            }
+            let batch = super::store_results(
+                &mut tx,
+                &worker,
+                &results,
+                &per_generation,
+                now,
+                self.lease_ms,
+            )
+            .await?;
             if !batch.worker_known {
                 return Err(unknown_worker(&worker));
             }
@@ -509,6 +526,27 @@ impl Engine {
         changes.runs.sort_unstable();
         changes.runs.dedup();
         Ok((changes, counts))
+    }
+
+    /// Whether every result of a foraging trial among `results` carries its foraging summary
+    /// (`jobs`: the results' jobs, in order), from the jobs' tasks.
+    async fn summaries_where_needed(
+        &self,
+        conn: &mut Conn,
+        results: &[JobResult],
+        jobs: &[OpenJob],
+    ) -> Result<bool> {
+        for (result, job) in results.iter().zip(jobs) {
+            if result.foraging.is_none()
+                && self
+                    .task_template(conn, job.run_id, job.selection_round)
+                    .await?
+                    .is_foraging()
+            {
+                return Ok(false);
+            }
+        }
+        Ok(true)
     }
 
     /// The lease that follows an accepted submission: the worker's share from the book. The
@@ -632,14 +670,6 @@ fn batch_error_or_changed(problems: Vec<Problem>) -> Error {
     batch_error(problems)
 }
 
-/// The condition, on a `jobs` row being stored from a result row `r` (column `cylinders`), that
-/// a foraging trial's result carries its foraging summary: it may lack one only when the job is
-/// not a foraging trial (a salience run's, or a selection round's run in the foraging arena).
-pub(super) const FORAGING_SUMMARY_WHERE_NEEDED: &str = "(r.cylinders IS NOT NULL OR NOT EXISTS (SELECT 1 FROM runs x \
-     JOIN generations n ON n.run_id = x.run_id WHERE x.run_id = jobs.run_id \
-     AND n.generation = jobs.generation AND (x.behaviour = 'salience' \
-     OR (x.selection_in_foraging = 1 AND n.kind = 'selection'))))";
-
 /// What an engine's `store_results` found.
 #[derive(Default)]
 pub(super) struct StoredBatch {
@@ -714,6 +744,11 @@ pub(crate) struct TaskTemplate {
 }
 
 impl TaskTemplate {
+    /// The task is a foraging trial (whose result carries a foraging summary).
+    fn is_foraging(&self) -> bool {
+        matches!(self.task, TaskSpec::Foraging(_))
+    }
+
     /// The task with a job's genome in its slot.
     pub(super) fn with_genome(self, genes: Vec<f64>) -> TaskSpec {
         let mut task = self.task;
