@@ -97,6 +97,23 @@ impl Engine {
         Ok(open.is_some())
     }
 
+    /// Runs `write` in one durable transaction ([`Engine::durable_write`]) with the list of the
+    /// jobs it writes, and hands them to the lease book once it has committed.
+    async fn write_jobs<T>(
+        &self,
+        write: impl AsyncFnOnce(&mut Conn, &mut NewJobs) -> Result<T>,
+    ) -> Result<T> {
+        let (value, fresh) = self
+            .durable_write(async |conn: &mut Conn| {
+                let mut fresh = NewJobs::default();
+                let value = write(conn, &mut fresh).await?;
+                Ok((value, fresh))
+            })
+            .await?;
+        self.add_to_book(fresh);
+        Ok(value)
+    }
+
     /// Creates a run. With `depends_on` runs that have not all finished it waits; otherwise it
     /// starts at once (a salience run needs finished wall-seek, corner-seek and cylinder-seek runs
     /// among its dependencies). Returns the run id and the changes.
@@ -110,16 +127,11 @@ impl Engine {
         let engine = self.clone();
         let (name, params, depends_on) = (name.to_owned(), params.clone(), depends_on.to_vec());
         to_the_end(async move {
-            let (created, fresh) = engine
-                .durable_write(async |conn: &mut Conn| {
-                    let mut fresh = NewJobs::default();
-                    let created =
-                        create_run_in(conn, &name, &params, &depends_on, now, &mut fresh).await?;
-                    Ok((created, fresh))
+            engine
+                .write_jobs(async |conn: &mut Conn, fresh: &mut NewJobs| {
+                    create_run_in(conn, &name, &params, &depends_on, now, fresh).await
                 })
-                .await?;
-            engine.add_to_book(fresh);
-            Ok(created)
+                .await
         })
         .await
     }
@@ -136,17 +148,11 @@ impl Engine {
         let engine = self.clone();
         let (name, params, weights) = (name.to_owned(), params.clone(), weights.to_vec());
         to_the_end(async move {
-            let (created, fresh) = engine
-                .durable_write(async |conn: &mut Conn| {
-                    let mut fresh = NewJobs::default();
-                    let created =
-                        create_trained_run_in(conn, &name, &params, &weights, now, &mut fresh)
-                            .await?;
-                    Ok((created, fresh))
+            engine
+                .write_jobs(async |conn: &mut Conn, fresh: &mut NewJobs| {
+                    create_trained_run_in(conn, &name, &params, &weights, now, fresh).await
                 })
-                .await?;
-            engine.add_to_book(fresh);
-            Ok(created)
+                .await
         })
         .await
     }
@@ -180,11 +186,10 @@ impl Engine {
         cylinder_weights: Option<&[f64]>,
         now: i64,
     ) -> Result<(Vec<RunId>, Changes)> {
-        let (ids, mut changes, fresh) = self
-            .durable_write(async |tx: &mut Conn| {
-                let mut fresh = NewJobs::default();
+        let (ids, mut changes) = self
+            .write_jobs(async |tx: &mut Conn, fresh: &mut NewJobs| {
                 let mut created =
-                    vec![create_run_in(&mut *tx, "wall-seek", wall, &[], now, &mut fresh).await?];
+                    vec![create_run_in(&mut *tx, "wall-seek", wall, &[], now, fresh).await?];
                 match cylinder_weights {
                     Some(weights) => {
                         let trained = create_trained_run_in(
@@ -193,7 +198,7 @@ impl Engine {
                             cylinder,
                             weights,
                             now,
-                            &mut fresh,
+                            fresh,
                         )
                         .await?;
                         // A corner-seek run that selects in foraging trials needs wall-seek's output
@@ -210,14 +215,14 @@ impl Engine {
                                 corner,
                                 &corner_inputs,
                                 now,
-                                &mut fresh,
+                                fresh,
                             )
                             .await?,
                         );
                         created.push(trained);
                         let inputs = [created[0].0, created[1].0, created[2].0];
                         created.push(
-                            create_run_in(&mut *tx, "salience", salience, &inputs, now, &mut fresh)
+                            create_run_in(&mut *tx, "salience", salience, &inputs, now, fresh)
                                 .await?,
                         );
                     }
@@ -227,7 +232,7 @@ impl Engine {
                             ..corner.clone()
                         };
                         created.push(
-                            create_run_in(&mut *tx, "corner-seek", &corner, &[], now, &mut fresh)
+                            create_run_in(&mut *tx, "corner-seek", &corner, &[], now, fresh)
                                 .await?,
                         );
                     }
@@ -236,10 +241,9 @@ impl Engine {
                 let changes = Changes {
                     runs: created.into_iter().flat_map(|(_, c)| c.runs).collect(),
                 };
-                Ok((ids, changes, fresh))
+                Ok((ids, changes))
             })
             .await?;
-        self.add_to_book(fresh);
         changes.runs.sort_unstable();
         changes.runs.dedup();
         Ok((ids, changes))
