@@ -366,12 +366,12 @@ impl Engine {
     /// batch completed among them).
     ///
     /// The results are checked against the lease book first (each under this worker's current
-    /// lease with its token, not expired) and set aside there while they are stored. The common
-    /// case is then one call to SQLite's thread for the results and one for the commit: one
-    /// UPDATE per chunk of results stores exactly the results whose jobs are pending (a foraging
-    /// trial's with a foraging summary). When it stores fewer than the batch, the transaction is
-    /// rolled back, the leases are put back as they were, nothing is leased and the batch is
-    /// checked result by result to say what is wrong.
+    /// lease with its token, not expired) and set aside there while they are stored; a foraging
+    /// trial's result must carry its summary (checked against the run's cached task). The
+    /// common case is then one call to SQLite's thread for the results and one for the commit:
+    /// one UPDATE per chunk of results stores exactly the results whose jobs are pending. When
+    /// anything is amiss, the transaction is rolled back, the leases are put back as they were,
+    /// nothing is leased and the batch is checked result by result to say what is wrong.
     pub async fn submit_and_lease(
         &self,
         worker: &WorkerKey,
