@@ -87,12 +87,11 @@ impl LeaseBook {
     /// Adds the pending jobs a transaction wrote (or the store read at its start), once it has
     /// committed; a job at or below the largest id the book has had is left out.
     pub fn add_pending(&mut self, fresh: NewJobs) {
+        // Every job the book holds (pending, leased or being stored) has an id at or below
+        // `loaded_through`, so this one test keeps out every job it has had.
         for (id, job) in fresh.jobs {
-            if id > self.loaded_through
-                && !self.leased.contains_key(&id)
-                && !self.storing.contains_key(&id)
-            {
-                self.pending.entry(id).or_insert(job);
+            if id > self.loaded_through {
+                self.pending.insert(id, job);
             }
         }
         self.loaded_through = self.loaded_through.max(fresh.through);
