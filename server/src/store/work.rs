@@ -620,6 +620,8 @@ impl Engine {
     }
 
     /// Counts of jobs by state: the open ones from the book, the done ones from the database.
+    /// Not one snapshot: a submission that completes a generation commits its results (done
+    /// here at once) a moment before it hands the next generation's jobs to the book.
     pub async fn job_counts(&self) -> Result<JobCounts> {
         let done: Vec<i64> = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state = 'done'")
             .fetch_all(&self.reader)

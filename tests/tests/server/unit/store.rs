@@ -159,22 +159,24 @@ async fn a_submission_whose_caller_goes_away_still_ends(kind: Kind) {
                 }
             }
         }
-        let mut stored = false;
+        // The submission has ended once its results are done and the next generation's jobs
+        // are in the book: the counts read the done jobs from the database and the open ones
+        // from the book, which the submission fills just after its commit.
+        let ended = counts(4, 0, done_before + 4);
+        let mut seen = store.job_counts().await.unwrap();
         for _ in 0..500 {
-            let counts = store.job_counts().await.unwrap();
-            if counts.done == done_before + 4 && counts.leased == 0 {
-                stored = true;
+            if seen == ended {
                 break;
             }
             tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+            seen = store.job_counts().await.unwrap();
         }
-        assert!(stored, "the dropped submission {polls} was not stored");
-        let counts = store.job_counts().await.unwrap();
         assert_eq!(
-            total(counts),
-            4 * (polls + 2),
-            "jobs lost or doubled at drop {polls}: {counts:?}"
+            seen, ended,
+            "the dropped submission {polls} did not end with its results stored and the next \
+             generation open (a job lost or doubled?)"
         );
+        assert_eq!(total(seen), 4 * (polls + 2), "jobs at drop {polls}");
     }
     assert_eq!(store.run(run_id).await.unwrap().jobs_done, 20);
 }
