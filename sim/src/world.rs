@@ -19,8 +19,9 @@
 //!   positions of the step.
 //! - **IR sensing**: the walls' bounding boxes are computed once (walls never move); each step
 //!   the walls and free cylinders whose boxes meet the robot's sensing box are collected, and each
-//!   sensor's rays are cast with parry's ray-shape test against only those of them whose box its
-//!   50 mm reach overlaps (none at all in open floor). No query pipeline is involved, so the
+//!   ray is cast with parry's ray-shape test against only those of them whose box meets the ray's
+//!   own box, from its origin to its end 50 mm on, widened by [`RAY_BOX_MARGIN`] (none at all
+//!   in open floor; about half the casts of testing each sensor's 50 mm square instead). No query pipeline is involved, so the
 //!   readings do not depend on whether rapier's pipeline stepped. Readings are computed once per
 //!   step and cached.
 //! - **Fast stepping** ([`Stepping::Fast`], opt-in; [`Stepping::Full`] is the default): while the robot's body is more than
@@ -89,6 +90,11 @@ const RAY_COUNT: usize = IR_SENSOR_COUNT * RAYS_PER_SENSOR;
 /// to full stepping and the worst differs by 0.18 % of its fitness; at 0.5 mm the engine steps
 /// as often, but only 70 % are identical and the worst differs by 8.5 %.
 pub const FREE_STEP_CLEARANCE: f64 = 0.002;
+/// How much a ray's bounding box (from its origin to its end at [`IR_RANGE`]) is widened before
+/// the shapes it cannot meet are left out of its ray casts: 0.1 mm, thousands of times f32's
+/// rounding at the arena's scale, so a cast left out could only have missed, and the readings
+/// are bit for bit those of casting against every shape in range.
+const RAY_BOX_MARGIN: f32 = 1e-4;
 
 /// How [`World::step`] advances the physics.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -551,16 +557,19 @@ impl Robot {
         let (sin, cos) = (pose.heading as f32).sin_cos();
         let rotate = |v: [f32; 2]| Vector::new(cos * v[0] - sin * v[1], sin * v[0] + cos * v[1]);
         let range = IR_RANGE as f32;
+        let margin = Vector::splat(RAY_BOX_MARGIN);
         let mut nearest = [f32::INFINITY; IR_SENSOR_COUNT];
         for (sensor, rays) in arena.rays.chunks_exact(RAYS_PER_SENSOR).enumerate() {
             let origin = centre + rotate(rays[0].origin);
-            let sensor_box =
-                Aabb::new(origin - Vector::splat(range), origin + Vector::splat(range));
             for ray in rays {
-                let world_ray = Ray::new(origin, rotate(ray.direction));
+                let direction = rotate(ray.direction);
+                let world_ray = Ray::new(origin, direction);
+                // Only a shape whose box meets the ray's own box can be hit within range.
+                let end = origin + direction * range;
+                let ray_box = Aabb::new(origin.min(end) - margin, origin.max(end) + margin);
                 let hit = nearby
                     .iter()
-                    .filter(|shape| shape.aabb.intersects(&sensor_box))
+                    .filter(|shape| shape.aabb.intersects(&ray_box))
                     .filter_map(|shape| {
                         let collider = &arena.physics.colliders[shape.collider];
                         collider
