@@ -16,7 +16,7 @@
 //! was), so no lease hands it out meanwhile.
 
 use std::{
-    collections::{BTreeMap, HashMap},
+    collections::{BTreeMap, BTreeSet, HashMap},
     sync::Arc,
 };
 
@@ -155,12 +155,14 @@ impl LeaseBook {
         self.held_by.get(worker).copied().unwrap_or(0)
     }
 
-    /// The leases `worker` holds whose deadline is at or after `now`.
-    pub fn held_unexpired(&self, worker: &str, now: i64) -> u64 {
-        self.leased
-            .values()
-            .filter(|lease| lease.worker == worker && lease.deadline >= now)
-            .count() as u64
+    /// The leases each worker holds whose deadline is at or after `now` (workers holding none
+    /// are absent): one pass over the leases, whatever the number of workers asked about.
+    pub fn held_unexpired_by_worker(&self, now: i64) -> HashMap<&str, u64> {
+        let mut held: HashMap<&str, u64> = HashMap::with_capacity(self.held_by.len());
+        for lease in self.leased.values().filter(|lease| lease.deadline >= now) {
+            *held.entry(lease.worker.as_str()).or_default() += 1;
+        }
+        held
     }
 
     /// Every worker holding a lease, expired or not, in order.
@@ -177,15 +179,17 @@ impl LeaseBook {
 
     /// The (run, worker) pairs of the unexpired leases (deadline at or after `now`), in order.
     pub fn lease_holders(&self, now: i64) -> Vec<(RunId, String)> {
-        let mut pairs: Vec<(RunId, String)> = self
+        // Distinct pairs first, so a worker's name is copied once per run, not once per lease.
+        let pairs: BTreeSet<(RunId, &str)> = self
             .leased
             .values()
             .filter(|lease| lease.deadline >= now)
-            .map(|lease| (lease.job.run_id, lease.worker.clone()))
+            .map(|lease| (lease.job.run_id, lease.worker.as_str()))
             .collect();
-        pairs.sort_unstable();
-        pairs.dedup();
         pairs
+            .into_iter()
+            .map(|(run_id, worker)| (run_id, worker.to_owned()))
+            .collect()
     }
 
     /// How the book sees a result for `job` under `token` from `worker` at `now`.

@@ -604,11 +604,12 @@ impl Engine {
         .fetch_all(&self.reader)
         .await?;
         let book = self.book.lock();
+        let held = book.held_unexpired_by_worker(now);
         rows.iter()
             .map(|row| {
                 let worker_id: String = row.try_get("worker_id")?;
                 Ok(WorkerSeen {
-                    jobs_held: book.held_unexpired(&worker_id, now) as u32,
+                    jobs_held: held.get(worker_id.as_str()).copied().unwrap_or(0) as u32,
                     worker_id,
                     hostname: row.try_get("hostname")?,
                     threads: row.try_get::<i64, _>("threads")? as u32,

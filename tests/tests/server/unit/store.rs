@@ -96,6 +96,7 @@ on_both_engines!(
     idle_registrations_are_retired_and_provenance_is_kept,
     leases_take_the_oldest_pending_jobs_wherever_they_lie,
     a_submission_whose_caller_goes_away_still_ends,
+    the_workers_seen_hold_their_own_unexpired_leases,
 );
 
 /// On PostgreSQL the references written on the hot path are not declared
@@ -191,6 +192,43 @@ async fn futures_poll_once<F: std::future::Future>(future: std::pin::Pin<&mut F>
         std::task::Poll::Ready(ready)
     })
     .await
+}
+
+/// The status's workers each count the leases they hold whose deadline has not passed, and
+/// only theirs.
+async fn the_workers_seen_hold_their_own_unexpired_leases(kind: Kind) {
+    let (_dir, store, _) = store_with_run(kind, 8, 2, 10).await;
+    let first = store.register_worker("a", 1, "v", T0).await.unwrap();
+    let second = store.register_worker("b", 1, "v", T0).await.unwrap();
+    store.register_worker("c", 1, "v", T0).await.unwrap();
+    let first_jobs = store.lease_jobs(&first, 2, T0).await.unwrap().len() as u32;
+    let second_jobs = store
+        .lease_jobs(&second, 3, T0 + 5_000)
+        .await
+        .unwrap()
+        .len() as u32;
+    assert!(
+        first_jobs > 0 && second_jobs > 0,
+        "leased {first_jobs} and {second_jobs}"
+    );
+    let held = |seen: Vec<evolve_server::store::WorkerSeen>| -> Vec<(String, u32)> {
+        let mut held: Vec<(String, u32)> = seen
+            .into_iter()
+            .map(|worker| (worker.hostname, worker.jobs_held))
+            .collect();
+        held.sort();
+        held
+    };
+    let at = |host: &str, jobs: u32| (host.to_owned(), jobs);
+    assert_eq!(
+        held(store.workers_seen_since(T0, T0 + 5_000).await.unwrap()),
+        [at("a", first_jobs), at("b", second_jobs), at("c", 0)]
+    );
+    // Past the first lease's deadline (the reaper has not run), it no longer counts.
+    assert_eq!(
+        held(store.workers_seen_since(T0, T0 + 10_001).await.unwrap()),
+        [at("a", 0), at("b", second_jobs), at("c", 0)]
+    );
 }
 
 async fn the_reaper_requeues_only_expired_leases(kind: Kind) {
