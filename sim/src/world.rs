@@ -21,9 +21,9 @@
 //!   the walls and free cylinders whose boxes meet the robot's sensing box are collected, and each
 //!   ray is cast with parry's ray-shape test against only those of them whose box meets the ray's
 //!   own box, from its origin to its end 50 mm on, widened by [`RAY_BOX_MARGIN`] (none at all
-//!   in open floor; about half the casts of testing each sensor's 50 mm square instead). No query pipeline is involved, so the
-//!   readings do not depend on whether rapier's pipeline stepped. Readings are computed once per
-//!   step and cached.
+//!   in open floor; about half the casts of testing each sensor's 50 mm square instead). No
+//!   query pipeline is involved, so the readings do not depend on whether rapier's pipeline
+//!   stepped. Readings are computed once per step and cached.
 //! - **Fast stepping** ([`Stepping::Fast`], opt-in; [`Stepping::Full`] is the default): while the robot's body is more than
 //!   [`FREE_STEP_CLEARANCE`] (2 mm, rapier's prediction distance) beyond its own travel in the step from every wall and free
 //!   cylinder, has no contact left from the last engine step, every free cylinder is asleep, and
