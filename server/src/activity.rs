@@ -10,8 +10,8 @@
 //! **Cost**: a submission only appends its worker and job ids to a queue here (no store access
 //! on the workers' path). A status request attributes the queued ids to their runs with one
 //! primary-key read per few thousand ids ([`crate::store::Store::runs_of_jobs`]) and takes the
-//! lease holders from the lease book in one pass over its leases: never the history. Ids older than the window are
-//! dropped unread, so the queue holds at most a minute of results.
+//! lease holders from the lease book in one pass over its leases: never the history. Ids older
+//! than the window are dropped unread, so the queue holds at most a minute of results.
 
 use std::{
     collections::{BTreeMap, BTreeSet, VecDeque},

@@ -7,8 +7,8 @@
 //! times it. The robot drives with a fixed obstacle-avoiding rule so it meets walls like a trial.
 //! [`crate::World`] is cheaper even when it steps the pipeline every step
 //! ([`crate::Stepping::Full`]): it casts each ray only against the colliders whose boxes meet
-//! the ray's own, while this loop casts all 24 rays through the BVH. `evolve-cli bench` prints the
-//! figures.
+//! the ray's own, while this loop casts all 24 rays through the BVH. `evolve-cli bench` prints
+//! the figures.
 
 use rapier2d::prelude::{
     ColliderBuilder, IntegrationParameters, PhysicsWorld, QueryFilter, Ray, RigidBodyBuilder,

@@ -91,7 +91,7 @@ const RAY_COUNT: usize = IR_SENSOR_COUNT * RAYS_PER_SENSOR;
 /// as often, but only 70 % are identical and the worst differs by 8.5 %.
 pub const FREE_STEP_CLEARANCE: f64 = 0.002;
 /// How much a ray's bounding box (from its origin to its end at [`IR_RANGE`]) is widened before
-/// the shapes it cannot meet are left out of its ray casts: 0.1 mm, thousands of times f32's
+/// the shapes it cannot meet are left out of its ray casts: 0.1 mm, over a thousand times f32's
 /// rounding at the arena's scale, so a cast left out could only have missed, and the readings
 /// are bit for bit those of casting against every shape in range.
 const RAY_BOX_MARGIN: f32 = 1e-4;
