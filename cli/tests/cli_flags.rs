@@ -450,3 +450,24 @@ fn forage_takes_a_salience_genome_file_and_rejects_a_broken_one() {
         stderr(&output)
     );
 }
+
+#[test]
+fn bench_times_every_kind_of_run_and_the_floor() {
+    let output = cli(&["bench", "--trials", "1", "--steps", "60", "--batch", "2"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let text = stdout(&output);
+    for row in [
+        "wall-seek trial, full stepping",
+        "corner-seek trials, batched by 2",
+        "corner-seek bare rapier loop",
+        "foraging run, fast stepping",
+        "rapier's floor, robots sliding along a wall",
+        "us per robot-step 2 in one world",
+        "ms at any batch size",
+    ] {
+        assert!(text.contains(row), "bench does not print {row:?}:\n{text}");
+    }
+    let zero = cli(&["bench", "--batch", "0"]);
+    assert!(!zero.status.success());
+    assert!(stderr(&zero).contains("--batch"), "{}", stderr(&zero));
+}

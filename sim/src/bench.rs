@@ -9,10 +9,13 @@
 //! ([`crate::Stepping::Full`]): it casts each ray only against the colliders whose boxes meet
 //! the ray's own, while this loop casts all 24 rays through the BVH. `evolve-cli bench` prints
 //! the figures.
+//!
+//! [`contact_floor`] is the other reference: the least a rapier2d pipeline step costs while a
+//! robot touches a wall (robots sliding along one wall, nothing else in the world, no rays), the
+//! floor under any trial in which rapier resolves every contact.
 
 use rapier2d::prelude::{
-    ColliderBuilder, IntegrationParameters, PhysicsWorld, QueryFilter, Ray, RigidBodyBuilder,
-    Vector,
+    ColliderBuilder, PhysicsWorld, QueryFilter, Ray, RigidBodyBuilder, Vector,
 };
 
 use crate::scenario::Scenario;
@@ -22,20 +25,7 @@ use crate::scenario::Scenario;
 /// ray hits and the final position (so the work cannot be optimised away). The seed only offsets
 /// the start pose within the scenario's floor.
 pub fn bare_rapier_loop(scenario: &Scenario, steps: u32, seed: u64) -> f64 {
-    let mut integration_parameters = IntegrationParameters {
-        dt: 1.0 / 150.0,
-        length_unit: 0.1,
-        ..IntegrationParameters::default()
-    };
-    integration_parameters.contact_softness.natural_frequency = 120.0;
-    integration_parameters
-        .static_contact_softness
-        .natural_frequency = 120.0;
-    let mut physics = PhysicsWorld {
-        gravity: Vector::ZERO,
-        integration_parameters,
-        ..PhysicsWorld::default()
-    };
+    let mut physics = empty_world();
     for wall in &scenario.walls {
         physics.colliders.insert(
             ColliderBuilder::cuboid(wall.half_extents[0] as f32, wall.half_extents[1] as f32)
@@ -110,6 +100,57 @@ pub fn bare_rapier_loop(scenario: &Scenario, steps: u32, seed: u64) -> f64 {
     checksum + f64::from(end.x) + f64::from(end.y)
 }
 
+/// Steps `steps` pipeline steps of a world holding one long static wall and `robots` discs (the
+/// robot's radius and mass, 0.1 m apart so they never meet) each driven into the wall and along
+/// it every step, so every disc is in contact in every step: the cheapest world in which rapier
+/// resolves one contact per robot. Returns a checksum of the final positions. Divide its time by
+/// `robots × steps` for the floor per robot-step.
+pub fn contact_floor(robots: u32, steps: u32) -> f64 {
+    let mut physics = empty_world();
+    let length = 0.1 * robots as f32 + 2.0;
+    physics.colliders.insert(
+        ColliderBuilder::cuboid(length / 2.0, 0.01)
+            .translation(Vector::new(length / 2.0, 0.0))
+            .friction(0.0),
+    );
+    let discs: Vec<_> = (0..robots)
+        .map(|k| {
+            physics
+                .insert(
+                    RigidBodyBuilder::dynamic()
+                        .translation(Vector::new(0.1 + 0.1 * k as f32, 0.01 + 0.0275))
+                        .can_sleep(false),
+                    ColliderBuilder::ball(0.0275).mass(0.08).friction(0.2),
+                )
+                .0
+        })
+        .collect();
+    for _ in 0..steps {
+        for &disc in &discs {
+            // Along the wall at cruising speed, and a little into it.
+            physics.bodies[disc].set_linvel(Vector::new(0.1, -0.02), true);
+        }
+        physics.step();
+    }
+    discs
+        .iter()
+        .map(|&disc| {
+            let at = physics.bodies[disc].translation();
+            f64::from(at.x) + f64::from(at.y)
+        })
+        .sum()
+}
+
+/// A world with no gravity (the arena is seen from above) stepped as [`crate::World`] steps
+/// its own: one step per control step, the same length unit and contact stiffness.
+fn empty_world() -> PhysicsWorld {
+    PhysicsWorld {
+        gravity: Vector::ZERO,
+        integration_parameters: crate::world::integration_parameters(),
+        ..PhysicsWorld::default()
+    }
+}
+
 fn heading_radians(degrees: f32) -> f32 {
     degrees.to_radians()
 }
@@ -126,5 +167,17 @@ mod tests {
         assert_eq!(a.to_bits(), bare_rapier_loop(&scenario, 600, 3).to_bits());
         // Ray hits add to the checksum beyond the final position alone.
         assert!(a > 2.0, "checksum {a}");
+    }
+
+    #[test]
+    fn the_floor_discs_slide_along_the_wall_without_passing_it() {
+        let steps = 150;
+        let checksum = contact_floor(3, steps);
+        // Three discs start at x = 0.1, 0.2, 0.3 at the wall's face (y = 0.0375) and slide 1 s
+        // at 0.1 m/s: x grows by 0.1 each, and the wall holds y near the face.
+        let start = (0.1 + 0.2 + 0.3) + 3.0 * 0.0375;
+        let moved = checksum - start;
+        assert!((moved - 0.3).abs() < 0.02, "moved {moved}");
+        assert_eq!(checksum.to_bits(), contact_floor(3, steps).to_bits());
     }
 }

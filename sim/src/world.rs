@@ -949,7 +949,7 @@ impl WorldBatch {
 }
 
 /// One step per control step, at the objects' length scale, with stiff contacts.
-fn integration_parameters() -> IntegrationParameters {
+pub(crate) fn integration_parameters() -> IntegrationParameters {
     let mut parameters = IntegrationParameters {
         dt: CONTROL_STEP_SECONDS as f32,
         length_unit: LENGTH_UNIT,

@@ -2,7 +2,8 @@
 //! (rapier's pipeline skipped while nothing can touch the robot), with its full stepping (the
 //! pipeline every control step), in a batch of trials stepped together (`--batch`, the full
 //! stepping's results bit for bit), and of a bare rapier2d loop with the same bodies and rays
-//! (`sim::bench::bare_rapier_loop`), measured side by side in one run.
+//! (`sim::bench::bare_rapier_loop`), measured side by side in one run, and rapier's floor under
+//! them: robots sliding along a wall with nothing else to do (`sim::bench::contact_floor`).
 //!
 //! Meant for `cargo run --release -p evolve-cli -- bench`. The trials drive forage's hand-made
 //! reference controllers (an obstacle avoider for wall-seek, a wall follower for corner-seek), so
@@ -51,6 +52,8 @@ struct Timings {
     batched: [f64; 2],
     bare: [f64; 2],
     foraging: [f64; 2],
+    /// Per robot-step of `sim::bench::contact_floor`: one robot alone (0), a batch's worth (1).
+    floor: [f64; 2],
 }
 
 /// Elapsed and on-CPU time of one piece of work.
@@ -146,6 +149,18 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let mut contact_steps = [0u64; 2];
     for round in 0..args.trials {
         let seed = evo::derive_seed(2007, &[u64::from(round)]);
+        for (slot, robots) in [1, args.batch].into_iter().enumerate() {
+            let measured = time(|| sim::bench::contact_floor(robots, args.steps));
+            let per_robot = f64::from(robots);
+            add(
+                |t| &mut t.floor,
+                slot,
+                Measured {
+                    elapsed: measured.elapsed / per_robot,
+                    cpu: measured.cpu / per_robot,
+                },
+            );
+        }
         for (slot, stepping) in [Stepping::Fast, Stepping::Full].into_iter().enumerate() {
             let config = forage::ForagingConfig {
                 seed,
@@ -273,6 +288,36 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             simulated
         );
     }
+    // The floor: what rapier's pipeline costs per robot-step while a robot touches a wall, so
+    // what the steps in contact cost at the least while rapier resolves every contact. A world
+    // of `batch` robots shares its fixed work; what each robot adds beyond it (the marginal
+    // cost) bounds a trial from below at any batch size.
+    let corner_contact_steps = contact_steps[1] as f64 / n;
+    let floor_alone = cpu.floor[0] / n / f64::from(args.steps);
+    let floor_batched = cpu.floor[1] / n / f64::from(args.steps);
+    let batch = f64::from(args.batch);
+    let marginal = if args.batch > 1 {
+        (floor_batched * batch - floor_alone) / (batch - 1.0)
+    } else {
+        floor_alone
+    };
+    println!(
+        "rapier's floor, robots sliding along a wall (sim::bench::contact_floor): {:.3} us per \
+         step alone, {:.3} us per robot-step {} in one world, {:.3} us per step each robot adds",
+        floor_alone * 1e6,
+        floor_batched * 1e6,
+        args.batch,
+        marginal * 1e6,
+    );
+    println!(
+        "so corner-seek's {:.0} steps in contact per trial cost at least {:.3} ms alone, {:.3} ms \
+         batched by {}, {:.3} ms at any batch size",
+        corner_contact_steps,
+        floor_alone * corner_contact_steps * 1e3,
+        floor_batched * corner_contact_steps * 1e3,
+        args.batch,
+        marginal * corner_contact_steps * 1e3,
+    );
     println!(
         "steps the fast stepping hands to rapier's pipeline: wall-seek {:.1} %, corner-seek {:.1} %",
         engine_share[0] * 100.0,
