@@ -7,28 +7,27 @@
 //! results within the last lease period (a worker between two batches holds nothing for a
 //! moment).
 //!
-//! **Cost**: a submission only appends its worker and job ids to a queue here (no store access
-//! on the workers' path). A status request attributes the queued ids to their runs with one
-//! primary-key read per few thousand ids ([`crate::store::Store::runs_of_jobs`]) and takes the
-//! lease holders from the lease book in one pass over its leases: never the history. Ids older
-//! than the window are dropped unread, so the queue holds at most a minute of results.
+//! **Cost**: none on the store. A submission adds its results to its runs' counts here, per
+//! second, from the runs the store saw its jobs belong to
+//! ([`crate::store::SubmitOutcome::accepted_per_run`]); a run keeps at most a minute of seconds.
+//! A status request takes the lease holders from the lease book in one pass over its leases.
 
 use std::{
     collections::{BTreeMap, BTreeSet, VecDeque},
     sync::Mutex,
 };
 
-use evo::{JobId, RunId};
+use evo::RunId;
 
 /// The window of the per-run rate, as the server-wide one's.
 pub const WINDOW_MS: i64 = 60_000;
 
-/// One accepted submission, not yet attributed to its runs.
+/// One accepted submission: when, by whom, and how many of its results each run got.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Submission {
     pub at_ms: i64,
     pub worker_id: String,
-    pub job_ids: Vec<JobId>,
+    pub per_run: Vec<(RunId, u64)>,
 }
 
 /// A run's activity now.
@@ -47,11 +46,10 @@ struct Attributed {
     submitters: BTreeMap<RunId, BTreeMap<String, i64>>,
 }
 
-/// The submissions of the last minute, attributed to their runs when a status asks.
+/// The submissions of the last minute, counted for their runs.
 #[derive(Debug)]
 pub struct ActivityMeter {
     started_ms: i64,
-    queue: Mutex<VecDeque<Submission>>,
     attributed: Mutex<Attributed>,
 }
 
@@ -59,60 +57,37 @@ impl ActivityMeter {
     pub fn new(now_ms: i64) -> ActivityMeter {
         ActivityMeter {
             started_ms: now_ms,
-            queue: Mutex::new(VecDeque::new()),
             attributed: Mutex::new(Attributed::default()),
         }
     }
 
-    /// Queues an accepted submission (nothing when it carried no result).
+    /// Counts an accepted submission for its runs (nothing for a run it gave no result).
     pub fn record(&self, submission: Submission) {
-        if submission.job_ids.is_empty() {
-            return;
-        }
-        let cutoff = submission.at_ms - WINDOW_MS;
-        let mut queue = self.queue.lock().unwrap_or_else(|e| e.into_inner());
-        queue.push_back(submission);
-        while queue.front().is_some_and(|s| s.at_ms <= cutoff) {
-            queue.pop_front();
-        }
-    }
-
-    /// The queued submissions of the window, taken out of the queue to be attributed.
-    pub fn take_queued(&self, now_ms: i64) -> Vec<Submission> {
-        let mut queue = self.queue.lock().unwrap_or_else(|e| e.into_inner());
-        let cutoff = now_ms - WINDOW_MS;
-        queue.drain(..).filter(|s| s.at_ms > cutoff).collect()
-    }
-
-    /// Counts `submissions` for the runs `runs` says their jobs belong to (a job it does not
-    /// know is not counted).
-    pub fn attribute(&self, submissions: &[Submission], runs: &BTreeMap<JobId, RunId>) {
+        let second = submission.at_ms.div_euclid(1000);
+        let first_second = second - WINDOW_MS / 1000;
         let mut attributed = self.attributed.lock().unwrap_or_else(|e| e.into_inner());
-        for submission in submissions {
-            let second = submission.at_ms.div_euclid(1000);
-            let mut per_run: BTreeMap<RunId, u64> = BTreeMap::new();
-            for job_id in &submission.job_ids {
-                if let Some(&run_id) = runs.get(job_id) {
-                    *per_run.entry(run_id).or_insert(0) += 1;
-                }
+        for &(run_id, count) in &submission.per_run {
+            if count == 0 {
+                continue;
             }
-            for (run_id, count) in per_run {
-                let seconds = attributed.seconds.entry(run_id).or_default();
-                // Submissions are attributed roughly in time order; keep each run's seconds
-                // sorted all the same, so pruning from the front stays right.
-                match seconds.iter().rposition(|(s, _)| *s <= second) {
-                    Some(at) if seconds[at].0 == second => seconds[at].1 += count,
-                    Some(at) => seconds.insert(at + 1, (second, count)),
-                    None => seconds.push_front((second, count)),
-                }
-                let last = attributed
-                    .submitters
-                    .entry(run_id)
-                    .or_default()
-                    .entry(submission.worker_id.clone())
-                    .or_insert(submission.at_ms);
-                *last = (*last).max(submission.at_ms);
+            let seconds = attributed.seconds.entry(run_id).or_default();
+            // Submissions arrive roughly in time order; keep each run's seconds sorted all the
+            // same, so pruning from the front stays right.
+            match seconds.iter().rposition(|(s, _)| *s <= second) {
+                Some(at) if seconds[at].0 == second => seconds[at].1 += count,
+                Some(at) => seconds.insert(at + 1, (second, count)),
+                None => seconds.push_front((second, count)),
             }
+            while seconds.front().is_some_and(|(s, _)| *s <= first_second) {
+                seconds.pop_front();
+            }
+            let last = attributed
+                .submitters
+                .entry(run_id)
+                .or_default()
+                .entry(submission.worker_id.clone())
+                .or_insert(submission.at_ms);
+            *last = (*last).max(submission.at_ms);
         }
     }
 

@@ -123,21 +123,12 @@ impl Shared {
         self.clock.now_ms()
     }
 
-    /// Each run's activity now: the submissions queued since the last call attributed to their
-    /// runs, and the workers holding leases (module [`crate::activity`]).
+    /// Each run's activity now: its accepted results over the window, and the workers holding
+    /// its leases (module [`crate::activity`]).
     pub(crate) async fn run_activity(
         &self,
         now: i64,
     ) -> Result<std::collections::BTreeMap<RunId, crate::activity::RunActivity>> {
-        let queued = self.activity.take_queued(now);
-        if !queued.is_empty() {
-            let job_ids: Vec<_> = queued
-                .iter()
-                .flat_map(|s| s.job_ids.iter().copied())
-                .collect();
-            let runs = self.store.runs_of_jobs(&job_ids).await?;
-            self.activity.attribute(&queued, &runs);
-        }
         let holders = self.store.lease_holders(now).await?;
         let lease_ms = i64::from(self.lease_seconds) * 1000;
         Ok(self.activity.report(now, lease_ms, &holders))
@@ -307,7 +298,7 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
             .map(wire::result_from_wire)
             .collect();
         let submitted = results.len() as u64;
-        let outcome = match self
+        let mut outcome = match self
             .0
             .store
             .submit_and_lease(&worker, &results, request.lease_max_jobs, now)
@@ -325,7 +316,7 @@ impl pb::worker_service_server::WorkerService for WorkerApi {
         self.0.activity.record(Submission {
             at_ms: now,
             worker_id: worker.id.clone(),
-            job_ids: results.iter().map(|result| result.job_id).collect(),
+            per_run: std::mem::take(&mut outcome.accepted_per_run),
         });
         self.0.publish(&outcome.changes).await;
         Ok(Response::new(pb::SubmitResultsResponse {

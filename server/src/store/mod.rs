@@ -142,8 +142,6 @@ delegate! {
     pub async fn workers_seen_since(&self, since: i64, now: i64) -> Result<Vec<WorkerSeen>>;
     /// The jobs by state.
     pub async fn job_counts(&self) -> Result<JobCounts>;
-    /// The run of each of `job_ids`.
-    pub async fn runs_of_jobs(&self, job_ids: &[JobId]) -> Result<std::collections::BTreeMap<JobId, RunId>>;
     /// The workers holding an unexpired lease on a job of each run.
     pub async fn lease_holders(&self, now: i64) -> Result<Vec<(RunId, String)>>;
     /// The done trials' fitnesses of each of a page of a run's genomes, for an export.

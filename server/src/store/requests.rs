@@ -1,7 +1,7 @@
 //! What the job queue accepts, checked before any database work: the limits on a call, a
 //! worker's key, the fields of a result, and the error that names what was wrong with a batch.
 
-use evo::JobId;
+use evo::{JobId, RunId};
 
 use crate::error::{Error, Result};
 
@@ -71,6 +71,8 @@ pub(crate) fn secret_sha256(secret: &str) -> String {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SubmitOutcome {
     pub accepted: u32,
+    /// The accepted results of each run, in run order (for the run's activity).
+    pub accepted_per_run: Vec<(RunId, u64)>,
     pub changes: Changes,
     /// Jobs leased with the submission.
     pub jobs: Vec<LeasedJob>,

@@ -405,7 +405,7 @@ impl Engine {
             Self::check_worker_known(&mut conn, worker).await?;
             return Err(batch_error(problems));
         }
-        let (changes, counts) = to_the_end(self.clone().store_batch(
+        let (changes, counts, accepted_per_run) = to_the_end(self.clone().store_batch(
             worker.clone(),
             results.to_vec(),
             now,
@@ -419,6 +419,7 @@ impl Engine {
         };
         Ok(SubmitOutcome {
             accepted: results.len() as u32,
+            accepted_per_run,
             changes,
             jobs,
         })
@@ -427,13 +428,14 @@ impl Engine {
     /// The part of a submission that writes (see [`Engine::submit_and_lease`]), on a task of its
     /// own ([`to_the_end`]): the results checked against the book and set aside there, stored,
     /// the generations they completed written, and the book told the outcome. Returns the runs
-    /// changed and the counts of the worker's share of the lease that follows.
+    /// changed, the counts of the worker's share of the lease that follows, and the results
+    /// stored per run.
     async fn store_batch(
         self,
         worker: WorkerKey,
         results: Vec<JobResult>,
         now: i64,
-    ) -> Result<(Changes, WorkerCounts)> {
+    ) -> Result<(Changes, WorkerCounts, Vec<(RunId, u64)>)> {
         let job_ids: Vec<JobId> = results.iter().map(|result| result.job_id).collect();
         // The book's steps for the batch are taken while the writer is held, so they follow
         // the database's commits in order.
@@ -454,6 +456,10 @@ impl Engine {
             tx.rollback().await?;
             return Err(batch_error_or_changed(problems));
         };
+        let mut accepted_per_run: BTreeMap<RunId, u64> = BTreeMap::new();
+        for job in &held_jobs {
+            *accepted_per_run.entry(job.run_id).or_default() += 1;
+        }
         let stored = async {
             if !self
                 .summaries_where_needed(&mut tx, &results, &held_jobs)
@@ -525,7 +531,7 @@ impl Engine {
         drop(held);
         changes.runs.sort_unstable();
         changes.runs.dedup();
-        Ok((changes, counts))
+        Ok((changes, counts, accepted_per_run.into_iter().collect()))
     }
 
     /// Whether every result of a foraging trial among `results` carries its foraging summary

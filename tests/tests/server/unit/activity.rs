@@ -1,34 +1,21 @@
 //! Unit tests of `evolve_server::activity`.
 
-use std::collections::BTreeMap;
-
-use evo::{JobId, RunId};
+use evo::RunId;
 use evolve_server::activity::*;
 
-fn submission(at_ms: i64, worker: &str, jobs: &[i64]) -> Submission {
+fn submission(at_ms: i64, worker: &str, per_run: &[(i64, u64)]) -> Submission {
     Submission {
         at_ms,
         worker_id: worker.to_owned(),
-        job_ids: jobs.iter().map(|&id| JobId(id)).collect(),
+        per_run: per_run.iter().map(|&(run, n)| (RunId(run), n)).collect(),
     }
-}
-
-/// Jobs 1..=10 belong to run 1, 11..=20 to run 2.
-fn runs() -> BTreeMap<JobId, RunId> {
-    (1..=20)
-        .map(|id| (JobId(id), RunId(if id <= 10 { 1 } else { 2 })))
-        .collect()
 }
 
 #[test]
 fn results_count_for_their_own_runs_over_the_window() {
     let meter = ActivityMeter::new(0);
-    meter.record(submission(100_000, "a", &[1, 2, 3, 11]));
-    meter.record(submission(110_000, "b", &[4, 12]));
-    let queued = meter.take_queued(120_000);
-    assert_eq!(queued.len(), 2);
-    assert!(meter.take_queued(120_000).is_empty(), "taken once");
-    meter.attribute(&queued, &runs());
+    meter.record(submission(100_000, "a", &[(1, 3), (2, 1)]));
+    meter.record(submission(110_000, "b", &[(1, 1), (2, 1)]));
     // Within the last lease period (5 s) of 112 s only b submitted, for both runs.
     let report = meter.report(112_000, 5_000, &[]);
     assert_eq!(report[&RunId(1)].live_workers, 1);
@@ -46,8 +33,7 @@ fn results_count_for_their_own_runs_over_the_window() {
 #[test]
 fn lease_holders_are_live_and_old_results_drop_out() {
     let meter = ActivityMeter::new(0);
-    meter.record(submission(1_000, "a", &[1]));
-    meter.attribute(&meter.take_queued(1_000), &runs());
+    meter.record(submission(1_000, "a", &[(1, 1)]));
     let holders = vec![(RunId(2), "a".to_owned()), (RunId(2), "b".to_owned())];
     let report = meter.report(70_000, 5_000, &holders);
     assert!(!report.contains_key(&RunId(1)), "{report:?}");
@@ -61,23 +47,44 @@ fn lease_holders_are_live_and_old_results_drop_out() {
 }
 
 #[test]
-fn queued_submissions_older_than_the_window_are_dropped_unread() {
+fn a_run_keeps_only_the_last_minute_even_when_nobody_asks() {
     let meter = ActivityMeter::new(0);
-    meter.record(submission(1_000, "a", &[1]));
-    meter.record(submission(62_000, "a", &[2]));
+    meter.record(submission(1_000, "a", &[(1, 5)]));
+    meter.record(submission(62_000, "a", &[(1, 2)]));
+    // The second at 1 s fell out of the window when 62 s was recorded, before any report.
+    let report = meter.report(62_000, 5_000, &[]);
+    assert_eq!(report[&RunId(1)].evaluations_per_second, 2.0 / 60.0);
+    // A run given no result is not counted, nor its submitter live for it.
+    meter.record(submission(63_000, "b", &[(3, 0)]));
+    assert!(!meter.report(63_000, 5_000, &[]).contains_key(&RunId(3)));
+}
+
+#[test]
+fn late_submissions_count_in_their_own_second() {
+    let meter = ActivityMeter::new(0);
+    meter.record(submission(120_000, "a", &[(1, 1)]));
+    meter.record(submission(118_500, "b", &[(1, 2)]));
+    meter.record(submission(119_000, "b", &[(1, 4)]));
+    // The window of each report holds the seconds after its own second less 60: at 177 s all
+    // three, at 178 s those from 119 s, at 179 s only the one at 120 s.
     assert_eq!(
-        meter.take_queued(62_000),
-        vec![submission(62_000, "a", &[2])]
+        meter.report(177_000, 5_000, &[])[&RunId(1)].evaluations_per_second,
+        7.0 / 60.0
     );
-    meter.record(submission(63_000, "a", &[]));
-    assert!(meter.take_queued(63_000).is_empty());
+    assert_eq!(
+        meter.report(178_700, 5_000, &[])[&RunId(1)].evaluations_per_second,
+        5.0 / 60.0
+    );
+    assert_eq!(
+        meter.report(179_500, 5_000, &[])[&RunId(1)].evaluations_per_second,
+        1.0 / 60.0
+    );
 }
 
 #[test]
 fn a_young_server_divides_by_its_age() {
     let meter = ActivityMeter::new(10_000);
-    meter.record(submission(12_000, "a", &[1, 2, 3, 4]));
-    meter.attribute(&meter.take_queued(14_000), &runs());
+    meter.record(submission(12_000, "a", &[(1, 4)]));
     let report = meter.report(14_000, 5_000, &[]);
     assert_eq!(report[&RunId(1)].evaluations_per_second, 1.0);
 }

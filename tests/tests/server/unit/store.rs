@@ -97,6 +97,7 @@ on_both_engines!(
     leases_take_the_oldest_pending_jobs_wherever_they_lie,
     a_submission_whose_caller_goes_away_still_ends,
     the_workers_seen_hold_their_own_unexpired_leases,
+    a_submission_counts_its_results_for_their_own_runs,
 );
 
 /// On PostgreSQL the references written on the hot path are not declared
@@ -352,6 +353,33 @@ async fn leases_never_hand_a_job_out_twice(kind: Kind) {
         1
     );
     assert_eq!(store.job_counts().await.unwrap().pending, 5);
+}
+
+async fn a_submission_counts_its_results_for_their_own_runs(kind: Kind) {
+    let (_dir, store, first_run) = store_with_run(kind, 4, 2, 10).await;
+    let params = RunParams {
+        population: 5,
+        generations: 2,
+        trials_per_genome: 1,
+        target_fitness: None,
+        ..RunParams::defaults(Behaviour::CornerSeek)
+    };
+    let (second_run, _) = store.create_run("u", &params, &[], T0).await.unwrap();
+    let a = store.register_worker("a", 1, "v", T0).await.unwrap();
+    let mut jobs = Vec::new();
+    for _ in 0..9 {
+        jobs.extend(store.lease_jobs(&a, 9, T0).await.unwrap());
+    }
+    assert_eq!(jobs.len(), 9, "both runs' first generations");
+    let results: Vec<JobResult> = jobs.iter().map(|job| result(job, 1.0)).collect();
+    let outcome = store.submit_results(&a, &results, T0).await.unwrap();
+    assert_eq!(outcome.accepted, 9);
+    assert_eq!(
+        outcome.accepted_per_run,
+        vec![(first_run, 4), (second_run, 5)]
+    );
+    let refused = store.submit_results(&a, &results, T0).await;
+    assert!(refused.is_err(), "a duplicate counts for no run");
 }
 
 async fn leases_take_the_oldest_pending_jobs_wherever_they_lie(kind: Kind) {
