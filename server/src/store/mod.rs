@@ -3,8 +3,8 @@
 //! engines, an embedded SQLite file ([`sqlite`]) and a PostgreSQL server ([`postgres`]).
 //!
 //! Both engines run the same statements, compiled once for each (`runs.rs`, `work.rs`,
-//! `activity.rs`, `export.rs`, `metrics.rs`, `replays.rs`, `worker_cleanup.rs` are modules of both `sqlite` and `postgres`,
-//! each with its own `Db`, `Conn`, `DbRow` and `Engine`). Where the SQL dialects differ, the
+//! `export.rs`, `metrics.rs`, `replays.rs`, `worker_cleanup.rs` are modules of both `sqlite`
+//! and `postgres`, each with its own `Db`, `Conn`, `DbRow` and `Engine`). Where the SQL dialects differ, the
 //! engine module says it once: the set of ids in a JSON array, how several statements go to the
 //! database ([`sqlite::Statements`], [`postgres::Statements`]), durable commits, the schema's
 //! migrations (`migrations/` and `migrations/postgres/`) and the one-coordinator rule.
@@ -91,7 +91,7 @@ macro_rules! on_engine {
 }
 
 /// The store's methods, each the engine's method of the same name (documented there, in the
-/// shared `runs.rs`, `work.rs`, `activity.rs`, `replays.rs` and `worker_cleanup.rs`).
+/// shared `runs.rs`, `work.rs`, `replays.rs` and `worker_cleanup.rs`).
 macro_rules! delegate {
     ($($(#[$attr:meta])* pub async fn $name:ident(&self $(, $arg:ident: $ty:ty)*) -> $ret:ty;)*) => {
         impl Store {

@@ -21,9 +21,6 @@
 //!
 //! **One writer**, as on SQLite: the write pool holds exactly one connection.
 
-#[path = "activity.rs"]
-#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
-mod activity;
 #[path = "export.rs"]
 #[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
 mod export;

@@ -20,9 +20,6 @@
 //! connection of their own in the background ([`Engine::checkpoint`]), not inside the writer's
 //! commits.
 
-#[path = "activity.rs"]
-#[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
-mod activity;
 #[path = "export.rs"]
 #[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
 mod export;

@@ -642,6 +642,12 @@ impl Engine {
         })
     }
 
+    /// The workers holding an unexpired lease (deadline at or after `now`) on a job of each run,
+    /// from the lease book (for the per-run activity of the status).
+    pub async fn lease_holders(&self, now: i64) -> Result<Vec<(RunId, String)>> {
+        Ok(self.book.lock().lease_holders(now))
+    }
+
     /// Every worker holding a lease (expired or not), as a JSON array of strings.
     pub(super) fn holders_json(&self) -> String {
         let holders = self.book.lock().holders();
