@@ -63,6 +63,16 @@ struct Measured {
     cpu: f64,
 }
 
+impl Measured {
+    /// The share of one of `count` pieces of work measured together.
+    fn each_of(self, count: u32) -> Measured {
+        Measured {
+            elapsed: self.elapsed / f64::from(count),
+            cpu: self.cpu / f64::from(count),
+        }
+    }
+}
+
 /// CPU time this thread has used, seconds (the figure that holds on a loaded machine, where
 /// elapsed time also counts the time other processes had the core).
 fn thread_cpu_seconds() -> f64 {
@@ -151,15 +161,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let seed = evo::derive_seed(2007, &[u64::from(round)]);
         for (slot, robots) in [1, args.batch].into_iter().enumerate() {
             let measured = time(|| sim::bench::contact_floor(robots, args.steps));
-            let per_robot = f64::from(robots);
-            add(
-                |t| &mut t.floor,
-                slot,
-                Measured {
-                    elapsed: measured.elapsed / per_robot,
-                    cpu: measured.cpu / per_robot,
-                },
-            );
+            add(|t| &mut t.floor, slot, measured.each_of(robots));
         }
         for (slot, stepping) in [Stepping::Fast, Stepping::Full].into_iter().enumerate() {
             let config = forage::ForagingConfig {
@@ -200,15 +202,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             let trials: Vec<(&brain::mlp::Mlp, u64)> =
                 seeds.iter().map(|&seed| (*controller, seed)).collect();
             let measured = time(|| sim::run_trials_batched(*behaviour, &trials, &full_options));
-            let per_trial = f64::from(args.batch);
-            add(
-                |t| &mut t.batched,
-                slot,
-                Measured {
-                    elapsed: measured.elapsed / per_trial,
-                    cpu: measured.cpu / per_trial,
-                },
-            );
+            add(|t| &mut t.batched, slot, measured.each_of(args.batch));
         }
     }
     let n = f64::from(args.trials);

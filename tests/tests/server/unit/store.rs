@@ -16,15 +16,20 @@ async fn store_with_run(
 ) -> (Fixture, Store, RunId) {
     let dir = Fixture::new(kind);
     let store = dir.open(lease_seconds).await;
-    let params = RunParams {
+    let params = small_run(population, generations);
+    let (run_id, _) = store.create_run("t", &params, &[], T0).await.unwrap();
+    (dir, store, run_id)
+}
+
+/// A corner-seek run of one trial per genome and no target fitness.
+fn small_run(population: u32, generations: u32) -> RunParams {
+    RunParams {
         population,
         generations,
         trials_per_genome: 1,
         target_fitness: None,
         ..RunParams::defaults(Behaviour::CornerSeek)
-    };
-    let (run_id, _) = store.create_run("t", &params, &[], T0).await.unwrap();
-    (dir, store, run_id)
+    }
 }
 
 /// The engine a test runs on.
@@ -357,14 +362,10 @@ async fn leases_never_hand_a_job_out_twice(kind: Kind) {
 
 async fn a_submission_counts_its_results_for_their_own_runs(kind: Kind) {
     let (_dir, store, first_run) = store_with_run(kind, 4, 2, 10).await;
-    let params = RunParams {
-        population: 5,
-        generations: 2,
-        trials_per_genome: 1,
-        target_fitness: None,
-        ..RunParams::defaults(Behaviour::CornerSeek)
-    };
-    let (second_run, _) = store.create_run("u", &params, &[], T0).await.unwrap();
+    let (second_run, _) = store
+        .create_run("u", &small_run(5, 2), &[], T0)
+        .await
+        .unwrap();
     let a = store.register_worker("a", 1, "v", T0).await.unwrap();
     let mut jobs = Vec::new();
     for _ in 0..9 {
@@ -559,14 +560,10 @@ async fn a_run_id_is_never_handed_out_twice(kind: Kind) {
             .execute_with_i64(&format!("DELETE FROM {table} WHERE run_id = $1"), first.0)
             .await;
     }
-    let params = RunParams {
-        population: 4,
-        generations: 2,
-        trials_per_genome: 1,
-        target_fitness: None,
-        ..RunParams::defaults(Behaviour::CornerSeek)
-    };
-    let (next, _) = store.create_run("again", &params, &[], T0).await.unwrap();
+    let (next, _) = store
+        .create_run("again", &small_run(4, 2), &[], T0)
+        .await
+        .unwrap();
     assert!(next.0 > first.0, "run id {next} reused");
 }
 
