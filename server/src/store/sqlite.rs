@@ -35,6 +35,7 @@ mod runs;
 #[path = "work.rs"]
 #[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
 mod work;
+pub use work::PENDING_JOBS;
 #[path = "worker_cleanup.rs"]
 #[allow(clippy::duplicate_mod)] // the same statements, compiled for this engine too
 mod worker_cleanup;

@@ -29,11 +29,15 @@ use crate::monitoring::{WriterHeld, WriterOperation};
 use crate::store::requests::*;
 
 /// Every pending job, oldest first, with what a lease hands out: seed, run, genome and its
-/// weights, and whether the job is its run's selection round's.
-const PENDING_JOBS: &str = "SELECT j.job_id, j.run_id, j.seed, j.genome_id, g.weights, \
-    n.kind, j.generation FROM jobs j JOIN genomes g ON g.genome_id = j.genome_id \
-    JOIN generations n ON n.run_id = j.run_id AND n.generation = j.generation \
-    WHERE j.state = 'pending' ORDER BY j.job_id";
+/// weights, and whether the job is its run's selection round's. A pending job's generation is
+/// open (it completes with its last job), so the jobs are found through the open generations
+/// (`generations_open`), the genomes of each and their jobs, each by index, never by a scan of
+/// every job. `CROSS JOIN` holds SQLite to that order (its planner would otherwise scan the
+/// jobs in id order to save the sort); PostgreSQL plans the same joins from its statistics.
+pub const PENDING_JOBS: &str = "SELECT j.job_id, j.run_id, j.seed, j.genome_id, g.weights, \
+    n.kind, j.generation FROM generations n CROSS JOIN genomes g CROSS JOIN jobs j \
+    WHERE n.completed_unix_ms IS NULL AND g.run_id = n.run_id AND g.generation = n.generation \
+    AND j.genome_id = g.genome_id AND j.state = 'pending' ORDER BY j.job_id";
 
 impl Engine {
     /// Fills the lease book as a process's start finds the database: jobs a previous version of

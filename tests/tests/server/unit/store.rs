@@ -490,6 +490,41 @@ async fn every_connection_plans_its_statements_once() {
     }
 }
 
+/// A starting server reads the pending jobs through the open generations by index: its cost
+/// follows the open generations, not every job the store ever held (the jobs have no state
+/// index but for the leased ones).
+#[tokio::test]
+async fn the_pending_jobs_are_read_through_the_open_generations_never_by_a_scan() {
+    let (_dir, store, _) = store_with_run(Kind::Sqlite, 4, 2, 10).await;
+    let rows = sqlx::query(sqlx::AssertSqlSafe(format!(
+        "EXPLAIN QUERY PLAN {}",
+        evolve_server::store::sqlite::PENDING_JOBS
+    )))
+    .fetch_all(store.sqlite_pools()[0])
+    .await
+    .unwrap();
+    // EXPLAIN QUERY PLAN's rows: id, parent, unused, detail.
+    let plan: Vec<String> = rows
+        .iter()
+        .map(|row| sqlx::Row::get::<String, _>(row, 3))
+        .collect();
+    assert!(
+        plan.iter().any(|step| step.contains("generations_open")),
+        "{plan:?}"
+    );
+    assert!(
+        plan.iter().all(|step| !step.starts_with("SCAN j")),
+        "the jobs are scanned: {plan:?}"
+    );
+    let indexes: Vec<String> = sqlx::query_scalar(
+        "SELECT name FROM sqlite_master WHERE type = 'index' AND tbl_name = 'jobs' ORDER BY name",
+    )
+    .fetch_all(store.sqlite_pools()[0])
+    .await
+    .unwrap();
+    assert_eq!(indexes, ["jobs_leased", "sqlite_autoindex_jobs_1"]);
+}
+
 async fn a_lease_writes_nothing(kind: Kind) {
     let (_dir, store, _) = store_with_run(kind, 2, 2, 10).await;
     let worker = store.register_worker("h", 1, "v", T0).await.unwrap();
