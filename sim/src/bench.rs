@@ -18,6 +18,7 @@ use rapier2d::prelude::{
     ColliderBuilder, PhysicsWorld, QueryFilter, Ray, RigidBodyBuilder, Vector,
 };
 
+use crate::robot::{IR_RANGE, ROBOT_MASS, ROBOT_RADIUS, SENSOR_MOUNTS, ray_offsets};
 use crate::scenario::Scenario;
 
 /// Steps `steps` control steps of the scenario's bodies in bare rapier2d, casting the robot's 24
@@ -53,18 +54,9 @@ pub fn bare_rapier_loop(scenario: &Scenario, steps: u32, seed: u64) -> f64 {
         RigidBodyBuilder::dynamic()
             .translation(start)
             .can_sleep(false),
-        ColliderBuilder::ball(0.0275).mass(0.08).friction(0.2),
+        robot_collider(),
     );
-    let mounts: [(f32, f32, f32); 8] = [
-        (0.010, 0.024, 90.0),
-        (0.019, 0.017, 45.0),
-        (0.025, 0.006, 10.0),
-        (0.025, -0.006, -10.0),
-        (0.019, -0.017, -45.0),
-        (0.010, -0.024, -90.0),
-        (-0.024, -0.010, 180.0),
-        (-0.024, 0.010, 180.0),
-    ];
+    let offsets = ray_offsets();
     let mut checksum = 0.0f64;
     let mut front_hit = false;
     for _ in 0..steps {
@@ -82,12 +74,13 @@ pub fn bare_rapier_loop(scenario: &Scenario, steps: u32, seed: u64) -> f64 {
         let query = physics
             .query_pipeline_with_filter(QueryFilter::default().exclude_collider(robot_collider));
         front_hit = false;
-        for (index, &(x, y, degrees)) in mounts.iter().enumerate() {
+        for (index, mount) in SENSOR_MOUNTS.iter().enumerate() {
+            let (x, y) = (mount.x as f32, mount.y as f32);
             let origin = centre + Vector::new(cos * x - sin * y, sin * x + cos * y);
-            for offset in [-15.0f32, 0.0, 15.0] {
-                let angle = heading_radians(degrees + offset) + body.rotation().angle();
+            for offset in offsets {
+                let angle = (mount.heading + offset) as f32 + body.rotation().angle();
                 let ray = Ray::new(origin, Vector::new(angle.cos(), angle.sin()));
-                if let Some((_, distance)) = query.cast_ray(&ray, 0.05, true) {
+                if let Some((_, distance)) = query.cast_ray(&ray, IR_RANGE as f32, true) {
                     checksum += f64::from(distance);
                     if (1..=4).contains(&index) && distance < 0.02 {
                         front_hit = true;
@@ -118,9 +111,12 @@ pub fn contact_floor(robots: u32, steps: u32) -> f64 {
             physics
                 .insert(
                     RigidBodyBuilder::dynamic()
-                        .translation(Vector::new(0.1 + 0.1 * k as f32, 0.01 + 0.0275))
+                        .translation(Vector::new(
+                            0.1 + 0.1 * k as f32,
+                            0.01 + ROBOT_RADIUS as f32,
+                        ))
                         .can_sleep(false),
-                    ColliderBuilder::ball(0.0275).mass(0.08).friction(0.2),
+                    robot_collider(),
                 )
                 .0
         })
@@ -151,8 +147,11 @@ fn empty_world() -> PhysicsWorld {
     }
 }
 
-fn heading_radians(degrees: f32) -> f32 {
-    degrees.to_radians()
+/// The robot's disc: its radius and mass, with the friction [`crate::World`] gives it.
+fn robot_collider() -> ColliderBuilder {
+    ColliderBuilder::ball(ROBOT_RADIUS as f32)
+        .mass(ROBOT_MASS as f32)
+        .friction(0.2)
 }
 
 #[cfg(test)]
